@@ -8,8 +8,10 @@
 
 pub mod config;
 pub mod dem;
+pub mod error;
 pub mod diagnose;
 pub mod filter;
+pub mod packing;
 pub mod plot;
 pub mod rng;
 pub mod stages;

@@ -1,1 +1,197 @@
-//! (module under construction; see docs/architecture.md)
+//! `pipeline.yaml`: reading, `--set` overrides, validation and hashing.
+//!
+//! Every error names where the bad value came from: `file:line:col` for the file, or the
+//! `--set` argument that supplied it, and says what was expected.
+
+mod locate;
+pub mod schema;
+mod validate;
+
+pub use schema::*;
+
+use crate::error::{Error, Result};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+
+/// A configuration as resolved for one command: the file's values plus overrides.
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    pub config: Config,
+    /// The configuration file (as given on the command line).
+    pub path: PathBuf,
+    /// Folder relative paths in the configuration resolve against.
+    pub base_dir: PathBuf,
+    /// Run directory after `--run-dir` and path resolution.
+    pub run_dir: PathBuf,
+}
+
+impl Resolved {
+    /// A path from the configuration, resolved against the configuration file's folder.
+    pub fn resolve_path(&self, p: &str) -> PathBuf {
+        join_base(&self.base_dir, p)
+    }
+
+    /// SHA-256 (hex) of the sections a stage depends on, in canonical JSON.
+    ///
+    /// Stages hash only what shapes their output, so changing the filter's noise does not
+    /// invalidate DEM states, while changing the contact law does. `run.dir` and `run.threads`
+    /// never enter a hash: moving a run or changing the thread count must not change bytes.
+    pub fn sections_sha256(&self, sections: &[Section]) -> String {
+        let mut h = Sha256::new();
+        for s in sections {
+            let json = match s {
+                Section::Experiment => serde_json::to_string(&self.config.experiment),
+                Section::Packings => serde_json::to_string(&self.config.packings),
+                Section::Dem => serde_json::to_string(&self.config.dem),
+                Section::Priors => serde_json::to_string(&self.config.priors),
+                Section::Filter => serde_json::to_string(&self.config.filter),
+                Section::Retention => serde_json::to_string(&self.config.run.keep_state_every),
+            }
+            .unwrap_or_default();
+            h.update(format!("{s:?}=").as_bytes());
+            h.update(json.as_bytes());
+            h.update(b"\n");
+        }
+        hex(&h.finalize())
+    }
+
+    /// SHA-256 of the whole resolved configuration (all sections but `run.dir`/`run.threads`).
+    pub fn config_sha256(&self) -> String {
+        self.sections_sha256(&Section::ALL)
+    }
+}
+
+/// The configuration's sections, for stage input hashes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Section {
+    Experiment,
+    Packings,
+    Dem,
+    Priors,
+    Filter,
+    Retention,
+}
+
+impl Section {
+    pub const ALL: [Section; 6] = [
+        Section::Experiment,
+        Section::Packings,
+        Section::Dem,
+        Section::Priors,
+        Section::Filter,
+        Section::Retention,
+    ];
+}
+
+/// `p` against `base` (kept as written when `base` is the current folder or `p` is absolute).
+fn join_base(base: &Path, p: &str) -> PathBuf {
+    let p = Path::new(p);
+    if p.is_absolute() || base == Path::new(".") {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
+
+/// Lower-case hex of a byte string.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Read `path`, apply `--set` overrides in order, validate, and resolve the run directory.
+///
+/// A missing file is an error unless `allow_missing_default` (the default `./pipeline.yaml`
+/// may be absent, in which case the built-in defaults apply).
+pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Resolved> {
+    let text = std::fs::read_to_string(path).map_err(|e| {
+        Error::input(format!(
+            "{}: cannot read the configuration ({e}); pass --config FILE",
+            path.display()
+        ))
+    })?;
+    let mut config: Config = serde_saphyr::from_str(&text).map_err(|e| yaml_error(path, &e))?;
+    for set in sets {
+        config = apply_set(config, set)?;
+    }
+    let problems = validate::check(&config);
+    if let Some((key, msg)) = problems.into_iter().next() {
+        return Err(Error::input(locate::describe(path, &text, sets, &key, &msg)));
+    }
+    let base_dir = path
+        .parent()
+        .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p })
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    let run_dir = match run_dir {
+        Some(d) => d.to_path_buf(),
+        None => join_base(&base_dir, &config.run.dir),
+    };
+    Ok(Resolved { config, path: path.to_path_buf(), base_dir, run_dir })
+}
+
+fn yaml_error(path: &Path, e: &serde_saphyr::Error) -> Error {
+    let msg = e.without_snippet().to_string();
+    // serde-saphyr writes "error: line L column C: message"; say it as file:line:col.
+    let msg = msg.strip_prefix("error: ").unwrap_or(&msg).to_string();
+    match e.location() {
+        Some(loc) => {
+            let tail = msg
+                .split_once(": ")
+                .filter(|(head, _)| head.starts_with("line "))
+                .map(|(_, t)| t.to_string())
+                .unwrap_or(msg.clone());
+            Error::input(format!(
+                "{}:{}:{}: {}",
+                path.display(),
+                loc.line(),
+                loc.column(),
+                tail
+            ))
+        }
+        None => Error::input(format!("{}: {}", path.display(), msg)),
+    }
+}
+
+/// Apply one `key.path=value` override; the value is YAML (`64`, `hm`, `[500, 1000]`).
+pub fn apply_set(config: Config, set: &str) -> Result<Config> {
+    let bad = |what: String| Error::input(format!("--set {set}: {what}"));
+    let (key, value) = set
+        .split_once('=')
+        .ok_or_else(|| bad("expected KEY=VALUE, e.g. --set filter.particles=64".into()))?;
+    let key = key.trim();
+    if key.is_empty() || key.split('.').any(|k| k.is_empty()) {
+        return Err(bad("expected a dotted key such as filter.particles".into()));
+    }
+    let parsed: serde_json::Value = if value.trim().is_empty() {
+        serde_json::Value::Null
+    } else {
+        serde_saphyr::from_str(value).map_err(|e| {
+            bad(format!(
+                "the value is not valid YAML ({})",
+                e.without_snippet()
+            ))
+        })?
+    };
+    let mut tree = serde_json::to_value(&config).map_err(|e| bad(e.to_string()))?;
+    let mut node = &mut tree;
+    let parts: Vec<&str> = key.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let here = parts[..i].join(".");
+        let obj = node.as_object_mut().ok_or_else(|| {
+            bad(format!("'{here}' is a value, not a section, so it has no key '{part}'"))
+        })?;
+        if !obj.contains_key(*part) {
+            let mut known: Vec<&String> = obj.keys().collect();
+            known.sort();
+            let known: Vec<&str> = known.iter().map(|s| s.as_str()).collect();
+            let under = if here.is_empty() { "the top level".to_string() } else { format!("'{here}'") };
+            return Err(bad(format!(
+                "unknown key '{part}' under {under}; expected one of: {}",
+                known.join(", ")
+            )));
+        }
+        node = obj.get_mut(*part).ok_or_else(|| bad("unreachable key".into()))?;
+    }
+    *node = parsed;
+    serde_json::from_value(tree).map_err(|e| bad(format!("wrong value for {key}: {e}")))
+}

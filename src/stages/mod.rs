@@ -1,1 +1,32 @@
-//! (module under construction; see docs/architecture.md)
+//! One thin module per subcommand: read inputs, call the engine/filter, write outputs.
+
+pub mod export;
+pub mod inspect;
+pub mod prepare;
+
+use crate::config::{Resolved, Section};
+use crate::error::Result;
+use crate::store::{self, Header};
+use sha2::{Digest, Sha256};
+
+/// The header of a file written by `stage`, whose output depends on `sections` and on
+/// `upstream` (hashes of files or data it read).
+pub fn header(cfg: &Resolved, stage: &str, sections: &[Section], upstream: &[&str]) -> Result<Header> {
+    let mut h = Sha256::new();
+    h.update(cfg.sections_sha256(sections).as_bytes());
+    for u in upstream {
+        h.update(b"|");
+        h.update(u.as_bytes());
+    }
+    Ok(Header {
+        stage: stage.to_string(),
+        config_sha256: cfg.config_sha256(),
+        inputs_sha256: crate::config::hex(&h.finalize()),
+        created_utc: store::run_started_utc(&cfg.run_dir)?,
+    })
+}
+
+/// SHA-256 (hex) of a byte string, e.g. an input file's contents.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    crate::config::hex(&Sha256::digest(bytes))
+}

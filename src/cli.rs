@@ -1,0 +1,46 @@
+//! Command-line arguments (clap derive). Parsing only; the work is in `stages`.
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "demcal", version, about = "Calibrate DEM micro-parameters against a drained triaxial test with a particle filter")]
+pub struct Cli {
+    /// The configuration file.
+    #[arg(long, global = true, default_value = "pipeline.yaml")]
+    pub config: PathBuf,
+    /// Run directory (overrides run.dir of the configuration).
+    #[arg(long, global = true)]
+    pub run_dir: Option<PathBuf>,
+    /// Override a configuration key, e.g. --set filter.particles=64 (repeatable).
+    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Make the stress-free packings, one per grain count (or import one from YADE).
+    Prepare {
+        /// Import a YADE text packing (`##PERIODIC:: lx ly lz`, then `x y z r` lines).
+        #[arg(long, value_name = "FILE")]
+        from_yade: Option<PathBuf>,
+    },
+    /// Summarise any demcal HDF5 file.
+    Inspect {
+        file: PathBuf,
+        /// Print JSON instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Export a packing to another code's format.
+    Export {
+        /// The packing file (stages/prepare/packing_N*.h5), written in YADE's text format.
+        #[arg(long, value_name = "PACKING.h5")]
+        yade: PathBuf,
+        /// Output file (default: the packing's name with .txt).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}

@@ -1,0 +1,389 @@
+//! The schema of `pipeline.yaml`: one struct per section, every key documented.
+//!
+//! Defaults reproduce the paper's set-up (METHOD.md) at a size this machine finishes in minutes;
+//! `paper.yaml` holds the paper's full size. Unknown keys are refused (`deny_unknown_fields`) so a
+//! typo never silently falls back to a default.
+
+use serde::{Deserialize, Serialize};
+
+/// The whole configuration, as read from `pipeline.yaml` plus `--set` overrides.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub experiment: Experiment,
+    pub packings: Packings,
+    pub dem: Dem,
+    pub priors: Priors,
+    pub filter: Filter,
+    pub run: Run,
+}
+
+/// Which column of the recording holds what, as a 1-based index or a header name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ColumnRef {
+    Index(usize),
+    Name(String),
+}
+
+/// The laboratory recording and the loading program derived from it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Experiment {
+    /// Recording file (CSV or whitespace columns), relative to the configuration file.
+    pub recording: String,
+    /// Columns of the recording. Absent `axial_strain`: row k lies at k x `axial_strain_per_step`.
+    pub columns: Columns,
+    /// Unit of the strain columns: `percent` or `fraction`.
+    pub strain_unit: StrainUnit,
+    /// Sign convention of the recording's volumetric strain.
+    pub volumetric_sign: VolumetricSign,
+    /// Unit of a deviator-stress column (used with `columns.deviator_stress`).
+    pub stress_unit: StressUnit,
+    /// Keep only rows whose `column` equals `equals` (e.g. one test of a multi-test file).
+    pub select: Option<RowSelect>,
+    /// Confining (radial) stress held during shear, Pa.
+    pub confining_stress_pa: f64,
+    /// Axial strain per loading step (fraction). The paper's 0.2 MPa set: 0.00085.
+    pub axial_strain_per_step: f64,
+    /// Number of loading steps; must not exceed what the recording covers.
+    pub steps: usize,
+    /// Loading steps (1-based) left out of the likelihood (known artefacts of the recording).
+    pub masked_steps: Vec<usize>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Columns {
+    pub axial_strain: Option<ColumnRef>,
+    pub stress_ratio: Option<ColumnRef>,
+    pub deviator_stress: Option<ColumnRef>,
+    pub volumetric_strain: Option<ColumnRef>,
+    pub radial_strain: Option<ColumnRef>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RowSelect {
+    pub column: ColumnRef,
+    pub equals: String,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StrainUnit {
+    Percent,
+    Fraction,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VolumetricSign {
+    ContractionPositive,
+    DilationPositive,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StressUnit {
+    Pa,
+    Kpa,
+    Mpa,
+}
+
+impl Default for Experiment {
+    fn default() -> Self {
+        Experiment {
+            recording: "data/toyoura_dtc_0.2MPa_obs100_HM.dat".into(),
+            columns: Columns {
+                axial_strain: None,
+                stress_ratio: Some(ColumnRef::Index(2)),
+                deviator_stress: None,
+                volumetric_strain: Some(ColumnRef::Index(3)),
+                radial_strain: Some(ColumnRef::Index(1)),
+            },
+            strain_unit: StrainUnit::Percent,
+            volumetric_sign: VolumetricSign::ContractionPositive,
+            stress_unit: StressUnit::Kpa,
+            select: None,
+            confining_stress_pa: 2.0e5,
+            axial_strain_per_step: 0.00085,
+            steps: 100,
+            masked_steps: vec![96, 97, 98, 99, 100],
+        }
+    }
+}
+
+/// The grain packings, one per grain count.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Packings {
+    /// Grain counts, one packing each (the paper: 1000, 2000, 5000).
+    pub grains: Vec<usize>,
+    /// Grain size distribution; scaled as a whole so the grains fill `specimen_size_m`.
+    pub grading: Grading,
+    /// Void ratio the packing is densified to (before isotropic compaction).
+    pub target_void_ratio: f64,
+    /// Specimen size [x, y, z] in metres once at the target void ratio.
+    pub specimen_size_m: [f64; 3],
+    /// Solid fraction of the loose cloud made by random sequential addition (0.05-0.45).
+    pub cloud_solid_fraction: f64,
+    /// Seed of the cloud generator.
+    pub seed: u64,
+}
+
+/// A sieve curve: diameters (mm, increasing) and the cumulative mass fraction passing each.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Grading {
+    pub sieve_diameters_mm: Vec<f64>,
+    pub cumulative_mass_fraction: Vec<f64>,
+}
+
+impl Default for Grading {
+    /// The authors' scaled Toyoura grading (peers/yade/RESULTS.md).
+    fn default() -> Self {
+        Grading {
+            sieve_diameters_mm: vec![5.75, 6.85, 8.16, 9.69, 11.50, 13.69, 16.26],
+            cumulative_mass_fraction: vec![0.013, 0.021, 0.058, 0.174, 0.811, 0.927, 1.0],
+        }
+    }
+}
+
+impl Default for Packings {
+    fn default() -> Self {
+        Packings {
+            grains: vec![1000],
+            grading: Grading::default(),
+            target_void_ratio: 0.68,
+            specimen_size_m: [0.05, 0.05, 0.10],
+            cloud_solid_fraction: 0.30,
+            seed: 1,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactLawChoice {
+    /// Classical linear with rolling/twisting moments (YADE CohFrictMat without cohesion).
+    Cl,
+    /// Hertz-Mindlin with moments (YADE MindlinPhys).
+    Hm,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Boundary {
+    Periodic,
+    Walls,
+}
+
+/// DEM settings shared by every particle of the ensemble.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dem {
+    pub contact_law: ContactLawChoice,
+    pub boundary: Boundary,
+    /// Cundall local non-viscous damping coefficient (0 <= d < 1).
+    pub damping: f64,
+    /// Grain density, kg/m3, before scaling.
+    pub density_kg_m3: f64,
+    /// Density scaling factor (the authors: 1000).
+    pub density_scaling: f64,
+    /// Time step as a fraction of the critical one from the global stiffness.
+    pub timestep_safety: f64,
+    /// Unbalanced force ratio below which a loading step is relaxed.
+    pub unbalanced_tolerance: f64,
+    /// Relative error of the controlled stresses below which a loading step is relaxed.
+    pub stress_tolerance: f64,
+    /// Axial strain rate cap during shear, 1/s (lateral cap: 10x).
+    pub strain_rate_per_s: f64,
+    /// DEM steps after which a loading step without equilibrium is declared failed.
+    pub step_budget: u64,
+    /// Overlap / radius above which a particle is marked physically invalid.
+    pub max_overlap_ratio: f64,
+    /// Friction-reduction factor of the densification protocol.
+    pub preparation_friction_factor: f64,
+    /// Friction (deg) the densification starts from.
+    pub preparation_friction_deg: f64,
+}
+
+impl Default for Dem {
+    fn default() -> Self {
+        Dem {
+            contact_law: ContactLawChoice::Hm,
+            boundary: Boundary::Periodic,
+            damping: 0.2,
+            density_kg_m3: 2650.0,
+            density_scaling: 1000.0,
+            timestep_safety: 0.8,
+            unbalanced_tolerance: 1e-3,
+            stress_tolerance: 1e-3,
+            strain_rate_per_s: 0.1,
+            step_budget: 200_000,
+            max_overlap_ratio: 0.05,
+            preparation_friction_factor: 0.75,
+            preparation_friction_deg: 29.0,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PriorShape {
+    Uniform,
+    LogUniform,
+}
+
+/// One parameter's prior: uniform or log-uniform on [lower, upper].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorBounds {
+    pub kind: PriorShape,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+impl PriorBounds {
+    fn uniform(lower: f64, upper: f64) -> Self {
+        PriorBounds { kind: PriorShape::Uniform, lower, upper }
+    }
+}
+
+/// The five micro-parameters (METHOD.md Table 1: uniform on mean +/- stdev).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Priors {
+    /// log10 of the contact Young's modulus Ec [Pa].
+    pub log10_young_pa: PriorBounds,
+    /// nu_c: ks/kn for CL, Poisson ratio for HM.
+    pub poisson: PriorBounds,
+    /// beta_m: rolling/twisting stiffness factor.
+    pub rolling_stiffness: PriorBounds,
+    /// eta_m: rolling/twisting strength factor.
+    pub rolling_strength: PriorBounds,
+    /// mu: inter-particle friction angle [deg].
+    pub friction_deg: PriorBounds,
+}
+
+impl Default for Priors {
+    fn default() -> Self {
+        Priors {
+            log10_young_pa: PriorBounds::uniform(7.0, 11.0),
+            poisson: PriorBounds::uniform(0.0, 0.5),
+            rolling_stiffness: PriorBounds::uniform(0.0, 1.0),
+            rolling_strength: PriorBounds::uniform(0.0, 1.0),
+            friction_deg: PriorBounds::uniform(0.0, 60.0),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SamplerChoice {
+    Halton,
+    ScrambledHalton,
+    Sobol,
+    Lhs,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseKind {
+    /// sigma in the observable's own unit (fraction for strains).
+    Absolute,
+    /// sigma = value x |measurement at that step|.
+    RelativeToMeasurement,
+    /// sigma = value x max |measurement| over the recording.
+    RelativeToMax,
+}
+
+/// The noise of one observable.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseTerm {
+    pub kind: NoiseKind,
+    pub value: f64,
+}
+
+/// Observation noise, per observable (diagonal covariance, or with `correlation`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Noise {
+    pub stress_ratio: NoiseTerm,
+    pub volumetric_strain: NoiseTerm,
+    /// Used only when listed in `filter.observables`.
+    pub radial_strain: NoiseTerm,
+    /// Correlation between the observables in `filter.observables` order; absent: diagonal.
+    pub correlation: Option<Vec<Vec<f64>>>,
+}
+
+impl Default for Noise {
+    /// The digitised Toyoura curves' resolution (DISCREPANCY.md): 0.04 in ratio, 0.09 % strain.
+    fn default() -> Self {
+        Noise {
+            stress_ratio: NoiseTerm { kind: NoiseKind::Absolute, value: 0.04 },
+            volumetric_strain: NoiseTerm { kind: NoiseKind::Absolute, value: 0.0009 },
+            radial_strain: NoiseTerm { kind: NoiseKind::Absolute, value: 0.0009 },
+            correlation: None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observable {
+    StressRatio,
+    VolumetricStrain,
+    RadialStrain,
+}
+
+/// The particle filter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Filter {
+    /// Number of particles (parameter samples, each a whole DEM simulation).
+    pub particles: usize,
+    pub sampler: SamplerChoice,
+    /// Observables in the likelihood (DISCREPANCY.md: eps_r is nearly redundant given eps_a).
+    pub observables: Vec<Observable>,
+    pub noise: Noise,
+    /// Iterations of resampling the parameter space (1 = the paper's single pass).
+    pub iterations: usize,
+    /// ESS/N the covariance is scaled to reach (GrainLearning); absent: fixed noise model.
+    pub ess_target: Option<f64>,
+    pub seed: u64,
+}
+
+impl Default for Filter {
+    fn default() -> Self {
+        Filter {
+            particles: 32,
+            sampler: SamplerChoice::Halton,
+            observables: vec![Observable::StressRatio, Observable::VolumetricStrain],
+            noise: Noise::default(),
+            iterations: 1,
+            ess_target: None,
+            seed: 1,
+        }
+    }
+}
+
+/// Where and how a run is executed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Run {
+    /// Run directory, relative to the configuration file.
+    pub dir: String,
+    /// Worker threads across the ensemble; 0 = all cores.
+    pub threads: usize,
+    /// Keep every particle's full DEM state every `keep_state_every` steps (the latest is always kept).
+    pub keep_state_every: usize,
+}
+
+impl Default for Run {
+    fn default() -> Self {
+        Run { dir: "stages".into(), threads: 0, keep_state_every: 10 }
+    }
+}

@@ -1,0 +1,86 @@
+//! `demcal prepare`: one stress-free packing per grain count, written to
+//! `<run>/prepare/packing_N<Ng>.h5`, made by random sequential addition or read from YADE.
+
+use super::{header, sha256_hex};
+use crate::config::{Resolved, Section};
+use crate::error::{Error, Result};
+use crate::packing::{cloud, yade_text, Packing};
+use crate::store::packing_file;
+use std::path::{Path, PathBuf};
+
+/// The configuration sections a packing depends on.
+pub const SECTIONS: [Section; 1] = [Section::Packings];
+
+/// What `prepare` made: one entry per grain count.
+pub struct Prepared {
+    pub path: PathBuf,
+    pub packing: Packing,
+}
+
+/// Make (or import) every packing of the configuration.
+pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
+    let k = &cfg.config.packings;
+    let grading = Some((k.grading.sieve_diameters_mm.as_slice(), k.grading.cumulative_mass_fraction.as_slice()));
+    if let Some(file) = from_yade {
+        let bytes = std::fs::read(file)
+            .map_err(|e| Error::input(format!("{}: cannot read the YADE packing: {e}", file.display())))?;
+        let text = String::from_utf8_lossy(&bytes);
+        let packing = yade_text::parse(&text, &file.display().to_string()).map_err(Error::input)?;
+        let n = packing.grains();
+        if !k.grains.contains(&n) {
+            return Err(Error::input(format!(
+                "{}: holds {n} grains, but packings.grains is {:?}; add {n} there (or --set packings.grains=[{n}])",
+                file.display(),
+                k.grains
+            )));
+        }
+        let (overlap, pair) = packing.max_overlap_ratio();
+        if overlap > cfg.config.dem.max_overlap_ratio {
+            let (i, j) = pair.unwrap_or((0, 0));
+            return Err(Error::input(format!(
+                "{}: grains {} and {} overlap by {:.1} % of the smaller radius (bound: dem.max_overlap_ratio = {})",
+                file.display(),
+                i + 1,
+                j + 1,
+                100.0 * overlap,
+                cfg.config.dem.max_overlap_ratio
+            )));
+        }
+        let hdr = header(cfg, packing_file::STAGE, &SECTIONS, &[&sha256_hex(&bytes)])?;
+        let path = packing_file::write(&packing_file::path(&cfg.run_dir, n), &hdr, &packing, None)?;
+        return Ok(vec![Prepared { path, packing }]);
+    }
+    let hdr = header(cfg, packing_file::STAGE, &SECTIONS, &[])?;
+    let mut out = Vec::new();
+    for &n in &k.grains {
+        let spec = cloud::CloudSpec {
+            grains: n,
+            sieve_diameters: k.grading.sieve_diameters_mm.clone(),
+            cumulative_mass_fraction: k.grading.cumulative_mass_fraction.clone(),
+            specimen_size_m: k.specimen_size_m,
+            target_void_ratio: k.target_void_ratio,
+            cloud_solid_fraction: k.cloud_solid_fraction,
+            seed: k.seed,
+        };
+        let packing = cloud::make_cloud(&spec).map_err(|e| Error::input(format!("packings (N = {n}): {e}")))?;
+        let path = packing_file::write(&packing_file::path(&cfg.run_dir, n), &hdr, &packing, grading)?;
+        out.push(Prepared { path, packing });
+    }
+    Ok(out)
+}
+
+/// The packing file `prepare` wrote for `grains`, checked against the configuration.
+pub fn load(cfg: &Resolved, grains: usize) -> Result<Packing> {
+    let path = packing_file::path(&cfg.run_dir, grains);
+    // A YADE import hashes the imported file too, so only the stage is checked here and the
+    // packing section separately below.
+    let p = packing_file::read(&path, None)?;
+    if p.grains() != grains {
+        return Err(Error::input(format!(
+            "{}: holds {} grains, expected {grains}; rerun `demcal prepare`",
+            path.display(),
+            p.grains()
+        )));
+    }
+    Ok(p)
+}
