@@ -4,7 +4,11 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
-#[command(name = "demcal", version, about = "Calibrate DEM micro-parameters against a drained triaxial test with a particle filter")]
+#[command(
+    name = "demcal",
+    version,
+    about = "Calibrate DEM micro-parameters against a drained triaxial test with a particle filter"
+)]
 pub struct Cli {
     /// The configuration file.
     #[arg(long, global = true, default_value = "pipeline.yaml")]
@@ -21,6 +25,8 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// The whole pipeline on the configuration: every stage in order, resuming from the files.
+    Run,
     /// Make the stress-free packings, one per grain count (or import one from YADE).
     Prepare {
         /// Import a YADE text packing (`##PERIODIC:: lx ly lz`, then `x y z r` lines).

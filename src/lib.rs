@@ -8,8 +8,9 @@
 
 pub mod config;
 pub mod dem;
-pub mod error;
 pub mod diagnose;
+pub mod error;
+pub mod experiment;
 pub mod filter;
 pub mod packing;
 pub mod plot;

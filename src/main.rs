@@ -10,6 +10,13 @@ use demcal::{config, stages};
 fn run(cli: Cli) -> Result<()> {
     let load = || config::load(&cli.config, &cli.sets, cli.run_dir.as_deref());
     match &cli.command {
+        Command::Run => {
+            let cfg = load()?;
+            for p in stages::prepare::run(&cfg, None)? {
+                let s = stages::inspect::summarize(&p.path)?;
+                print!("{}", stages::inspect::render_text(&s));
+            }
+        }
         Command::Prepare { from_yade } => {
             let cfg = load()?;
             for p in stages::prepare::run(&cfg, from_yade.as_deref())? {
@@ -24,7 +31,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::Inspect { file, json } => {
             let s = stages::inspect::summarize(file)?;
             if *json {
-                println!("{}", serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?
+                );
             } else {
                 print!("{}", stages::inspect::render_text(&s));
             }

@@ -18,7 +18,10 @@ pub fn describe(path: &Path, text: &str, sets: &[String], key: &str, msg: &str) 
             return format!("{}:{line}:{col}: {key}: {msg}", path.display());
         }
     }
-    format!("{}: {key}: {msg} (the value is a default; set it in the file)", path.display())
+    format!(
+        "{}: {key}: {msg} (the value is a default; set it in the file)",
+        path.display()
+    )
 }
 
 /// Line and column (1-based) of the block-style mapping key at `path`, if written.
@@ -31,7 +34,9 @@ fn find_key(text: &str, path: &[&str]) -> Option<(usize, usize)> {
             continue;
         }
         let indent = line.len() - trimmed.len();
-        let Some((k, _)) = trimmed.split_once(':') else { continue };
+        let Some((k, _)) = trimmed.split_once(':') else {
+            continue;
+        };
         let k = k.trim().trim_matches('"').trim_matches('\'');
         while stack.last().is_some_and(|(i, _)| *i >= indent) {
             stack.pop();

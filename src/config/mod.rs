@@ -23,12 +23,24 @@ pub struct Resolved {
     pub base_dir: PathBuf,
     /// Run directory after `--run-dir` and path resolution.
     pub run_dir: PathBuf,
+    /// The recording on the loading steps.
+    pub recording: crate::experiment::Recording,
+    /// The file's text and the overrides, to point later errors at where a value came from.
+    text: String,
+    sets: Vec<String>,
 }
 
 impl Resolved {
     /// A path from the configuration, resolved against the configuration file's folder.
     pub fn resolve_path(&self, p: &str) -> PathBuf {
         join_base(&self.base_dir, p)
+    }
+
+    /// An error about configuration key `key`, located in the file or at the `--set` that gave it.
+    pub fn key_error(&self, key: &str, msg: &str) -> Error {
+        Error::input(locate::describe(
+            &self.path, &self.text, &self.sets, key, msg,
+        ))
     }
 
     /// SHA-256 (hex) of the sections a stage depends on, in canonical JSON.
@@ -115,18 +127,43 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
     }
     let problems = validate::check(&config);
     if let Some((key, msg)) = problems.into_iter().next() {
-        return Err(Error::input(locate::describe(path, &text, sets, &key, &msg)));
+        return Err(Error::input(locate::describe(
+            path, &text, sets, &key, &msg,
+        )));
     }
     let base_dir = path
         .parent()
-        .map(|p| if p.as_os_str().is_empty() { Path::new(".") } else { p })
+        .map(|p| {
+            if p.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                p
+            }
+        })
         .unwrap_or(Path::new("."))
         .to_path_buf();
     let run_dir = match run_dir {
         Some(d) => d.to_path_buf(),
         None => join_base(&base_dir, &config.run.dir),
     };
-    Ok(Resolved { config, path: path.to_path_buf(), base_dir, run_dir })
+    let rec_path = join_base(&base_dir, &config.experiment.recording);
+    let recording = crate::experiment::load(&rec_path, &config.experiment).map_err(|m| {
+        let key = if m.contains("experiment.steps") {
+            "experiment.steps"
+        } else {
+            "experiment.recording"
+        };
+        Error::input(locate::describe(path, &text, sets, key, &m))
+    })?;
+    Ok(Resolved {
+        config,
+        path: path.to_path_buf(),
+        base_dir,
+        run_dir,
+        recording,
+        text,
+        sets: sets.to_vec(),
+    })
 }
 
 fn yaml_error(path: &Path, e: &serde_saphyr::Error) -> Error {
@@ -140,16 +177,34 @@ fn yaml_error(path: &Path, e: &serde_saphyr::Error) -> Error {
                 .filter(|(head, _)| head.starts_with("line "))
                 .map(|(_, t)| t.to_string())
                 .unwrap_or(msg.clone());
+            let suffix = format!(" at line {}, column {}", loc.line(), loc.column());
+            let tail = tail.strip_suffix(&suffix).unwrap_or(&tail);
             Error::input(format!(
                 "{}:{}:{}: {}",
                 path.display(),
                 loc.line(),
                 loc.column(),
-                tail
+                plain_type_words(tail)
             ))
         }
         None => Error::input(format!("{}: {}", path.display(), msg)),
     }
+}
+
+/// serde's type words ("invalid u64") in a user's words.
+fn plain_type_words(msg: &str) -> String {
+    for (t, words) in [
+        ("u64", "a whole number >= 0"),
+        ("u32", "a whole number >= 0"),
+        ("usize", "a whole number >= 0"),
+        ("i64", "a whole number"),
+        ("floating point", "a number"),
+    ] {
+        if msg == format!("invalid {t}") {
+            return format!("expected {words}");
+        }
+    }
+    msg.to_string()
 }
 
 /// Apply one `key.path=value` override; the value is YAML (`64`, `hm`, `[500, 1000]`).
@@ -178,19 +233,27 @@ pub fn apply_set(config: Config, set: &str) -> Result<Config> {
     for (i, part) in parts.iter().enumerate() {
         let here = parts[..i].join(".");
         let obj = node.as_object_mut().ok_or_else(|| {
-            bad(format!("'{here}' is a value, not a section, so it has no key '{part}'"))
+            bad(format!(
+                "'{here}' is a value, not a section, so it has no key '{part}'"
+            ))
         })?;
         if !obj.contains_key(*part) {
             let mut known: Vec<&String> = obj.keys().collect();
             known.sort();
             let known: Vec<&str> = known.iter().map(|s| s.as_str()).collect();
-            let under = if here.is_empty() { "the top level".to_string() } else { format!("'{here}'") };
+            let under = if here.is_empty() {
+                "the top level".to_string()
+            } else {
+                format!("'{here}'")
+            };
             return Err(bad(format!(
                 "unknown key '{part}' under {under}; expected one of: {}",
                 known.join(", ")
             )));
         }
-        node = obj.get_mut(*part).ok_or_else(|| bad("unreachable key".into()))?;
+        node = obj
+            .get_mut(*part)
+            .ok_or_else(|| bad("unreachable key".into()))?;
     }
     *node = parsed;
     serde_json::from_value(tree).map_err(|e| bad(format!("wrong value for {key}: {e}")))

@@ -247,7 +247,11 @@ pub struct PriorBounds {
 
 impl PriorBounds {
     fn uniform(lower: f64, upper: f64) -> Self {
-        PriorBounds { kind: PriorShape::Uniform, lower, upper }
+        PriorBounds {
+            kind: PriorShape::Uniform,
+            lower,
+            upper,
+        }
     }
 }
 
@@ -323,9 +327,18 @@ impl Default for Noise {
     /// The digitised Toyoura curves' resolution (DISCREPANCY.md): 0.04 in ratio, 0.09 % strain.
     fn default() -> Self {
         Noise {
-            stress_ratio: NoiseTerm { kind: NoiseKind::Absolute, value: 0.04 },
-            volumetric_strain: NoiseTerm { kind: NoiseKind::Absolute, value: 0.0009 },
-            radial_strain: NoiseTerm { kind: NoiseKind::Absolute, value: 0.0009 },
+            stress_ratio: NoiseTerm {
+                kind: NoiseKind::Absolute,
+                value: 0.04,
+            },
+            volumetric_strain: NoiseTerm {
+                kind: NoiseKind::Absolute,
+                value: 0.0009,
+            },
+            radial_strain: NoiseTerm {
+                kind: NoiseKind::Absolute,
+                value: 0.0009,
+            },
             correlation: None,
         }
     }
@@ -384,6 +397,10 @@ pub struct Run {
 
 impl Default for Run {
     fn default() -> Self {
-        Run { dir: "stages".into(), threads: 0, keep_state_every: 10 }
+        Run {
+            dir: "stages".into(),
+            threads: 0,
+            keep_state_every: 10,
+        }
     }
 }

@@ -12,7 +12,10 @@ fn positive(p: &mut Problems, key: &str, v: f64, what: &str) {
 
 fn in_range(p: &mut Problems, key: &str, v: f64, lo: f64, hi: f64) {
     if !(v.is_finite() && v >= lo && v <= hi) {
-        p.push((key.into(), format!("expected a value in [{lo}, {hi}], got {v}")));
+        p.push((
+            key.into(),
+            format!("expected a value in [{lo}, {hi}], got {v}"),
+        ));
     }
 }
 
@@ -22,7 +25,10 @@ fn prior(p: &mut Problems, key: &str, b: &PriorBounds) {
     } else if b.lower >= b.upper {
         p.push((
             format!("{key}.lower"),
-            format!("expected lower < upper, got lower = {} >= upper = {}", b.lower, b.upper),
+            format!(
+                "expected lower < upper, got lower = {} >= upper = {}",
+                b.lower, b.upper
+            ),
         ));
     } else if b.kind == PriorShape::LogUniform && b.lower <= 0.0 {
         p.push((
@@ -37,18 +43,37 @@ pub fn check(c: &Config) -> Problems {
     let mut p = Problems::new();
     let e = &c.experiment;
     if e.recording.trim().is_empty() {
-        p.push(("experiment.recording".into(), "expected a recording file name".into()));
+        p.push((
+            "experiment.recording".into(),
+            "expected a recording file name".into(),
+        ));
     }
-    positive(&mut p, "experiment.confining_stress_pa", e.confining_stress_pa, "stress in Pa");
-    positive(&mut p, "experiment.axial_strain_per_step", e.axial_strain_per_step, "strain (fraction)");
+    positive(
+        &mut p,
+        "experiment.confining_stress_pa",
+        e.confining_stress_pa,
+        "stress in Pa",
+    );
+    positive(
+        &mut p,
+        "experiment.axial_strain_per_step",
+        e.axial_strain_per_step,
+        "strain (fraction)",
+    );
     if e.axial_strain_per_step > 0.05 {
         p.push((
             "experiment.axial_strain_per_step".into(),
-            format!("expected a fraction well below 0.05 (0.00085 is 0.085 %), got {}", e.axial_strain_per_step),
+            format!(
+                "expected a fraction well below 0.05 (0.00085 is 0.085 %), got {}",
+                e.axial_strain_per_step
+            ),
         ));
     }
     if e.steps == 0 {
-        p.push(("experiment.steps".into(), "expected at least one loading step".into()));
+        p.push((
+            "experiment.steps".into(),
+            "expected at least one loading step".into(),
+        ));
     }
     if e.columns.stress_ratio.is_none() && e.columns.deviator_stress.is_none() {
         p.push((
@@ -63,40 +88,53 @@ pub fn check(c: &Config) -> Problems {
         ));
     }
     if e.columns.volumetric_strain.is_none() {
-        p.push(("experiment.columns".into(), "expected a volumetric_strain column".into()));
+        p.push((
+            "experiment.columns".into(),
+            "expected a volumetric_strain column".into(),
+        ));
     }
-    for &m in &e.masked_steps {
-        if m == 0 || m > e.steps {
-            p.push((
-                "experiment.masked_steps".into(),
-                format!("expected loading steps in 1..={}, got {m}", e.steps),
-            ));
-            break;
-        }
+    // Masked steps beyond `steps` are allowed (ignored), so a shortened run keeps the file's mask.
+    if e.masked_steps.contains(&0) {
+        p.push((
+            "experiment.masked_steps".into(),
+            "loading steps are numbered from 1".into(),
+        ));
     }
 
     let k = &c.packings;
     if k.grains.is_empty() {
-        p.push(("packings.grains".into(), "expected at least one grain count".into()));
+        p.push((
+            "packings.grains".into(),
+            "expected at least one grain count".into(),
+        ));
     }
     for &n in &k.grains {
         if !(2..=1_000_000).contains(&n) {
-            p.push(("packings.grains".into(), format!("expected grain counts in 2..=1000000, got {n}")));
+            p.push((
+                "packings.grains".into(),
+                format!("expected grain counts in 2..=1000000, got {n}"),
+            ));
             break;
         }
     }
     let g = &k.grading;
-    if g.sieve_diameters_mm.len() < 2 || g.sieve_diameters_mm.len() != g.cumulative_mass_fraction.len() {
+    if g.sieve_diameters_mm.len() < 2
+        || g.sieve_diameters_mm.len() != g.cumulative_mass_fraction.len()
+    {
         p.push((
             "packings.grading".into(),
             "expected at least two sieve diameters and as many cumulative mass fractions".into(),
         ));
     } else {
-        let inc_d = g.sieve_diameters_mm.windows(2).all(|w| w[0] < w[1]) && g.sieve_diameters_mm[0] > 0.0;
+        let inc_d =
+            g.sieve_diameters_mm.windows(2).all(|w| w[0] < w[1]) && g.sieve_diameters_mm[0] > 0.0;
         let inc_f = g.cumulative_mass_fraction.windows(2).all(|w| w[0] <= w[1]);
         let last = *g.cumulative_mass_fraction.last().unwrap_or(&0.0);
         if !inc_d {
-            p.push(("packings.grading.sieve_diameters_mm".into(), "expected positive, increasing diameters".into()));
+            p.push((
+                "packings.grading.sieve_diameters_mm".into(),
+                "expected positive, increasing diameters".into(),
+            ));
         } else if !inc_f || g.cumulative_mass_fraction[0] < 0.0 || (last - 1.0).abs() > 1e-9 {
             p.push((
                 "packings.grading.cumulative_mass_fraction".into(),
@@ -104,13 +142,28 @@ pub fn check(c: &Config) -> Problems {
             ));
         }
     }
-    in_range(&mut p, "packings.target_void_ratio", k.target_void_ratio, 0.2, 3.0);
+    in_range(
+        &mut p,
+        "packings.target_void_ratio",
+        k.target_void_ratio,
+        0.2,
+        3.0,
+    );
     for (i, &s) in k.specimen_size_m.iter().enumerate() {
         if !(s.is_finite() && s > 0.0) {
-            p.push((format!("packings.specimen_size_m"), format!("expected positive sizes, got {s} at index {i}")));
+            p.push((
+                "packings.specimen_size_m".to_string(),
+                format!("expected positive sizes, got {s} at index {i}"),
+            ));
         }
     }
-    in_range(&mut p, "packings.cloud_solid_fraction", k.cloud_solid_fraction, 0.01, 0.45);
+    in_range(
+        &mut p,
+        "packings.cloud_solid_fraction",
+        k.cloud_solid_fraction,
+        0.01,
+        0.45,
+    );
 
     let d = &c.dem;
     if d.boundary == Boundary::Walls {
@@ -123,15 +176,45 @@ pub fn check(c: &Config) -> Problems {
     positive(&mut p, "dem.density_kg_m3", d.density_kg_m3, "density");
     positive(&mut p, "dem.density_scaling", d.density_scaling, "factor");
     in_range(&mut p, "dem.timestep_safety", d.timestep_safety, 1e-3, 1.0);
-    positive(&mut p, "dem.unbalanced_tolerance", d.unbalanced_tolerance, "ratio");
-    positive(&mut p, "dem.stress_tolerance", d.stress_tolerance, "relative tolerance");
+    positive(
+        &mut p,
+        "dem.unbalanced_tolerance",
+        d.unbalanced_tolerance,
+        "ratio",
+    );
+    positive(
+        &mut p,
+        "dem.stress_tolerance",
+        d.stress_tolerance,
+        "relative tolerance",
+    );
     positive(&mut p, "dem.strain_rate_per_s", d.strain_rate_per_s, "rate");
     if d.step_budget == 0 {
-        p.push(("dem.step_budget".into(), "expected a positive number of DEM steps".into()));
+        p.push((
+            "dem.step_budget".into(),
+            "expected a positive number of DEM steps".into(),
+        ));
     }
-    positive(&mut p, "dem.max_overlap_ratio", d.max_overlap_ratio, "ratio");
-    in_range(&mut p, "dem.preparation_friction_factor", d.preparation_friction_factor, 0.01, 0.999);
-    in_range(&mut p, "dem.preparation_friction_deg", d.preparation_friction_deg, 0.0, 89.0);
+    positive(
+        &mut p,
+        "dem.max_overlap_ratio",
+        d.max_overlap_ratio,
+        "ratio",
+    );
+    in_range(
+        &mut p,
+        "dem.preparation_friction_factor",
+        d.preparation_friction_factor,
+        0.01,
+        0.999,
+    );
+    in_range(
+        &mut p,
+        "dem.preparation_friction_deg",
+        d.preparation_friction_deg,
+        0.0,
+        89.0,
+    );
 
     let pr = &c.priors;
     prior(&mut p, "priors.log10_young_pa", &pr.log10_young_pa);
@@ -140,35 +223,56 @@ pub fn check(c: &Config) -> Problems {
     prior(&mut p, "priors.rolling_strength", &pr.rolling_strength);
     prior(&mut p, "priors.friction_deg", &pr.friction_deg);
     if pr.friction_deg.upper >= 90.0 || pr.friction_deg.lower < 0.0 {
-        p.push(("priors.friction_deg.upper".into(), "expected friction angles in [0, 90) degrees".into()));
+        p.push((
+            "priors.friction_deg.upper".into(),
+            "expected friction angles in [0, 90) degrees".into(),
+        ));
     }
     if pr.poisson.lower < 0.0 {
-        p.push(("priors.poisson.lower".into(), "expected a non-negative lower bound".into()));
+        p.push((
+            "priors.poisson.lower".into(),
+            "expected a non-negative lower bound".into(),
+        ));
     }
 
     let f = &c.filter;
     if f.particles == 0 {
-        p.push(("filter.particles".into(), "expected at least one particle".into()));
+        p.push((
+            "filter.particles".into(),
+            "expected at least one particle".into(),
+        ));
     }
     if f.iterations == 0 {
-        p.push(("filter.iterations".into(), "expected at least one iteration".into()));
+        p.push((
+            "filter.iterations".into(),
+            "expected at least one iteration".into(),
+        ));
     }
     if f.observables.is_empty() {
-        p.push(("filter.observables".into(), "expected at least one observable".into()));
+        p.push((
+            "filter.observables".into(),
+            "expected at least one observable".into(),
+        ));
     }
     for (name, t) in [
         ("stress_ratio", &f.noise.stress_ratio),
         ("volumetric_strain", &f.noise.volumetric_strain),
         ("radial_strain", &f.noise.radial_strain),
     ] {
-        positive(&mut p, &format!("filter.noise.{name}.value"), t.value, "noise level");
+        positive(
+            &mut p,
+            &format!("filter.noise.{name}.value"),
+            t.value,
+            "noise level",
+        );
     }
     if let Some(r) = &f.noise.correlation {
         let m = f.observables.len();
         let square = r.len() == m && r.iter().all(|row| row.len() == m);
         let ok = square
             && (0..m).all(|i| (r[i][i] - 1.0).abs() < 1e-12)
-            && (0..m).all(|i| (0..m).all(|j| (r[i][j] - r[j][i]).abs() < 1e-12 && r[i][j].abs() <= 1.0));
+            && (0..m)
+                .all(|i| (0..m).all(|j| (r[i][j] - r[j][i]).abs() < 1e-12 && r[i][j].abs() <= 1.0));
         if !ok {
             p.push((
                 "filter.noise.correlation".into(),
@@ -178,14 +282,20 @@ pub fn check(c: &Config) -> Problems {
     }
     if let Some(t) = f.ess_target {
         if !(t > 0.0 && t <= 1.0) {
-            p.push(("filter.ess_target".into(), format!("expected ESS/N in (0, 1], got {t}")));
+            p.push((
+                "filter.ess_target".into(),
+                format!("expected ESS/N in (0, 1], got {t}"),
+            ));
         }
     }
     if c.run.dir.trim().is_empty() {
         p.push(("run.dir".into(), "expected a run directory".into()));
     }
     if c.run.keep_state_every == 0 {
-        p.push(("run.keep_state_every".into(), "expected a positive step interval".into()));
+        p.push((
+            "run.keep_state_every".into(),
+            "expected a positive step interval".into(),
+        ));
     }
     p
 }

@@ -35,7 +35,12 @@ impl Grid {
         let w = (2.0 * max_radius).max(1e-300);
         let n = [0, 1, 2].map(|k| ((size[k] / w).floor() as usize).clamp(1, 256));
         let cell = [0, 1, 2].map(|k| size[k] / n[k] as f64);
-        Grid { size, n, cell, buckets: vec![Vec::new(); n[0] * n[1] * n[2]] }
+        Grid {
+            size,
+            n,
+            cell,
+            buckets: vec![Vec::new(); n[0] * n[1] * n[2]],
+        }
     }
 
     fn coords(&self, p: [f64; 3]) -> [usize; 3] {
@@ -127,7 +132,12 @@ pub fn sample_diameters(rng: &mut Rng, n: usize, sieves: &[f64], cum_mass: &[f64
 /// Make the cloud. Fails (with advice) only if random addition cannot place a grain.
 pub fn make_cloud(spec: &CloudSpec) -> Result<Packing, String> {
     let mut rng = Rng::derive(spec.seed, spec.grains as u64);
-    let mut d = sample_diameters(&mut rng, spec.grains, &spec.sieve_diameters, &spec.cumulative_mass_fraction);
+    let mut d = sample_diameters(
+        &mut rng,
+        spec.grains,
+        &spec.sieve_diameters,
+        &spec.cumulative_mass_fraction,
+    );
     // Scale so the grains fill the specimen at the target void ratio.
     let specimen_volume: f64 = spec.specimen_size_m.iter().product();
     let solid_target = specimen_volume / (1.0 + spec.target_void_ratio);
@@ -150,12 +160,16 @@ pub fn make_cloud(spec: &CloudSpec) -> Result<Packing, String> {
         for _ in 0..ATTEMPTS {
             let p = [0, 1, 2].map(|k| rng.uniform() * size[k]);
             let mut free = true;
-            grid.for_neighbours(p, |j, d2| {
-                let s = r + radii[j];
-                if d2 < s * s {
-                    free = false;
-                }
-            }, &positions);
+            grid.for_neighbours(
+                p,
+                |j, d2| {
+                    let s = r + radii[j];
+                    if d2 < s * s {
+                        free = false;
+                    }
+                },
+                &positions,
+            );
             if free {
                 positions.push(p);
                 grid.insert(i, p);
@@ -234,7 +248,11 @@ mod tests {
         let mass: f64 = d.iter().map(|x| x * x * x).sum();
         let below2: f64 = d.iter().filter(|&&x| x < 2.0).map(|x| x * x * x).sum();
         assert!(d.iter().all(|&x| (1.0..=3.0).contains(&x)));
-        assert!((below2 / mass - 0.25).abs() < 0.01, "mass fraction below 2: {}", below2 / mass);
+        assert!(
+            (below2 / mass - 0.25).abs() < 0.01,
+            "mass fraction below 2: {}",
+            below2 / mass
+        );
     }
 
     #[test]

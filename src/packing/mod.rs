@@ -62,25 +62,32 @@ impl Packing {
     /// Largest overlap between two grains relative to the smaller radius, with periodic
     /// images, and the pair. O(N) through a cell grid.
     pub fn max_overlap_ratio(&self) -> (f64, Option<(usize, usize)>) {
-        let grid = cloud::Grid::new(self.cell_size_m, self.radii.iter().cloned().fold(0.0, f64::max));
+        let grid = cloud::Grid::new(
+            self.cell_size_m,
+            self.radii.iter().cloned().fold(0.0, f64::max),
+        );
         let mut grid = grid;
         for (i, p) in self.positions.iter().enumerate() {
             grid.insert(i, *p);
         }
         let mut worst = (0.0, None);
         for i in 0..self.grains() {
-            grid.for_neighbours(self.positions[i], |j, d2| {
-                if j <= i {
-                    return;
-                }
-                let sum = self.radii[i] + self.radii[j];
-                if d2 < sum * sum {
-                    let ratio = (sum - d2.sqrt()) / self.radii[i].min(self.radii[j]);
-                    if ratio > worst.0 {
-                        worst = (ratio, Some((i, j)));
+            grid.for_neighbours(
+                self.positions[i],
+                |j, d2| {
+                    if j <= i {
+                        return;
                     }
-                }
-            }, &self.positions);
+                    let sum = self.radii[i] + self.radii[j];
+                    if d2 < sum * sum {
+                        let ratio = (sum - d2.sqrt()) / self.radii[i].min(self.radii[j]);
+                        if ratio > worst.0 {
+                            worst = (ratio, Some((i, j)));
+                        }
+                    }
+                },
+                &self.positions,
+            );
         }
         worst
     }

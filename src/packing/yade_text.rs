@@ -22,7 +22,10 @@ pub fn parse(text: &str, file: &str) -> Result<Packing, String> {
                 .collect::<Result<_, _>>()
                 .map_err(|_| format!("{}: expected three cell sizes after ##PERIODIC::", at()))?;
             if v.len() != 3 || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
-                return Err(format!("{}: expected three positive cell sizes after ##PERIODIC::", at()));
+                return Err(format!(
+                    "{}: expected three positive cell sizes after ##PERIODIC::",
+                    at()
+                ));
             }
             cell = Some([v[0], v[1], v[2]]);
             continue;
@@ -32,7 +35,11 @@ pub fn parse(text: &str, file: &str) -> Result<Packing, String> {
         }
         let cols: Vec<&str> = t.split_whitespace().collect();
         if cols.len() < 4 {
-            return Err(format!("{}: expected `x y z r`, got {} column(s)", at(), cols.len()));
+            return Err(format!(
+                "{}: expected `x y z r`, got {} column(s)",
+                at(),
+                cols.len()
+            ));
         }
         let mut v = [0.0; 4];
         for k in 0..4 {
@@ -40,10 +47,21 @@ pub fn parse(text: &str, file: &str) -> Result<Packing, String> {
                 .parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| format!("{}: column {}: expected a number, got {:?}", at(), k + 1, cols[k]))?;
+                .ok_or_else(|| {
+                    format!(
+                        "{}: column {}: expected a number, got {:?}",
+                        at(),
+                        k + 1,
+                        cols[k]
+                    )
+                })?;
         }
         if v[3] <= 0.0 {
-            return Err(format!("{}: expected a positive radius, got {}", at(), v[3]));
+            return Err(format!(
+                "{}: expected a positive radius, got {}",
+                at(),
+                v[3]
+            ));
         }
         positions.push([v[0], v[1], v[2]]);
         radii.push(v[3]);

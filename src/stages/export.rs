@@ -16,7 +16,9 @@ pub fn yade(packing: &Path, out: Option<&Path>) -> Result<PathBuf> {
         )));
     }
     let p = packing_file::read_from(&r)?;
-    let dest = out.map(Path::to_path_buf).unwrap_or_else(|| packing.with_extension("txt"));
+    let dest = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| packing.with_extension("txt"));
     write_atomically(&dest, yade_text::format(&p).as_bytes())?;
     Ok(dest)
 }

@@ -47,10 +47,18 @@ pub fn summarize(path: &Path) -> Result<Value> {
 fn datasets(r: &Reader, group: &str) -> Result<Vec<Value>> {
     let mut v = Vec::new();
     for m in r.members(group)? {
-        let full = if group.is_empty() { m.clone() } else { format!("{group}/{m}") };
+        let full = if group.is_empty() {
+            m.clone()
+        } else {
+            format!("{group}/{m}")
+        };
         if let Ok(units) = r.units(&full) {
-            let shape = r.f64_array(&full).map(|(_, s)| s).or_else(|_| r.i64_array(&full).map(|(_, s)| s));
-            let shape = shape.unwrap_or_else(|_| r.str_list(&full).map(|l| vec![l.len()]).unwrap_or_default());
+            let shape = r
+                .f64_array(&full)
+                .map(|(_, s)| s)
+                .or_else(|_| r.i64_array(&full).map(|(_, s)| s));
+            let shape = shape
+                .unwrap_or_else(|_| r.str_list(&full).map(|l| vec![l.len()]).unwrap_or_default());
             v.push(json!({ "name": full, "shape": shape, "units": units }));
         } else {
             v.extend(datasets(r, &full)?);
@@ -100,7 +108,12 @@ pub fn render_text(s: &Value) -> String {
     if let Some(Value::Array(ds)) = s.get("datasets") {
         t += "  datasets:\n";
         for d in ds {
-            t += &format!("    {:<40} {:<14} [{}]\n", d["name"].as_str().unwrap_or(""), d["shape"].to_string(), d["units"].as_str().unwrap_or(""));
+            t += &format!(
+                "    {:<40} {:<14} [{}]\n",
+                d["name"].as_str().unwrap_or(""),
+                d["shape"].to_string(),
+                d["units"].as_str().unwrap_or("")
+            );
         }
     }
     t

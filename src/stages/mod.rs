@@ -11,7 +11,12 @@ use sha2::{Digest, Sha256};
 
 /// The header of a file written by `stage`, whose output depends on `sections` and on
 /// `upstream` (hashes of files or data it read).
-pub fn header(cfg: &Resolved, stage: &str, sections: &[Section], upstream: &[&str]) -> Result<Header> {
+pub fn header(
+    cfg: &Resolved,
+    stage: &str,
+    sections: &[Section],
+    upstream: &[&str],
+) -> Result<Header> {
     let mut h = Sha256::new();
     h.update(cfg.sections_sha256(sections).as_bytes());
     for u in upstream {

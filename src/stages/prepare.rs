@@ -20,10 +20,17 @@ pub struct Prepared {
 /// Make (or import) every packing of the configuration.
 pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
     let k = &cfg.config.packings;
-    let grading = Some((k.grading.sieve_diameters_mm.as_slice(), k.grading.cumulative_mass_fraction.as_slice()));
+    let grading = Some((
+        k.grading.sieve_diameters_mm.as_slice(),
+        k.grading.cumulative_mass_fraction.as_slice(),
+    ));
     if let Some(file) = from_yade {
-        let bytes = std::fs::read(file)
-            .map_err(|e| Error::input(format!("{}: cannot read the YADE packing: {e}", file.display())))?;
+        let bytes = std::fs::read(file).map_err(|e| {
+            Error::input(format!(
+                "{}: cannot read the YADE packing: {e}",
+                file.display()
+            ))
+        })?;
         let text = String::from_utf8_lossy(&bytes);
         let packing = yade_text::parse(&text, &file.display().to_string()).map_err(Error::input)?;
         let n = packing.grains();
@@ -62,8 +69,14 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
             cloud_solid_fraction: k.cloud_solid_fraction,
             seed: k.seed,
         };
-        let packing = cloud::make_cloud(&spec).map_err(|e| Error::input(format!("packings (N = {n}): {e}")))?;
-        let path = packing_file::write(&packing_file::path(&cfg.run_dir, n), &hdr, &packing, grading)?;
+        let packing = cloud::make_cloud(&spec)
+            .map_err(|e| Error::input(format!("packings (N = {n}): {e}")))?;
+        let path = packing_file::write(
+            &packing_file::path(&cfg.run_dir, n),
+            &hdr,
+            &packing,
+            grading,
+        )?;
         out.push(Prepared { path, packing });
     }
     Ok(out)

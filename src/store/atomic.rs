@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 
 /// `dest` with `.tmp.<pid>` appended, in the same folder (a rename across folders may copy).
 pub fn temp_name(dest: &Path) -> PathBuf {
-    let mut name = dest.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let mut name = dest
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
     name.push(format!(".tmp.{}", std::process::id()));
     dest.with_file_name(name)
 }
@@ -19,11 +22,14 @@ pub fn publish(tmp: &Path, dest: &Path) -> Result<()> {
         // Test hook: die as a crash would, between the write and the rename.
         std::process::abort();
     }
-    std::fs::rename(tmp, dest).map_err(|e| {
-        Error::failed(format!("{}: cannot rename into place: {e}", dest.display()))
-    })?;
+    std::fs::rename(tmp, dest)
+        .map_err(|e| Error::failed(format!("{}: cannot rename into place: {e}", dest.display())))?;
     if let Some(dir) = dest.parent() {
-        let _ = sync(if dir.as_os_str().is_empty() { Path::new(".") } else { dir });
+        let _ = sync(if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        });
     }
     Ok(())
 }
@@ -32,15 +38,19 @@ pub fn publish(tmp: &Path, dest: &Path) -> Result<()> {
 pub fn write_atomically(dest: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = dest.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| Error::failed(format!("{}: cannot create the folder: {e}", dir.display())))?;
+            std::fs::create_dir_all(dir).map_err(|e| {
+                Error::failed(format!("{}: cannot create the folder: {e}", dir.display()))
+            })?;
         }
     }
     let tmp = temp_name(dest);
     let res = std::fs::File::create(&tmp).and_then(|mut f| f.write_all(bytes));
     if let Err(e) = res {
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::failed(format!("{}: cannot write: {e}", tmp.display())));
+        return Err(Error::failed(format!(
+            "{}: cannot write: {e}",
+            tmp.display()
+        )));
     }
     publish(&tmp, dest)
 }

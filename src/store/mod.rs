@@ -79,7 +79,13 @@ impl<'a> Node<'a> {
             .map_err(|e| h5err(self.path, &format!("writing attribute {name}"), e))
     }
 
-    fn annotate(&self, ds: &hdf5::Dataset, name: &str, units: &str, description: &str) -> Result<()> {
+    fn annotate(
+        &self,
+        ds: &hdf5::Dataset,
+        name: &str,
+        units: &str,
+        description: &str,
+    ) -> Result<()> {
         for (k, v) in [("units", units), ("description", description)] {
             let v = vstr(self.path, v)?;
             ds.new_attr::<VarLenUnicode>()
@@ -120,18 +126,35 @@ impl<'a> Node<'a> {
     }
 
     /// A float dataset of the given shape (row-major data).
-    pub fn f64_array(&self, name: &str, shape: &[usize], data: &[f64], units: &str, description: &str) -> Result<()> {
+    pub fn f64_array(
+        &self,
+        name: &str,
+        shape: &[usize],
+        data: &[f64],
+        units: &str,
+        description: &str,
+    ) -> Result<()> {
         self.array(name, shape, data, units, description)
     }
 
     /// An integer dataset of the given shape (row-major data).
-    pub fn i64_array(&self, name: &str, shape: &[usize], data: &[i64], units: &str, description: &str) -> Result<()> {
+    pub fn i64_array(
+        &self,
+        name: &str,
+        shape: &[usize],
+        data: &[i64],
+        units: &str,
+        description: &str,
+    ) -> Result<()> {
         self.array(name, shape, data, units, description)
     }
 
     /// A list of strings (one per row), e.g. parameter names or failure reasons.
     pub fn str_list(&self, name: &str, values: &[String], description: &str) -> Result<()> {
-        let v: Vec<VarLenUnicode> = values.iter().map(|s| vstr(self.path, s)).collect::<Result<_>>()?;
+        let v: Vec<VarLenUnicode> = values
+            .iter()
+            .map(|s| vstr(self.path, s))
+            .collect::<Result<_>>()?;
         self.array(name, &[v.len()], &v, "", description)
     }
 
@@ -143,7 +166,10 @@ impl<'a> Node<'a> {
             .obj_track_times(false)
             .create(name)
             .map_err(|e| h5err(self.path, &format!("creating group {name}"), e))?;
-        Ok(Node { group: g, path: self.path })
+        Ok(Node {
+            group: g,
+            path: self.path,
+        })
     }
 }
 
@@ -158,14 +184,19 @@ impl Writer {
     /// Start writing `dest` (through `dest.tmp.<pid>` in the same folder) with the header.
     pub fn create(dest: &Path, header: &Header) -> Result<Writer> {
         let dir = dest.parent().unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::failed(format!("{}: cannot create the folder: {e}", dir.display())))?;
+        std::fs::create_dir_all(dir).map_err(|e| {
+            Error::failed(format!("{}: cannot create the folder: {e}", dir.display()))
+        })?;
         let tmp = atomic::temp_name(dest);
         let file = hdf5::File::with_options()
             .with_fcpl(|p| p.obj_track_times(false))
             .create(&tmp)
             .map_err(|e| h5err(&tmp, "creating", e))?;
-        let w = Writer { file: Some(file), tmp, dest: dest.to_path_buf() };
+        let w = Writer {
+            file: Some(file),
+            tmp,
+            dest: dest.to_path_buf(),
+        };
         let root = w.root();
         root.str_attr("demcal_version", env!("CARGO_PKG_VERSION"))?;
         root.u64_attr("schema_version", SCHEMA_VERSION as u64)?;
@@ -182,7 +213,10 @@ impl Writer {
             Some(f) => f.as_group().expect("an open HDF5 file is a group"),
             None => unreachable!("Writer used after commit"),
         };
-        Node { group, path: &self.dest }
+        Node {
+            group,
+            path: &self.dest,
+        }
     }
 
     /// Close, flush to disk and rename into place: readers see the old file or the new one.
@@ -232,12 +266,19 @@ impl Reader {
         let file = hdf5::File::open(path).map_err(|_| {
             bad("not a readable HDF5 file (damaged, truncated, or another format)".into())
         })?;
-        let root = file.as_group().map_err(|e| h5err(path, "opening the root group", e))?;
+        let root = file
+            .as_group()
+            .map_err(|e| h5err(path, "opening the root group", e))?;
         let get = |name: &str| -> Option<String> {
-            root.attr(name).ok()?.read_scalar::<VarLenUnicode>().ok().map(|s| s.as_str().to_string())
+            root.attr(name)
+                .ok()?
+                .read_scalar::<VarLenUnicode>()
+                .ok()
+                .map(|s| s.as_str().to_string())
         };
-        let demcal_version = get("demcal_version")
-            .ok_or_else(|| bad("an HDF5 file, but not one written by demcal (no demcal_version attribute)".into()))?;
+        let demcal_version = get("demcal_version").ok_or_else(|| {
+            bad("an HDF5 file, but not one written by demcal (no demcal_version attribute)".into())
+        })?;
         let schema = root
             .attr("schema_version")
             .and_then(|a| a.read_scalar::<u64>())
@@ -253,7 +294,12 @@ impl Reader {
             inputs_sha256: get("inputs_sha256").unwrap_or_default(),
             created_utc: get("created_utc").unwrap_or_default(),
         };
-        Ok(Reader { file, path: path.to_path_buf(), header, demcal_version })
+        Ok(Reader {
+            file,
+            path: path.to_path_buf(),
+            header,
+            demcal_version,
+        })
     }
 
     /// Open a file a stage depends on, refusing a wrong stage or a stale configuration.
@@ -265,7 +311,8 @@ impl Reader {
                 expect.rerun
             )));
         }
-        let r = Reader::open_any(path).map_err(|e| Error::input(format!("{e}; rerun `{}`", expect.rerun)))?;
+        let r = Reader::open_any(path)
+            .map_err(|e| Error::input(format!("{e}; rerun `{}`", expect.rerun)))?;
         if r.header.stage != expect.stage {
             return Err(Error::input(format!(
                 "{}: a `{}` file where a `{}` file was expected",
@@ -289,12 +336,17 @@ impl Reader {
     }
 
     fn root(&self) -> Result<hdf5::Group> {
-        self.file.as_group().map_err(|e| h5err(&self.path, "opening the root group", e))
+        self.file
+            .as_group()
+            .map_err(|e| h5err(&self.path, "opening the root group", e))
     }
 
     fn resolve(&self, name: &str) -> Result<hdf5::Dataset> {
         self.root()?.dataset(name).map_err(|_| {
-            Error::input(format!("{}: has no dataset {name} (damaged or older file?)", self.path.display()))
+            Error::input(format!(
+                "{}: has no dataset {name} (damaged or older file?)",
+                self.path.display()
+            ))
         })
     }
 
@@ -345,9 +397,9 @@ impl Reader {
         if group.is_empty() || group == "/" {
             self.root()
         } else {
-            self.root()?.group(group).map_err(|_| {
-                Error::input(format!("{}: has no group {group}", self.path.display()))
-            })
+            self.root()?
+                .group(group)
+                .map_err(|_| Error::input(format!("{}: has no group {group}", self.path.display())))
         }
     }
 
@@ -357,7 +409,12 @@ impl Reader {
             .attr(name)
             .and_then(|a| a.read_scalar::<VarLenUnicode>())
             .map(|s| s.as_str().to_string())
-            .map_err(|_| Error::input(format!("{}: {group}/{name}: missing text attribute", self.path.display())))
+            .map_err(|_| {
+                Error::input(format!(
+                    "{}: {group}/{name}: missing text attribute",
+                    self.path.display()
+                ))
+            })
     }
 
     /// A numeric attribute of a group.
@@ -365,7 +422,12 @@ impl Reader {
         self.group_at(group)?
             .attr(name)
             .and_then(|a| a.read_scalar::<f64>())
-            .map_err(|_| Error::input(format!("{}: {group}/{name}: missing numeric attribute", self.path.display())))
+            .map_err(|_| {
+                Error::input(format!(
+                    "{}: {group}/{name}: missing numeric attribute",
+                    self.path.display()
+                ))
+            })
     }
 
     /// An integer attribute of a group.
@@ -373,7 +435,12 @@ impl Reader {
         self.group_at(group)?
             .attr(name)
             .and_then(|a| a.read_scalar::<u64>())
-            .map_err(|_| Error::input(format!("{}: {group}/{name}: missing integer attribute", self.path.display())))
+            .map_err(|_| {
+                Error::input(format!(
+                    "{}: {group}/{name}: missing integer attribute",
+                    self.path.display()
+                ))
+            })
     }
 
     /// Names of the members of a group, sorted.

@@ -31,19 +31,34 @@ pub fn format_utc(secs: u64) -> String {
 pub fn run_started_utc(run_dir: &Path) -> Result<String> {
     let path = run_dir.join("run.json");
     if let Ok(text) = std::fs::read_to_string(&path) {
-        let v: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| Error::input(format!("{}: not valid JSON ({e}); delete it to start a new run", path.display())))?;
+        let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+            Error::input(format!(
+                "{}: not valid JSON ({e}); delete it to start a new run",
+                path.display()
+            ))
+        })?;
         if let Some(s) = v.get("started_utc").and_then(|s| s.as_str()) {
             return Ok(s.to_string());
         }
-        return Err(Error::input(format!("{}: has no started_utc; delete it to start a new run", path.display())));
+        return Err(Error::input(format!(
+            "{}: has no started_utc; delete it to start a new run",
+            path.display()
+        )));
     }
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
+    // SOURCE_DATE_EPOCH (the reproducible-builds convention) pins the clock for byte-identical
+    // reruns across run directories.
+    let secs = std::env::var("SOURCE_DATE_EPOCH")
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0)
+        });
     let started = format_utc(secs);
-    let json = serde_json::json!({ "started_utc": started, "demcal_version": env!("CARGO_PKG_VERSION") });
+    let json =
+        serde_json::json!({ "started_utc": started, "demcal_version": env!("CARGO_PKG_VERSION") });
     super::write_atomically(&path, format!("{json:#}\n").as_bytes())?;
     Ok(started)
 }

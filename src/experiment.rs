@@ -1,0 +1,389 @@
+//! The laboratory recording, read through the experiment section of pipeline.yaml and put on
+//! the loading steps: axial strain t x (strain per step), observables as fractions, compression
+//! positive.
+
+use crate::config::{ColumnRef, Experiment, StrainUnit, StressUnit, VolumetricSign};
+use std::path::Path;
+
+/// The recording at the loading steps 1..=steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recording {
+    /// Axial strain of each loading step (fraction).
+    pub axial_strain: Vec<f64>,
+    /// sigma_a / sigma_r.
+    pub stress_ratio: Vec<f64>,
+    /// Volumetric strain (fraction, contraction positive).
+    pub volumetric_strain: Vec<f64>,
+    /// Radial strain (fraction, compression positive), given or (eps_v - eps_a)/2.
+    pub radial_strain: Vec<f64>,
+    /// How the rows were put on the loading steps, in words (stated in outputs).
+    pub grid: String,
+    /// SHA-256 of the file's bytes, so stages can tell a changed recording.
+    pub sha256: String,
+}
+
+/// A row of the file: line number and its fields.
+struct Row {
+    line: usize,
+    fields: Vec<String>,
+}
+
+fn split(line: &str) -> Vec<String> {
+    let sep: &[char] = if line.contains(',') {
+        &[',']
+    } else {
+        &[' ', '\t']
+    };
+    line.split(sep)
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(String::from)
+        .collect()
+}
+
+fn is_number(s: &str) -> bool {
+    s.parse::<f64>().is_ok()
+}
+
+/// Read and map the recording. Errors name the file, and the line where there is one.
+pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
+    let file = path.display().to_string();
+    let bytes =
+        std::fs::read(path).map_err(|err| format!("{file}: cannot read the recording: {err}"))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut header: Option<Vec<String>> = None;
+    let mut rows = Vec::new();
+    for (n, raw) in text.lines().enumerate() {
+        let t = raw.trim();
+        if t.is_empty() {
+            continue;
+        }
+        let commented = t.starts_with('#');
+        let fields = split(t.trim_start_matches('#'));
+        if fields.is_empty() {
+            continue;
+        }
+        if rows.is_empty()
+            && header.is_none()
+            && (commented || !fields.iter().all(|f| is_number(f)))
+        {
+            header = Some(fields);
+            continue;
+        }
+        if commented {
+            continue;
+        }
+        rows.push(Row {
+            line: n + 1,
+            fields,
+        });
+    }
+    let col_index = |c: &ColumnRef, what: &str| -> Result<usize, String> {
+        match c {
+            ColumnRef::Index(i) if *i >= 1 => Ok(i - 1),
+            ColumnRef::Index(_) => Err(format!("experiment.columns.{what}: column numbers start at 1")),
+            ColumnRef::Name(name) => header
+                .as_ref()
+                .and_then(|h| h.iter().position(|x| x == name))
+                .ok_or_else(|| match &header {
+                    Some(h) => format!("{file}: no column named {name:?} (for {what}); the header has {h:?}"),
+                    None => format!("{file}: no header line, so column {name:?} (for {what}) cannot be found; use a column number"),
+                }),
+        }
+    };
+    let select = match &e.select {
+        Some(s) => Some((col_index(&s.column, "select")?, s.equals.clone())),
+        None => None,
+    };
+    let rows: Vec<&Row> = rows
+        .iter()
+        .filter(|r| {
+            select
+                .as_ref()
+                .is_none_or(|(c, v)| r.fields.get(*c) == Some(v))
+        })
+        .collect();
+    if rows.is_empty() {
+        return Err(match &e.select {
+            Some(s) => format!(
+                "{file}: no row has {:?} = {:?} (experiment.select)",
+                s.column, s.equals
+            ),
+            None => format!("{file}: no data rows"),
+        });
+    }
+    let number = |r: &Row, c: usize, what: &str| -> Result<f64, String> {
+        let s = r.fields.get(c).ok_or_else(|| {
+            format!(
+                "{file}:{}: no column {} (for {what}); the row has {}",
+                r.line,
+                c + 1,
+                r.fields.len()
+            )
+        })?;
+        s.parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| {
+                format!(
+                    "{file}:{}: column {} (for {what}): expected a finite number, got {s:?}",
+                    r.line,
+                    c + 1
+                )
+            })
+    };
+    let column = |c: &Option<ColumnRef>, what: &str| -> Result<Option<Vec<f64>>, String> {
+        match c {
+            None => Ok(None),
+            Some(c) => {
+                let i = col_index(c, what)?;
+                rows.iter()
+                    .map(|r| number(r, i, what))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map(Some)
+            }
+        }
+    };
+    let strain = match e.strain_unit {
+        StrainUnit::Percent => 0.01,
+        StrainUnit::Fraction => 1.0,
+    };
+    let cols = &e.columns;
+    let eps_v = column(&cols.volumetric_strain, "volumetric_strain")?
+        .ok_or_else(|| "experiment.columns.volumetric_strain: required".to_string())?;
+    let sign = match e.volumetric_sign {
+        VolumetricSign::ContractionPositive => 1.0,
+        VolumetricSign::DilationPositive => -1.0,
+    };
+    let eps_v: Vec<f64> = eps_v.iter().map(|v| sign * strain * v).collect();
+    let ratio = match (
+        column(&cols.stress_ratio, "stress_ratio")?,
+        column(&cols.deviator_stress, "deviator_stress")?,
+    ) {
+        (Some(r), _) => r,
+        (None, Some(q)) => {
+            let unit = match e.stress_unit {
+                StressUnit::Pa => 1.0,
+                StressUnit::Kpa => 1e3,
+                StressUnit::Mpa => 1e6,
+            };
+            q.iter()
+                .map(|q| 1.0 + q * unit / e.confining_stress_pa)
+                .collect()
+        }
+        (None, None) => {
+            return Err("experiment.columns: expected stress_ratio or deviator_stress".into())
+        }
+    };
+    let axial = column(&cols.axial_strain, "axial_strain")?
+        .map(|a| a.iter().map(|x| x * strain).collect::<Vec<_>>());
+    let radial = column(&cols.radial_strain, "radial_strain")?
+        .map(|a| a.iter().map(|x| x * strain).collect::<Vec<_>>());
+    let steps = e.steps;
+    let targets: Vec<f64> = (1..=steps)
+        .map(|t| t as f64 * e.axial_strain_per_step)
+        .collect();
+    let (axial_strain, stress_ratio, volumetric_strain, radial_given, grid) = match &axial {
+        None => {
+            if rows.len() < steps {
+                return Err(format!(
+                    "{file}: has {} data rows but experiment.steps = {steps}; lower experiment.steps or give an axial_strain column",
+                    rows.len()
+                ));
+            }
+            let take = |v: &[f64]| v[..steps].to_vec();
+            (
+                targets.clone(),
+                take(&ratio),
+                take(&eps_v),
+                radial.as_ref().map(|r| take(r)),
+                format!(
+                    "row t is loading step t at axial strain t x {}",
+                    e.axial_strain_per_step
+                ),
+            )
+        }
+        Some(a) => {
+            if a.windows(2).any(|w| w[1] < w[0]) {
+                return Err(format!("{file}: the axial strain column must not decrease (it is the loading variable)"));
+            }
+            let last = *a.last().unwrap_or(&0.0);
+            let need = *targets.last().unwrap_or(&0.0);
+            if need > last * (1.0 + 1e-9) {
+                return Err(format!(
+                    "{file}: the recording reaches axial strain {:.4} %, but {steps} steps of {} need {:.4} %; lower experiment.steps",
+                    100.0 * last,
+                    e.axial_strain_per_step,
+                    100.0 * need
+                ));
+            }
+            if a[0] > targets[0] {
+                return Err(format!(
+                    "{file}: the recording starts at axial strain {:.4} %, after the first loading step ({:.4} %)",
+                    100.0 * a[0],
+                    100.0 * targets[0]
+                ));
+            }
+            let interp = |v: &[f64]| {
+                targets
+                    .iter()
+                    .map(|&x| interpolate(a, v, x))
+                    .collect::<Vec<_>>()
+            };
+            (
+                targets.clone(),
+                interp(&ratio),
+                interp(&eps_v),
+                radial.as_ref().map(|r| interp(r)),
+                format!(
+                    "linearly interpolated from {} recorded points onto {steps} steps",
+                    a.len()
+                ),
+            )
+        }
+    };
+    let radial_strain = radial_given.unwrap_or_else(|| {
+        axial_strain
+            .iter()
+            .zip(&volumetric_strain)
+            .map(|(a, v)| 0.5 * (v - a))
+            .collect()
+    });
+    Ok(Recording {
+        axial_strain,
+        stress_ratio,
+        volumetric_strain,
+        radial_strain,
+        grid,
+        sha256: crate::stages::sha256_hex(&bytes),
+    })
+}
+
+/// Linear interpolation of (xs, ys) at x, xs non-decreasing and covering x.
+fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+    let k = xs.partition_point(|&v| v < x);
+    if k == 0 {
+        return ys[0];
+    }
+    if k >= xs.len() {
+        return ys[ys.len() - 1];
+    }
+    let (x0, x1) = (xs[k - 1], xs[k]);
+    if x1 == x0 {
+        return ys[k];
+    }
+    ys[k - 1] + (ys[k] - ys[k - 1]) * (x - x0) / (x1 - x0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{Columns, Experiment, RowSelect};
+
+    fn data(name: &str) -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data")
+            .join(name)
+    }
+
+    #[test]
+    fn toyoura_obs100_on_the_step_grid() {
+        let r = load(
+            &data("toyoura_dtc_0.2MPa_obs100_HM.dat"),
+            &Experiment::default(),
+        )
+        .unwrap();
+        assert_eq!(r.stress_ratio.len(), 100);
+        assert!((r.stress_ratio[0] - 1.30559).abs() < 1e-12);
+        assert!((r.volumetric_strain[0] - 1.78023e-4).abs() < 1e-15);
+        assert!((r.radial_strain[0] + 6.10237e-4).abs() < 1e-15);
+        assert!((r.axial_strain[99] - 0.085).abs() < 1e-12);
+    }
+
+    #[test]
+    fn digitised_curve_interpolated_with_named_columns() {
+        let e = Experiment {
+            recording: String::new(),
+            columns: Columns {
+                axial_strain: Some(ColumnRef::Name("e_z".into())),
+                stress_ratio: Some(ColumnRef::Name("s33_over_s11".into())),
+                volumetric_strain: Some(ColumnRef::Name("e_v".into())),
+                radial_strain: Some(ColumnRef::Name("e_x".into())),
+                deviator_stress: None,
+            },
+            steps: 50,
+            axial_strain_per_step: 0.001,
+            masked_steps: vec![],
+            ..Experiment::default()
+        };
+        let r = load(&data("toyoura_dtc_0.2MPa_digitised.data"), &e).unwrap();
+        assert_eq!(r.stress_ratio.len(), 50);
+        assert!(r.grid.contains("interpolated"));
+        // Between the origin (0, ratio 1) and (0.367 %, 2.08): at 0.1 % the ratio is on the chord.
+        let want = 1.0 + (2.08 - 1.0) * 0.1 / 0.366972477;
+        assert!(
+            (r.stress_ratio[0] - want).abs() < 1e-9,
+            "{}",
+            r.stress_ratio[0]
+        );
+        // Too many steps for the curve's length is an error naming the reach.
+        let e2 = Experiment { steps: 500, ..e };
+        let err = load(&data("toyoura_dtc_0.2MPa_digitised.data"), &e2).unwrap_err();
+        assert!(err.contains("lower experiment.steps"), "{err}");
+    }
+
+    #[test]
+    fn dobrany_deviator_with_row_selection() {
+        let e = Experiment {
+            recording: String::new(),
+            columns: Columns {
+                axial_strain: Some(ColumnRef::Name("axial_strain_pct".into())),
+                deviator_stress: Some(ColumnRef::Name("q_kPa".into())),
+                volumetric_strain: Some(ColumnRef::Name("vol_strain_pct_dilation_negative".into())),
+                stress_ratio: None,
+                radial_strain: None,
+            },
+            select: Some(RowSelect {
+                column: ColumnRef::Name("test_id".into()),
+                equals: "CID-REC-2".into(),
+            }),
+            confining_stress_pa: 1e5,
+            stress_unit: StressUnit::Kpa,
+            steps: 100,
+            axial_strain_per_step: 0.002,
+            masked_steps: vec![],
+            ..Experiment::default()
+        };
+        let r = load(&data("dobrany_sand_CID_drained_triaxial.csv"), &e).unwrap();
+        let peak = r.stress_ratio.iter().cloned().fold(0.0, f64::max);
+        // Peak q = 468.9 kPa at 100 kPa: ratio 5.69 (SOURCES.md).
+        assert!((peak - 5.689).abs() < 0.05, "peak {peak}");
+        // Dilation negative in the file = contraction positive: kept as is, in fractions.
+        assert!(r.volumetric_strain[99] < 0.0);
+    }
+
+    #[test]
+    fn bad_values_name_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.dat");
+        std::fs::write(&p, "1 2 3\n1 nan 3\n").unwrap();
+        let e = Experiment {
+            steps: 2,
+            masked_steps: vec![],
+            ..Experiment::default()
+        };
+        let err = load(&p, &e).unwrap_err();
+        assert!(err.contains("r.dat:2: column 2"), "{err}");
+        std::fs::write(&p, "1 2\n").unwrap();
+        let err = load(
+            &p,
+            &Experiment {
+                steps: 1,
+                masked_steps: vec![],
+                ..Experiment::default()
+            },
+        )
+        .unwrap_err();
+        assert!(err.contains("r.dat:1: no column 3"), "{err}");
+    }
+}

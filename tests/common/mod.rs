@@ -1,0 +1,45 @@
+//! Helpers for the command-line tests: a scratch folder with the default configuration and data.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A temporary folder holding `pipeline.yaml` (the default, edited by `edit`) and `data/`.
+pub fn scratch(edit: impl FnOnce(String) -> String) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let yaml =
+        std::fs::read_to_string(root().join("pipeline.yaml")).expect("default pipeline.yaml");
+    std::fs::write(dir.path().join("pipeline.yaml"), edit(yaml)).expect("write config");
+    std::fs::create_dir_all(dir.path().join("data")).expect("data dir");
+    for f in std::fs::read_dir(root().join("data")).expect("data") {
+        let f = f.expect("entry").path();
+        std::fs::copy(
+            &f,
+            dir.path().join("data").join(f.file_name().expect("name")),
+        )
+        .expect("copy");
+    }
+    dir
+}
+
+/// Run demcal in `dir` with `args`.
+pub fn demcal(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_demcal"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .expect("run demcal")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string()
+}

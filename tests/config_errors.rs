@@ -1,0 +1,109 @@
+//! Golden tests: every bad configuration exits 2 with one message naming where and what.
+
+mod common;
+use common::*;
+
+/// (what, edit of the default pipeline.yaml, --set arguments, expected stderr)
+/// One golden case: what, edit of the default file, `--set` arguments, expected stderr.
+type Case = (
+    &'static str,
+    Box<dyn Fn(String) -> String>,
+    Vec<&'static str>,
+    &'static str,
+);
+
+fn cases() -> Vec<Case> {
+    vec![
+        (
+            "unknown key",
+            Box::new(|y: String| y.replace("  particles: 32", "  particels: 32")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:particels:}:3: unknown field `particels`, expected one of particles, sampler, observables, noise, iterations, ess_target, seed",
+        ),
+        (
+            "wrong type",
+            Box::new(|y: String| y.replace("  particles: 32", "  particles: many")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:particles: many}:14: expected a whole number >= 0",
+        ),
+        (
+            "negative stress",
+            Box::new(|y: String| y.replace("confining_stress_pa: 2.0e5", "confining_stress_pa: -2.0e5")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:confining_stress_pa:}:3: experiment.confining_stress_pa: expected a positive stress in Pa, got -200000",
+        ),
+        (
+            "lower >= upper",
+            Box::new(|y: String| y.replace("{kind: uniform, lower: 0.0, upper: 60.0}", "{kind: uniform, lower: 60.0, upper: 10.0}")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:friction_deg: {kind}:3: priors.friction_deg.lower: expected lower < upper, got lower = 60 >= upper = 10",
+        ),
+        ("zero particles (from --set)", Box::new(|y| y), vec!["--set", "filter.particles=0"], "demcal: error: --set filter.particles=0: filter.particles: expected at least one particle"),
+        ("steps beyond the recording", Box::new(|y: String| y.replace("  steps: 100 ", "  steps: 150 ")), vec![], "demcal: error: pipeline.yaml:{L:  steps: 150}:3: experiment.steps: data/toyoura_dtc_0.2MPa_obs100_HM.dat: has 100 data rows but experiment.steps = 150; lower experiment.steps or give an axial_strain column"),
+        (
+            "missing data file",
+            Box::new(|y: String| y.replace("data/toyoura_dtc_0.2MPa_obs100_HM.dat", "data/missing.dat")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:recording:}:3: experiment.recording: data/missing.dat: cannot read the recording: No such file or directory (os error 2)",
+        ),
+        ("malformed --set", Box::new(|y| y), vec!["--set", "filter.particles"], "demcal: error: --set filter.particles: expected KEY=VALUE, e.g. --set filter.particles=64"),
+        ("unknown --set key", Box::new(|y| y), vec!["--set", "filter.partcles=3"], "demcal: error: --set filter.partcles=3: unknown key 'partcles' under 'filter'; expected one of: ess_target, iterations, noise, observables, particles, sampler, seed"),
+        ("wrong --set type", Box::new(|y| y), vec!["--set", "packings.grains=lots"], "demcal: error: --set packings.grains=lots: wrong value for packings.grains: invalid type: string \"lots\", expected a sequence"),
+        (
+            "log-uniform prior at zero",
+            Box::new(|y: String| y.replace("poisson: {kind: uniform, lower: 0.0", "poisson: {kind: log_uniform, lower: 0.0")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:poisson: {kind}:3: priors.poisson.lower: a log_uniform prior needs lower > 0, got 0",
+        ),
+        ("unknown contact law", Box::new(|y: String| y.replace("contact_law: hm", "contact_law: hertz")), vec![], "demcal: error: pipeline.yaml:{L:contact_law:}:16: unknown variant `hertz`, expected one of cl, hm"),
+        ("missing configuration", Box::new(|y| y), vec!["--config", "nope.yaml"], "demcal: error: nope.yaml: cannot read the configuration (No such file or directory (os error 2)); pass --config FILE"),
+    ]
+}
+
+/// Replace each `{L:needle}` by the 1-based number of the first line containing `needle`,
+/// so the goldens survive edits of the default file elsewhere.
+fn with_lines(golden: &str, yaml: &str) -> String {
+    let mut out = golden.to_string();
+    while let Some(start) = out.find("{L:") {
+        let end = start + out[start..].find('}').expect("closing brace");
+        let needle = &out[start + 3..end];
+        let needle = needle
+            .strip_suffix(" {kind")
+            .map(|n| format!("{n} {{kind"))
+            .unwrap_or(needle.to_string());
+        let line = yaml
+            .lines()
+            .position(|l| l.contains(&needle))
+            .expect("needle in yaml")
+            + 1;
+        out.replace_range(start..=end, &line.to_string());
+    }
+    out
+}
+
+#[test]
+fn each_bad_input_exits_2_with_a_located_message() {
+    let mut failures = Vec::new();
+    for (what, edit, sets, want) in cases() {
+        let dir = scratch(&edit);
+        let yaml = std::fs::read_to_string(dir.path().join("pipeline.yaml")).unwrap();
+        let want = &with_lines(want, &yaml);
+        let mut args: Vec<&str> = sets.clone();
+        args.push("prepare");
+        let out = demcal(dir.path(), &args);
+        let err = stderr(&out);
+        if out.status.code() != Some(2) || err.trim_end() != want || err.contains("panicked") {
+            failures.push(format!(
+                "{what}: exit {:?}\n  got:  {}\n  want: {want}",
+                out.status.code(),
+                err.trim_end()
+            ));
+        }
+        // Nothing was written for a refused configuration.
+        assert!(
+            !dir.path().join("stages/prepare").exists(),
+            "{what}: wrote output"
+        );
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
