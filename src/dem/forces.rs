@@ -1,0 +1,172 @@
+//! The force pass: contact geometry, relative motion, law, and accumulation on the grains.
+//!
+//! Geometry and kinematics follow YADE `Ig2_Sphere_Sphere_ScGeom::go` and `ScGeom::precompute`
+//! (pkg/dem/Ig2_Sphere_Sphere_ScGeom.cpp, pkg/dem/ScGeom.cpp):
+//! - branch `d = x2 + H k - x1`, normal `n = d/|d|`, overlap `un = r1 + r2 - |d|`;
+//! - relative velocity at the contact, ratcheting-free (`avoidGranularRatcheting`, YADE's
+//!   default): `alpha (v2 - v1 + L d) + w2 x (-r2 n) - w1 x (r1 n)` with
+//!   `alpha = (r1 + r2)/(r1 + r2 - un)`; `v2 - v1 + L d` is YADE's `v2 + shiftVel - v1` written
+//!   with fluctuation velocities;
+//! - shear increment: tangential part of that velocity times dt;
+//! - the contact frame turns by `n_old x n_new`, obtained here from the centre motion of the
+//!   step, `n x (dt (v2 - v1 + L d)) / |d|` (the same first-order quantity YADE gets from the
+//!   stored previous normal), and spins by `dt/2 n.(w1 + w2)`.
+//!
+//! Forces and torques are applied as YADE's periodic branch of
+//! `Law2_ScGeom_MindlinPhys_Mindlin::go` (and `applyForceAtContactPoint` for CL, which is the
+//! same for spheres): force `-F` on 1, `+F` on 2, torque `(r_k - un/2) n x (-F)` on both, and the
+//! contact moment `-M` on 1, `+M` on 2.
+
+use super::cell::PeriodicCell;
+use super::contacts::{ContactHistory, Pair};
+use super::grains::Grains;
+use super::laws::{ContactLaw, PairGeometry, PairMotion};
+use super::math::Vec3;
+
+/// What one force pass measured on the way (plain sums in pair order).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ForcePass {
+    /// Touching pairs.
+    pub contacts: usize,
+    /// Sum over contacts of |F| [N] (denominator of YADE's unbalanced force).
+    pub sum_contact_force: f64,
+    /// Diagonal of `sum_c F_c (x) d_c` [N m] (positive in compression); the Love-Weber stress
+    /// is minus this over the volume (tension positive, as YADE's `Shop::getStress`).
+    pub fd_diag: Vec3,
+    /// Largest overlap / min(r1, r2) over contacts.
+    pub max_overlap_ratio: f64,
+    /// Sum over contacts of overlap / min(r1, r2).
+    pub sum_overlap_ratio: f64,
+    /// Energy dissipated by Coulomb sliding in this pass [J].
+    pub slip_dissipated: f64,
+    /// Energy dissipated at the rolling/twisting limits in this pass [J].
+    pub moment_dissipated: f64,
+    /// Cell volume at the pass [m3].
+    pub volume: f64,
+}
+
+/// Per-grain diagonal stiffness sums for the time step (YADE GlobalStiffnessTimeStepper).
+#[derive(Clone, Debug, Default)]
+pub struct StiffnessSums {
+    /// Translational stiffness diagonal per grain [N/m].
+    pub trans: Vec<Vec3>,
+    /// Rotational stiffness diagonal per grain [N m/rad].
+    pub rot: Vec<Vec3>,
+}
+
+impl StiffnessSums {
+    /// Zeroed sums for `n` grains.
+    pub fn reset(&mut self, n: usize) {
+        self.trans.clear();
+        self.trans.resize(n, Vec3::ZERO);
+        self.rot.clear();
+        self.rot.resize(n, Vec3::ZERO);
+    }
+}
+
+/// Computes all contact forces at the current positions. Forces and torques must be zero on
+/// entry. `STIFF` also accumulates the time-step stiffness sums (YADE
+/// `GlobalStiffnessTimeStepper::computeStiffnesses`, which skips contacts with zero force).
+#[allow(clippy::too_many_arguments)]
+pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
+    law: &L,
+    grains: &mut Grains,
+    cell: &PeriodicCell,
+    pairs: &mut [Pair],
+    dt: f64,
+    prevent_ratcheting: bool,
+    stiff: &mut StiffnessSums,
+) -> ForcePass {
+    let size = cell.size();
+    let lg = cell.vel_grad();
+    let mut out = ForcePass {
+        volume: cell.volume(),
+        ..ForcePass::default()
+    };
+    let Grains {
+        pos,
+        vel,
+        angvel,
+        radius,
+        force,
+        torque,
+        ..
+    } = grains;
+    for p in pairs.iter_mut() {
+        let (i, j) = (p.i as usize, p.j as usize);
+        let (r1, r2) = (radius[i], radius[j]);
+        let mut d = pos[j] - pos[i];
+        if p.image != [0, 0, 0] {
+            d += Vec3::new(
+                p.image[0] as f64 * size.x,
+                p.image[1] as f64 * size.y,
+                p.image[2] as f64 * size.z,
+            );
+        }
+        let rsum = r1 + r2;
+        let dist2 = d.norm2();
+        if !(dist2 < rsum * rsum) {
+            if p.touching {
+                p.touching = false;
+                p.hist = ContactHistory::default();
+            }
+            continue;
+        }
+        p.touching = true;
+        let dist = dist2.sqrt();
+        let inv = 1.0 / dist;
+        let n = d * inv;
+        let un = rsum - dist;
+        let (w1, w2) = (angvel[i], angvel[j]);
+        // Relative centre velocity including the mean field across the branch.
+        let vc = vel[j] - vel[i] + lg.mul_elem(d);
+        let (alpha, b1, b2) = if prevent_ratcheting {
+            (rsum * inv, r1, r2)
+        } else {
+            (1.0, r1 - 0.5 * un, r2 - 0.5 * un)
+        };
+        let rel = vc * alpha - (w2 * b2 + w1 * b1).cross(n);
+        let rel_t = rel - n * rel.dot(n);
+        let motion = PairMotion {
+            shear_increment: rel_t * dt,
+            rotation_increment: (w2 - w1) * dt,
+            normal_turn: n.cross(vc) * (dt * inv),
+            twist_turn: 0.5 * dt * n.dot(w1 + w2),
+        };
+        let geom = PairGeometry {
+            normal: n,
+            overlap: un,
+            r1,
+            r2,
+        };
+        let resp = law.interact(&geom, &motion, &mut p.hist);
+        let f = resp.force;
+        // Torque of the tangential force about each centre (arm r - un/2 along the normal).
+        let nxf = n.cross(f);
+        force[i] -= f;
+        force[j] += f;
+        torque[i] -= nxf * (r1 - 0.5 * un) + resp.moment;
+        torque[j] += resp.moment - nxf * (r2 - 0.5 * un);
+        out.contacts += 1;
+        out.sum_contact_force += f.norm();
+        out.fd_diag += f.mul_elem(d);
+        let ratio = un / r1.min(r2);
+        out.sum_overlap_ratio += ratio;
+        if ratio > out.max_overlap_ratio {
+            out.max_overlap_ratio = ratio;
+        }
+        out.slip_dissipated += resp.slip_dissipated;
+        out.moment_dissipated += resp.moment_dissipated;
+        if STIFF && resp.normal_force > 0.0 {
+            let nn = n.mul_elem(n);
+            let t = nn * (resp.kn - resp.ks) + Vec3::splat(resp.ks);
+            let rr = (Vec3::splat(1.0) - nn) * resp.ks;
+            let mm = nn * (resp.ktw - resp.kr) + Vec3::splat(resp.kr);
+            stiff.trans[i] += t;
+            stiff.trans[j] += t;
+            stiff.rot[i] += rr * (r1 * r1) + mm;
+            stiff.rot[j] += rr * (r2 * r2) + mm;
+        }
+    }
+    out
+}

@@ -1,0 +1,192 @@
+//! HM: Hertz normal force, Mindlin no-slip tangential stiffness, Coulomb slip, and rolling and
+//! twisting resistance.
+//!
+//! Matches YADE 2023.02a `Ip2_FrictMat_FrictMat_MindlinPhys::go` and
+//! `Law2_ScGeom_MindlinPhys_Mindlin::go` (pkg/dem/HertzMindlin.cpp) without adhesion and without
+//! viscous damping (`betan = betas = 0`), one material for all grains:
+//! - `E* = E / (2 (1 - nu^2))` (YADE: `Ea Eb / ((1 - Va^2) Eb + (1 - Vb^2) Ea)`),
+//!   `G = E / (2 (1 + nu))`, `R* = R1 R2 / (R1 + R2)`;
+//! - `Fn = kno un^1.5` with `kno = 4/3 E* sqrt(R*)`; tangent `kn = 3/2 kno sqrt(un)` (what YADE
+//!   hands to GlobalStiffnessTimeStepper);
+//! - `ks = kso sqrt(un)` with `kso = 2 sqrt(4 R*) G / (2 - nu)`;
+//! - incremental tangential force `Fs <- rotate(Fs) - ks dus`, capped at `tan(mu) |Fn|`;
+//! - moments (`includeMoment=True`): `Mb <- rotate(Mb) - kr dtheta_bend`,
+//!   `Mt <- rotate(Mt) - ktw dtheta_twist`. In [`MomentMode::YadeCompatible`] `kr = krot`,
+//!   `ktw = ktwist` are the absolute constants `beta_m`, only `Mb` is capped, at
+//!   `maxBendPl |Fn|` with `maxBendPl = eta Rmean`, `Rmean = (R1 + R2)/2`, and not at all when
+//!   eta = 0 (`if (MomentMax > 0)`). In [`MomentMode::Scaled`] (demcal's default) the moments
+//!   follow the CL definitions with the current Mindlin `ks`: `kr = ktw = beta_m ks R1 R2`, both
+//!   capped at `eta_m min(R1, R2) Fn`.
+
+use super::{cap_length, carry_in_plane, ContactLaw, ContactResponse, PairGeometry, PairMotion};
+use crate::dem::contacts::ContactHistory;
+use crate::dem::params::{MicroParams, MomentMode};
+
+/// The HM law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HertzMindlin {
+    /// Effective modulus E* = E / (2 (1 - nu^2)) [Pa].
+    pub e_star: f64,
+    /// 4 G / (2 - nu) [Pa], so that ks = this times the contact radius sqrt(R* un).
+    pub shear_coeff: f64,
+    /// beta_m.
+    pub beta_m: f64,
+    /// eta_m.
+    pub eta_m: f64,
+    /// tan(mu).
+    pub tan_friction: f64,
+    /// Moment law definition.
+    pub moment_mode: MomentMode,
+}
+
+impl HertzMindlin {
+    /// The HM law for the given micro-parameters (assumed validated).
+    pub fn new(p: &MicroParams, moment_mode: MomentMode) -> HertzMindlin {
+        let nu = p.poisson;
+        let g = p.young_pa / (2.0 * (1.0 + nu));
+        HertzMindlin {
+            e_star: p.young_pa / (2.0 * (1.0 - nu * nu)),
+            shear_coeff: 4.0 * g / (2.0 - nu),
+            beta_m: p.rolling_stiffness,
+            eta_m: p.rolling_strength,
+            tan_friction: p.friction_deg.to_radians().tan(),
+            moment_mode,
+        }
+    }
+
+    /// Hertz coefficient kno = 4/3 E* sqrt(R*) of a pair [N/m^1.5] (Fn = kno un^1.5).
+    pub fn kno(&self, r1: f64, r2: f64) -> f64 {
+        4.0 / 3.0 * self.e_star * (r1 * r2 / (r1 + r2)).sqrt()
+    }
+
+    /// Contact radius sqrt(R* un) [m].
+    #[inline(always)]
+    fn contact_radius(g: &PairGeometry) -> f64 {
+        (g.r1 * g.r2 / (g.r1 + g.r2) * g.overlap).sqrt()
+    }
+
+    /// (kr, ktw, bending cap, twisting cap) for the given tangential stiffness and normal force;
+    /// a cap of +infinity means uncapped.
+    #[inline(always)]
+    fn moment_constants(&self, g: &PairGeometry, ks: f64, fn_: f64) -> (f64, f64, f64, f64) {
+        match self.moment_mode {
+            MomentMode::YadeCompatible => {
+                let cap = self.eta_m * 0.5 * (g.r1 + g.r2) * fn_;
+                let cap = if cap > 0.0 { cap } else { f64::INFINITY };
+                (self.beta_m, self.beta_m, cap, f64::INFINITY)
+            }
+            MomentMode::Scaled => {
+                let kr = self.beta_m * ks * g.r1 * g.r2;
+                let cap = self.eta_m * g.r1.min(g.r2) * fn_;
+                (kr, kr, cap, cap)
+            }
+        }
+    }
+}
+
+impl ContactLaw for HertzMindlin {
+    #[inline(always)]
+    fn interact(
+        &self,
+        g: &PairGeometry,
+        m: &PairMotion,
+        h: &mut ContactHistory,
+    ) -> ContactResponse {
+        let n = g.normal;
+        let a = Self::contact_radius(g);
+        let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
+        let kn = 2.0 * self.e_star * a;
+        let ks = self.shear_coeff * a;
+        let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
+        let slip_dissipated = cap_length(&mut fs, fn_ * self.tan_friction, ks);
+        h.shear_force = fs;
+        let (kr, ktw, bend_cap, twist_cap) = self.moment_constants(g, ks, fn_);
+        let d_twist = m.rotation_increment.dot(n);
+        let d_bend = m.rotation_increment - n * d_twist;
+        let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
+        let mut mt = h.twist_moment - ktw * d_twist;
+        let mut moment_dissipated = cap_length(&mut mb, bend_cap, kr);
+        if mt.abs() > twist_cap {
+            let capped = twist_cap.copysign(mt);
+            if ktw > 0.0 {
+                moment_dissipated += (mt * mt - capped * capped) / (2.0 * ktw);
+            }
+            mt = capped;
+        }
+        h.bend_moment = mb;
+        h.twist_moment = mt;
+        ContactResponse {
+            force: n * fn_ + fs,
+            normal_force: fn_,
+            moment: mb + n * mt,
+            kn,
+            ks,
+            kr,
+            ktw,
+            slip_dissipated,
+            moment_dissipated,
+        }
+    }
+
+    fn normal_force(&self, g: &PairGeometry) -> f64 {
+        4.0 / 3.0 * self.e_star * Self::contact_radius(g) * g.overlap
+    }
+
+    fn elastic_energy(&self, g: &PairGeometry, h: &ContactHistory) -> f64 {
+        // Normal: integral of kno u^1.5 = 2/5 kno un^2.5 = 2/5 Fn un (YADE normElastEnergy).
+        // Tangential and moments: F^2/(2k) with the current tangent stiffnesses (YADE integrates
+        // the tangential energy incrementally instead; both agree while ks changes slowly).
+        let a = Self::contact_radius(g);
+        let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
+        let ks = self.shear_coeff * a;
+        let mut e = 0.4 * fn_ * g.overlap;
+        if ks > 0.0 {
+            e += 0.5 * h.shear_force.norm2() / ks;
+        }
+        let (kr, ktw, _, _) = self.moment_constants(g, ks, fn_);
+        if kr > 0.0 {
+            e += 0.5 * h.bend_moment.norm2() / kr;
+        }
+        if ktw > 0.0 {
+            e += 0.5 * h.twist_moment * h.twist_moment / ktw;
+        }
+        e
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::math::Vec3;
+
+    #[test]
+    fn hertz_force_and_mindlin_stiffness_match_yade_formulas() {
+        let p = MicroParams::YADE_HM;
+        let law = HertzMindlin::new(&p, MomentMode::YadeCompatible);
+        let (r1, r2, un) = (0.002, 0.004, 3e-6);
+        let g = PairGeometry {
+            normal: Vec3::new(1.0, 0.0, 0.0),
+            overlap: un,
+            r1,
+            r2,
+        };
+        let m = PairMotion {
+            shear_increment: Vec3::ZERO,
+            rotation_increment: Vec3::ZERO,
+            normal_turn: Vec3::ZERO,
+            twist_turn: 0.0,
+        };
+        let r = law.interact(&g, &m, &mut ContactHistory::default());
+        // YADE: E = Ea Eb / ((1-Va^2) Eb + (1-Vb^2) Ea), Kno = 4/3 E sqrt(R), Kso = 2 sqrt(4R) G/(2-V).
+        let e = p.young_pa * p.young_pa / (2.0 * (1.0 - p.poisson * p.poisson) * p.young_pa);
+        let rs = r1 * r2 / (r1 + r2);
+        let kno = 4.0 / 3.0 * e * rs.sqrt();
+        let gmod = p.young_pa / (2.0 * (1.0 + p.poisson));
+        let kso = 2.0 * (4.0 * rs).sqrt() * gmod / (2.0 - p.poisson);
+        assert!((r.normal_force - kno * un.powf(1.5)).abs() < 1e-12 * r.normal_force);
+        assert!((r.kn - 1.5 * kno * un.sqrt()).abs() < 1e-12 * r.kn);
+        assert!((r.ks - kso * un.sqrt()).abs() < 1e-12 * r.ks);
+        assert_eq!(r.kr, 0.148);
+        assert_eq!(r.ktw, 0.148);
+    }
+}

@@ -1,0 +1,181 @@
+//! Contact laws behind one trait.
+//!
+//! The engine computes the contact geometry and the relative motion of the step (shared by every
+//! law, as YADE's `Ig2_Sphere_Sphere_ScGeom` is) and hands them to a [`ContactLaw`], which
+//! updates the contact history and returns the force, the moment, its tangent stiffnesses (for
+//! the time step) and what it dissipated.
+//!
+//! Adding a law (cohesion, breakage, ...) is a new file with a type implementing
+//! [`ContactLaw`], plus one variant in [`Law`] and its arm in [`Law::dispatch`]-style matches
+//! (`Law::name`, `Law::from_params`): the hot loop is generic over the law, so each law is
+//! compiled into its own monomorphic loop without dynamic dispatch per contact.
+
+pub mod hertz_mindlin;
+pub mod linear;
+
+pub use hertz_mindlin::HertzMindlin;
+pub use linear::LinearMoment;
+
+use super::contacts::ContactHistory;
+use super::math::Vec3;
+use super::params::{LawKind, MicroParams, MomentMode};
+
+/// Geometry of a touching pair at the current positions (YADE `ScGeom`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairGeometry {
+    /// Unit normal from grain 1 to grain 2.
+    pub normal: Vec3,
+    /// Overlap `r1 + r2 - distance` [m], > 0.
+    pub overlap: f64,
+    /// Radius of grain 1 [m].
+    pub r1: f64,
+    /// Radius of grain 2 [m].
+    pub r2: f64,
+}
+
+/// Relative motion of the pair during the last step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairMotion {
+    /// Tangential relative displacement of grain 2 with respect to grain 1 at the contact point
+    /// during the step [m] (YADE `ScGeom::shearIncrement`, ratcheting-free form).
+    pub shear_increment: Vec3,
+    /// Relative rotation `(w2 - w1) dt` [rad] (YADE `ScGeom::getRelAngVel` times dt).
+    pub rotation_increment: Vec3,
+    /// Rotation of the contact normal during the step, `n_old x n_new` [rad]
+    /// (YADE `ScGeom::orthonormal_axis`).
+    pub normal_turn: Vec3,
+    /// Spin of the contact frame about the normal, `dt/2 n.(w1 + w2)` [rad]
+    /// (YADE `ScGeom::twist_axis` is this times the normal).
+    pub twist_turn: f64,
+}
+
+/// What a law returns for one touching pair.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ContactResponse {
+    /// Contact force on grain 2, normal plus tangential [N]; grain 1 gets the opposite.
+    pub force: Vec3,
+    /// Magnitude of the normal force [N] (>= 0, no tension).
+    pub normal_force: f64,
+    /// Contact moment on grain 2 (bending plus twisting) [N m]; grain 1 gets the opposite.
+    pub moment: Vec3,
+    /// Tangent normal stiffness [N/m] (for the time step).
+    pub kn: f64,
+    /// Tangent tangential stiffness [N/m].
+    pub ks: f64,
+    /// Bending stiffness [N m/rad].
+    pub kr: f64,
+    /// Twisting stiffness [N m/rad].
+    pub ktw: f64,
+    /// Energy dissipated this step by sliding at the Coulomb limit [J].
+    pub slip_dissipated: f64,
+    /// Energy dissipated this step at the rolling and twisting limits [J].
+    pub moment_dissipated: f64,
+}
+
+/// A contact law: history update, force and moment for one touching pair.
+pub trait ContactLaw {
+    /// Updates `hist` for the step and returns the contact response.
+    fn interact(
+        &self,
+        g: &PairGeometry,
+        m: &PairMotion,
+        hist: &mut ContactHistory,
+    ) -> ContactResponse;
+
+    /// Elastic energy stored in the contact (normal, tangential, bending, twisting) [J].
+    fn elastic_energy(&self, g: &PairGeometry, hist: &ContactHistory) -> f64;
+
+    /// Normal force magnitude at this geometry [N] (for measures outside the force pass).
+    fn normal_force(&self, g: &PairGeometry) -> f64;
+}
+
+/// Carries a tangent-plane vector of the contact history with the rotating contact frame:
+/// YADE's first-order `ScGeom::rotate` (`v -= v x orthonormal_axis; v -= v x twist_axis`),
+/// followed by a projection onto the current contact plane (YADE leaves the out-of-plane
+/// rounding residue in; removing it keeps the tangential force strictly tangential).
+#[inline(always)]
+pub fn carry_in_plane(v: Vec3, normal: Vec3, m: &PairMotion) -> Vec3 {
+    let w = v - v.cross(m.normal_turn);
+    let w = w - w.cross(normal * m.twist_turn);
+    w - normal * w.dot(normal)
+}
+
+/// Scales `v` back to length `max` when it is longer (`|v|^2 > max^2`); returns the energy a
+/// linear spring of stiffness `k` loses in that plastic slip, `(|v|^2 - max^2)/(2k)`.
+#[inline(always)]
+pub fn cap_length(v: &mut Vec3, max: f64, k: f64) -> f64 {
+    let l2 = v.norm2();
+    let m2 = max * max;
+    if l2 > m2 {
+        let l = l2.sqrt();
+        *v *= max / l;
+        if k > 0.0 {
+            (l2 - m2) / (2.0 * k)
+        } else {
+            0.0
+        }
+    } else {
+        0.0
+    }
+}
+
+/// The law of a simulation, chosen at run time; each variant runs its own monomorphic loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Law {
+    /// Classical linear with moments.
+    Cl(LinearMoment),
+    /// Hertz-Mindlin with moments.
+    Hm(HertzMindlin),
+}
+
+impl Law {
+    /// Builds the law of `kind` from the micro-parameters (validated).
+    pub fn from_params(
+        kind: LawKind,
+        p: &MicroParams,
+        moment_mode: MomentMode,
+    ) -> Result<Law, String> {
+        p.validate(kind)?;
+        Ok(match kind {
+            LawKind::Cl => Law::Cl(LinearMoment::new(p)),
+            LawKind::Hm => Law::Hm(HertzMindlin::new(p, moment_mode)),
+        })
+    }
+
+    /// The kind of this law.
+    pub fn kind(&self) -> LawKind {
+        match self {
+            Law::Cl(_) => LawKind::Cl,
+            Law::Hm(_) => LawKind::Hm,
+        }
+    }
+
+    /// Elastic energy of one contact (dispatches on the law).
+    pub fn elastic_energy(&self, g: &PairGeometry, hist: &ContactHistory) -> f64 {
+        match self {
+            Law::Cl(l) => l.elastic_energy(g, hist),
+            Law::Hm(l) => l.elastic_energy(g, hist),
+        }
+    }
+
+    /// Normal force of one contact (dispatches on the law).
+    pub fn normal_force(&self, g: &PairGeometry) -> f64 {
+        match self {
+            Law::Cl(l) => l.normal_force(g),
+            Law::Hm(l) => l.normal_force(g),
+        }
+    }
+
+    /// One contact interaction (dispatches on the law; the engine's hot loop does not use this).
+    pub fn interact(
+        &self,
+        g: &PairGeometry,
+        m: &PairMotion,
+        hist: &mut ContactHistory,
+    ) -> ContactResponse {
+        match self {
+            Law::Cl(l) => l.interact(g, m, hist),
+            Law::Hm(l) => l.interact(g, m, hist),
+        }
+    }
+}

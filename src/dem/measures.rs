@@ -1,0 +1,100 @@
+//! Measures of the state: stress, unbalanced force, coordination, porosity, energies, overlaps.
+//!
+//! Signs follow YADE: stress tension positive (`Shop::getStress`); soil-mechanics quantities
+//! (compression positive) are formed in `triaxial`.
+
+use super::integrator;
+use super::math::{Mat3, Vec3};
+use super::simulation::Simulation;
+
+/// Diagonal of the Love-Weber stress of the last force pass [Pa], tension positive:
+/// `s_aa = -(1/V) sum_c F_a d_a` (YADE `Shop::getStress`, branch from grain 2 to grain 1).
+pub fn stress_diagonal(sim: &Simulation) -> Vec3 {
+    let p = sim.last_pass();
+    if p.volume > 0.0 {
+        p.fd_diag * (-1.0 / p.volume)
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// Full Love-Weber stress tensor [Pa], tension positive, from the contacts at the current
+/// positions (normal force re-evaluated there, tangential force from the history).
+pub fn stress_tensor(sim: &Simulation) -> Mat3 {
+    let mut s = Mat3::ZERO;
+    for p in sim.pairs().iter().filter(|p| p.touching) {
+        if let Some((g, d)) = sim.pair_geometry(p) {
+            let f = g.normal * sim.law().normal_force(&g) + p.hist.shear_force;
+            s += Mat3::outer(f, d);
+        }
+    }
+    s * (-1.0 / sim.cell().volume())
+}
+
+/// YADE `Shop::unbalancedForce(useMaxForce=false)`: mean resultant force on the grains over the
+/// mean contact force, from the last force pass. Infinite without contacts.
+pub fn unbalanced_force(sim: &Simulation) -> f64 {
+    let p = sim.last_pass();
+    if p.contacts == 0 || p.sum_contact_force <= 0.0 {
+        return f64::INFINITY;
+    }
+    let g = sim.grains();
+    let sum_body: f64 = g.force.iter().map(|f| f.norm()).sum();
+    (sum_body / g.len() as f64) / (p.sum_contact_force / p.contacts as f64)
+}
+
+/// Coordination number 2 Nc / N over all grains (YADE `avgNumInteractions`).
+pub fn coordination_number(sim: &Simulation) -> f64 {
+    2.0 * sim.last_pass().contacts as f64 / sim.grains().len() as f64
+}
+
+/// Porosity 1 - Vs / V with Vs the sum of sphere volumes (YADE `porosity` for a periodic cell).
+pub fn porosity(sim: &Simulation) -> f64 {
+    1.0 - sim.grains().solid_volume() / sim.cell().volume()
+}
+
+/// Void ratio V / Vs - 1.
+pub fn void_ratio(sim: &Simulation) -> f64 {
+    sim.cell().volume() / sim.grains().solid_volume() - 1.0
+}
+
+/// Kinetic energy of the fluctuating motion [J] (translation and rotation, half-step velocities).
+pub fn kinetic_energy(sim: &Simulation) -> f64 {
+    integrator::kinetic_energy(sim.grains())
+}
+
+/// Elastic energy stored in the contacts [J].
+pub fn elastic_energy(sim: &Simulation) -> f64 {
+    sim.elastic_energy()
+}
+
+/// Mean and largest overlap / min(r1, r2) over the contacts of the last force pass.
+pub fn overlap_ratios(sim: &Simulation) -> (f64, f64) {
+    let p = sim.last_pass();
+    if p.contacts == 0 {
+        (0.0, 0.0)
+    } else {
+        (p.sum_overlap_ratio / p.contacts as f64, p.max_overlap_ratio)
+    }
+}
+
+/// Total linear momentum of the fluctuating motion [kg m/s].
+pub fn linear_momentum(sim: &Simulation) -> Vec3 {
+    let g = sim.grains();
+    let mut m = Vec3::ZERO;
+    for k in 0..g.len() {
+        m += g.vel[k] * g.mass[k];
+    }
+    m
+}
+
+/// Total angular momentum about the origin, orbital plus spin [kg m^2/s] (meaningful for a
+/// rigid cell and grains that do not cross the boundary).
+pub fn angular_momentum(sim: &Simulation) -> Vec3 {
+    let g = sim.grains();
+    let mut l = Vec3::ZERO;
+    for k in 0..g.len() {
+        l += g.pos[k].cross(g.vel[k] * g.mass[k]) + g.angvel[k] * g.inertia[k];
+    }
+    l
+}

@@ -1,0 +1,195 @@
+//! Packings: grain radii, centre positions and the periodic cell, as a packing file holds them.
+//!
+//! YADE's text format (`SpherePack.save`): one grain per line `x y z r` (a fifth column, the
+//! clump id `-1`, is ignored), a header `##PERIODIC:: lx ly lz` for periodic packings, other
+//! lines starting with `#` are comments. Positions need not be wrapped into the cell.
+
+use super::math::Vec3;
+
+/// Grains and the periodic cell of a packing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Packing {
+    /// Radii [m].
+    pub radii: Vec<f64>,
+    /// Centre positions [m].
+    pub positions: Vec<Vec3>,
+    /// Edge lengths of the periodic box [m].
+    pub cell_size: Vec3,
+}
+
+impl Packing {
+    /// Parses YADE's periodic text format; errors name the line.
+    pub fn from_yade_text(text: &str) -> Result<Packing, String> {
+        let mut cell = None;
+        let mut radii = Vec::new();
+        let mut positions = Vec::new();
+        for (ln, line) in text.lines().enumerate() {
+            let line = line.trim();
+            if line.is_empty() {
+                continue;
+            }
+            if let Some(rest) = line.strip_prefix("##PERIODIC::") {
+                let v: Vec<f64> = rest
+                    .split_whitespace()
+                    .map(|t| t.parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|e| format!("line {}: bad ##PERIODIC:: cell size ({e})", ln + 1))?;
+                if v.len() != 3 {
+                    return Err(format!(
+                        "line {}: ##PERIODIC:: needs 3 cell lengths, got {}",
+                        ln + 1,
+                        v.len()
+                    ));
+                }
+                cell = Some(Vec3::new(v[0], v[1], v[2]));
+                continue;
+            }
+            if line.starts_with('#') {
+                continue;
+            }
+            let v: Vec<f64> = line
+                .split_whitespace()
+                .map(|t| t.parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|e| {
+                    format!("line {}: expected 'x y z r [clump]' numbers ({e})", ln + 1)
+                })?;
+            if v.len() < 4 || v.len() > 5 {
+                return Err(format!(
+                    "line {}: expected 4 or 5 columns 'x y z r [clump]', got {}",
+                    ln + 1,
+                    v.len()
+                ));
+            }
+            positions.push(Vec3::new(v[0], v[1], v[2]));
+            radii.push(v[3]);
+        }
+        let cell_size =
+            cell.ok_or("no '##PERIODIC:: lx ly lz' line: only periodic packings are supported")?;
+        let p = Packing {
+            radii,
+            positions,
+            cell_size,
+        };
+        p.validate()?;
+        Ok(p)
+    }
+
+    /// Writes YADE's periodic text format (round-trips through [`Packing::from_yade_text`]).
+    pub fn to_yade_text(&self) -> String {
+        let mut s = format!(
+            "##PERIODIC:: {:e} {:e} {:e}\n",
+            self.cell_size.x, self.cell_size.y, self.cell_size.z
+        );
+        for (p, r) in self.positions.iter().zip(&self.radii) {
+            s.push_str(&format!("{:e} {:e} {:e} {:e} -1\n", p.x, p.y, p.z, r));
+        }
+        s
+    }
+
+    /// Checks counts, signs and finiteness.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.radii.is_empty() {
+            return Err("packing has no grains".into());
+        }
+        if self.radii.len() != self.positions.len() {
+            return Err(format!(
+                "{} radii but {} positions",
+                self.radii.len(),
+                self.positions.len()
+            ));
+        }
+        let c = self.cell_size;
+        if !(c.x > 0.0 && c.y > 0.0 && c.z > 0.0 && c.is_finite()) {
+            return Err(format!(
+                "cell lengths must be positive and finite, got {c:?}"
+            ));
+        }
+        for (i, (&r, p)) in self.radii.iter().zip(&self.positions).enumerate() {
+            if !(r > 0.0 && r.is_finite()) {
+                return Err(format!("grain {i}: radius must be positive, got {r}"));
+            }
+            if !p.is_finite() {
+                return Err(format!("grain {i}: position not finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of grains.
+    pub fn len(&self) -> usize {
+        self.radii.len()
+    }
+
+    /// True when the packing has no grains.
+    pub fn is_empty(&self) -> bool {
+        self.radii.is_empty()
+    }
+
+    /// Void ratio (cell volume over solid volume, minus one).
+    pub fn void_ratio(&self) -> f64 {
+        let vs: f64 = self
+            .radii
+            .iter()
+            .map(|&r| super::grains::sphere_volume(r))
+            .sum();
+        self.cell_size.x * self.cell_size.y * self.cell_size.z / vs - 1.0
+    }
+
+    /// The periodic packing repeated `n[a]` times along each axis (a valid periodic packing of
+    /// `n0 n1 n2` times the grains; used to test how the cost scales with the grain count).
+    pub fn tile(&self, n: [usize; 3]) -> Packing {
+        let mut radii = Vec::new();
+        let mut positions = Vec::new();
+        for kz in 0..n[2] {
+            for ky in 0..n[1] {
+                for kx in 0..n[0] {
+                    let s = Vec3::new(
+                        kx as f64 * self.cell_size.x,
+                        ky as f64 * self.cell_size.y,
+                        kz as f64 * self.cell_size.z,
+                    );
+                    for (p, &r) in self.positions.iter().zip(&self.radii) {
+                        positions.push(*p + s);
+                        radii.push(r);
+                    }
+                }
+            }
+        }
+        Packing {
+            radii,
+            positions,
+            cell_size: self
+                .cell_size
+                .mul_elem(Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yade_text_round_trips_and_errors_name_the_line() {
+        let text = "##PERIODIC:: 0.1 0.2 0.3\n0.01 0.02 0.03 0.004 -1\n# comment\n-0.05 0.5 0.1 0.005 -1\n";
+        let p = Packing::from_yade_text(text).unwrap();
+        assert_eq!(p.len(), 2);
+        assert_eq!(p.cell_size, Vec3::new(0.1, 0.2, 0.3));
+        assert_eq!(p.positions[1], Vec3::new(-0.05, 0.5, 0.1));
+        let q = Packing::from_yade_text(&p.to_yade_text()).unwrap();
+        assert_eq!(p, q);
+        let err = Packing::from_yade_text("##PERIODIC:: 1 1 1\n0 0 x 1\n").unwrap_err();
+        assert!(err.contains("line 2"), "{err}");
+        assert!(Packing::from_yade_text("0 0 0 1\n").is_err());
+        assert!(Packing::from_yade_text("##PERIODIC:: 1 1 1\n0 0 0 -1 -1\n").is_err());
+    }
+
+    #[test]
+    fn tiling_keeps_void_ratio() {
+        let p = Packing::from_yade_text("##PERIODIC:: 1 1 1\n0.5 0.5 0.5 0.2\n").unwrap();
+        let t = p.tile([2, 1, 3]);
+        assert_eq!(t.len(), 6);
+        assert!((t.void_ratio() - p.void_ratio()).abs() < 1e-12);
+    }
+}

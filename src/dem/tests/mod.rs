@@ -1,0 +1,1 @@
+//! Physics tests of the engine (issue 3 and issue 8 lists).

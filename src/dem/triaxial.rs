@@ -1,0 +1,462 @@
+//! The drained triaxial programme of the paper, run as the authors' YADE script does
+//! (`../shared/peers/yade/triax.py`): densification by friction reduction, isotropic
+//! compression to sigma_c, then axial strain increments with the lateral stress held, each
+//! relaxed to quasi-static equilibrium.
+//!
+//! A loading step ends when the servo goals are met (strain goal, stresses within the relative
+//! tolerance) and the unbalanced force ratio is below its tolerance, checked after every DEM
+//! step (YADE checks in `PeriTriaxController`'s `doneHook`). Every loading step then
+//! canonicalises the state, so a snapshot taken after it resumes bit-identically. Failures are
+//! returned as [`DemFailure`], never panics.
+//!
+//! Sign convention of the records: soil mechanics, compression positive; strains are
+//! logarithmic (`-ln F_aa`) from the reference set at the start of compaction or shear.
+
+use super::failure::{DemFailure, FailureReason};
+use super::math::Vec3;
+use super::measures;
+use super::servo::{AxisGoal, Servo};
+use super::simulation::{CellControl, Simulation};
+
+/// Equilibrium criteria and limits of a loading step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tolerances {
+    /// Unbalanced force ratio below which the packing is in equilibrium (YADE `maxUnbalanced`).
+    pub unbalanced: f64,
+    /// Relative tolerance on the controlled stresses (YADE `relStressTol`).
+    pub rel_stress: f64,
+    /// Absolute tolerance on the controlled stresses [Pa] (YADE `absStressTol`).
+    pub abs_stress_pa: f64,
+    /// DEM steps allowed for one loading step before it is declared failed.
+    pub step_budget: u64,
+    /// Largest overlap / min(r1, r2) accepted at the end of a loading step (physical validity).
+    pub max_overlap_ratio: f64,
+}
+
+impl Default for Tolerances {
+    /// The paper's: unbalanced force and stress within 1e-3, 1 kPa absolute, 2e5 steps, 5 %.
+    fn default() -> Tolerances {
+        Tolerances {
+            unbalanced: 1e-3,
+            rel_stress: 1e-3,
+            abs_stress_pa: 1e3,
+            step_budget: 200_000,
+            max_overlap_ratio: 0.05,
+        }
+    }
+}
+
+impl Tolerances {
+    /// The looser criteria of the one-time preparation in RESULTS.md (1e-2 and 1 %).
+    pub fn preparation() -> Tolerances {
+        Tolerances {
+            unbalanced: 1e-2,
+            rel_stress: 1e-2,
+            ..Tolerances::default()
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if !(self.unbalanced > 0.0 && self.rel_stress > 0.0 && self.abs_stress_pa > 0.0) {
+            return Err(format!("tolerances must be positive: {self:?}"));
+        }
+        if self.step_budget == 0 {
+            return Err("step budget must be at least one DEM step".into());
+        }
+        if !(self.max_overlap_ratio > 0.0) {
+            return Err(format!(
+                "max overlap ratio must be > 0, got {}",
+                self.max_overlap_ratio
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Loading rates (YADE `maxStrainRate`: lateral 10x the axial rate).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoadingRates {
+    /// Axial strain rate cap during shear [1/s] (the authors: 0.1).
+    pub axial_per_s: f64,
+    /// Strain rate cap of stress-controlled axes, and of all axes during compaction [1/s].
+    pub lateral_per_s: f64,
+}
+
+impl Default for LoadingRates {
+    fn default() -> LoadingRates {
+        LoadingRates {
+            axial_per_s: 0.1,
+            lateral_per_s: 1.0,
+        }
+    }
+}
+
+/// The measured state at the end of a loading step (compression positive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoadingStepRecord {
+    /// Axial (z) log strain since the reference.
+    pub axial_strain: f64,
+    /// Radial log strain (mean of x and y) since the reference.
+    pub radial_strain: f64,
+    /// Volumetric log strain (sum of the three) since the reference.
+    pub volumetric_strain: f64,
+    /// sigma_a / sigma_r = 2 s_zz / (s_xx + s_yy).
+    pub stress_ratio: f64,
+    /// Axial stress [Pa].
+    pub sigma_a_pa: f64,
+    /// Radial stress, mean of x and y [Pa].
+    pub sigma_r_pa: f64,
+    /// Mean stress p [Pa].
+    pub p_pa: f64,
+    /// Deviator q = sigma_a - sigma_r [Pa].
+    pub q_pa: f64,
+    /// Void ratio.
+    pub void_ratio: f64,
+    /// Coordination number 2 Nc / N.
+    pub coordination: f64,
+    /// Unbalanced force ratio.
+    pub unbalanced: f64,
+    /// Mean overlap / min(r1, r2).
+    pub mean_overlap_ratio: f64,
+    /// Largest overlap / min(r1, r2).
+    pub max_overlap_ratio: f64,
+    /// DEM steps of this loading step.
+    pub dem_steps: u64,
+    /// DEM steps since the simulation started.
+    pub total_dem_steps: u64,
+    /// Time step at the end [s].
+    pub dt_s: f64,
+}
+
+/// Result of the densification by friction reduction.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DensifyRecord {
+    /// Void ratio reached.
+    pub void_ratio: f64,
+    /// Whether the void ratio reached the target (else the friction floor stopped it).
+    pub reached_target: bool,
+    /// Friction angle of each cycle [deg], starting with the initial one.
+    pub friction_history_deg: Vec<f64>,
+    /// DEM steps used.
+    pub dem_steps: u64,
+    /// The state at the end.
+    pub final_state: LoadingStepRecord,
+}
+
+/// Measures the current state as a record (`dem_steps` of the loading step given).
+pub fn record(sim: &Simulation, dem_steps: u64) -> LoadingStepRecord {
+    let s = measures::stress_diagonal(sim);
+    let eps = sim.cell().log_strain();
+    let (mean_ov, max_ov) = measures::overlap_ratios(sim);
+    let sigma_a = -s.z;
+    let sigma_r = -0.5 * (s.x + s.y);
+    LoadingStepRecord {
+        axial_strain: -eps.z,
+        radial_strain: -0.5 * (eps.x + eps.y),
+        volumetric_strain: -(eps.x + eps.y + eps.z),
+        stress_ratio: if s.x + s.y != 0.0 {
+            2.0 * s.z / (s.x + s.y)
+        } else {
+            f64::NAN
+        },
+        sigma_a_pa: sigma_a,
+        sigma_r_pa: sigma_r,
+        p_pa: -(s.x + s.y + s.z) / 3.0,
+        q_pa: sigma_a - sigma_r,
+        void_ratio: measures::void_ratio(sim),
+        coordination: measures::coordination_number(sim),
+        unbalanced: measures::unbalanced_force(sim),
+        mean_overlap_ratio: mean_ov,
+        max_overlap_ratio: max_ov,
+        dem_steps,
+        total_dem_steps: sim.step_count(),
+        dt_s: sim.dt(),
+    }
+}
+
+fn invalid(sim: &Simulation, msg: String) -> DemFailure {
+    DemFailure::new(FailureReason::InvalidInput(msg), sim.step_count())
+}
+
+/// Largest relative error of the stress-controlled axes at the last servo step.
+fn stress_error(sim: &Simulation) -> f64 {
+    let (Some(st), CellControl::Servo(sv)) = (sim.last_servo_status(), sim.control()) else {
+        return f64::NAN;
+    };
+    let mut e: f64 = 0.0;
+    for a in 0..3 {
+        if let AxisGoal::Stress(g) = sv.goals[a] {
+            if g != 0.0 {
+                e = e.max(((st.stress[a] - g) / g).abs());
+            }
+        }
+    }
+    e
+}
+
+/// Steps until the servo goals are met with the unbalanced force below tolerance; returns the
+/// DEM steps used.
+fn relax(sim: &mut Simulation, tol: &Tolerances) -> Result<u64, DemFailure> {
+    let mut last_unb = f64::INFINITY;
+    for k in 1..=tol.step_budget {
+        sim.step()?;
+        if sim.last_servo_status().is_some_and(|s| s.goals_met) {
+            last_unb = measures::unbalanced_force(sim);
+            if last_unb < tol.unbalanced {
+                return Ok(k);
+            }
+        }
+    }
+    Err(DemFailure::new(
+        FailureReason::NoEquilibrium {
+            budget: tol.step_budget,
+            unbalanced: if last_unb.is_finite() {
+                last_unb
+            } else {
+                measures::unbalanced_force(sim)
+            },
+            stress_error: stress_error(sim),
+        },
+        sim.step_count(),
+    ))
+}
+
+fn check_overlap(
+    sim: &Simulation,
+    rec: &LoadingStepRecord,
+    tol: &Tolerances,
+) -> Result<(), DemFailure> {
+    if rec.max_overlap_ratio > tol.max_overlap_ratio {
+        return Err(DemFailure::new(
+            FailureReason::OverlapBeyondBound {
+                max_ratio: rec.max_overlap_ratio,
+                bound: tol.max_overlap_ratio,
+            },
+            sim.step_count(),
+        ));
+    }
+    Ok(())
+}
+
+fn set_servo(sim: &mut Simulation, goals: [AxisGoal; 3], rates: Vec3, tol: &Tolerances) {
+    let mass = sim.grains().total_mass();
+    let min_edge = 2.1 * 2.0 * sim.grains().max_radius();
+    let mut servo = Servo::new(goals, rates, mass, min_edge);
+    servo.rel_stress_tol = tol.rel_stress;
+    servo.abs_stress_tol = tol.abs_stress_pa;
+    sim.set_control(CellControl::Servo(servo));
+}
+
+/// Isotropic compression to `sigma_c_pa` (confining stress, > 0) with all axes
+/// stress-controlled at the lateral rate cap, relaxed to the tolerances (YADE `stressMask=7`).
+/// Strains of the record are counted from the state at the call.
+pub fn compact_isotropic(
+    sim: &mut Simulation,
+    sigma_c_pa: f64,
+    rates: &LoadingRates,
+    tol: &Tolerances,
+) -> Result<LoadingStepRecord, DemFailure> {
+    if !(sigma_c_pa > 0.0 && sigma_c_pa.is_finite()) {
+        return Err(invalid(
+            sim,
+            format!("confining stress must be > 0 Pa, got {sigma_c_pa}"),
+        ));
+    }
+    tol.validate().map_err(|e| invalid(sim, e))?;
+    sim.cell_mut().reset_reference();
+    set_servo(
+        sim,
+        [AxisGoal::Stress(-sigma_c_pa); 3],
+        Vec3::splat(rates.lateral_per_s),
+        tol,
+    );
+    let steps = relax(sim, tol)?;
+    sim.canonicalize()?;
+    let rec = record(sim, steps);
+    check_overlap(sim, &rec, tol)?;
+    Ok(rec)
+}
+
+/// Starts shearing: the current shape becomes the strain reference and the cell stops
+/// (YADE `O.cell.trsf = Identity; O.cell.velGrad = Zero; setRefSe3()`), x and y are held at
+/// `sigma_r_pa`, z is strain-controlled with goal 0 (YADE `stressMask=3`).
+pub fn begin_shear(sim: &mut Simulation, sigma_r_pa: f64, rates: &LoadingRates, tol: &Tolerances) {
+    sim.cell_mut().reset_reference();
+    sim.cell_mut().set_vel_grad(Vec3::ZERO);
+    set_servo(
+        sim,
+        [
+            AxisGoal::Stress(-sigma_r_pa),
+            AxisGoal::Stress(-sigma_r_pa),
+            AxisGoal::Strain(0.0),
+        ],
+        Vec3::new(rates.lateral_per_s, rates.lateral_per_s, rates.axial_per_s),
+        tol,
+    );
+}
+
+/// True when the cell is in the shear configuration (x, y stress, z strain).
+pub fn is_shearing(sim: &Simulation) -> bool {
+    matches!(
+        sim.control(),
+        CellControl::Servo(s) if matches!(s.goals, [AxisGoal::Stress(_), AxisGoal::Stress(_), AxisGoal::Strain(_)])
+    )
+}
+
+/// One axial strain increment (compression, > 0) with the radial stress held at `sigma_r_pa`,
+/// relaxed to equilibrium (YADE: `goal[2] -= dstrain` in the doneHook). Calls
+/// [`begin_shear`] first when the cell is not yet shearing.
+pub fn shear_increment(
+    sim: &mut Simulation,
+    axial_strain_increment: f64,
+    sigma_r_pa: f64,
+    rates: &LoadingRates,
+    tol: &Tolerances,
+) -> Result<LoadingStepRecord, DemFailure> {
+    if !(axial_strain_increment > 0.0 && axial_strain_increment < 0.5) {
+        return Err(invalid(
+            sim,
+            format!("axial strain increment must be in (0, 0.5), got {axial_strain_increment}"),
+        ));
+    }
+    if !(sigma_r_pa > 0.0 && sigma_r_pa.is_finite()) {
+        return Err(invalid(
+            sim,
+            format!("radial stress must be > 0 Pa, got {sigma_r_pa}"),
+        ));
+    }
+    tol.validate().map_err(|e| invalid(sim, e))?;
+    if !is_shearing(sim) {
+        begin_shear(sim, sigma_r_pa, rates, tol);
+    }
+    if let Some(servo) = sim.servo_mut() {
+        if let AxisGoal::Strain(g) = servo.goals[2] {
+            servo.goals[2] = AxisGoal::Strain(g - axial_strain_increment);
+        }
+        servo.goals[0] = AxisGoal::Stress(-sigma_r_pa);
+        servo.goals[1] = AxisGoal::Stress(-sigma_r_pa);
+        servo.rel_stress_tol = tol.rel_stress;
+        servo.abs_stress_tol = tol.abs_stress_pa;
+    }
+    let steps = relax(sim, tol)?;
+    sim.canonicalize()?;
+    let rec = record(sim, steps);
+    check_overlap(sim, &rec, tol)?;
+    Ok(rec)
+}
+
+/// The authors' preparation: isotropic compression to `stress_pa` (0.1 sigma_c) with damping
+/// 0.2 until the first equilibrium and `calm_damping` (0.9) after it; each time equilibrium is
+/// reached with the void ratio above `target_void_ratio`, the friction angle is multiplied by
+/// `mu_factor` (all contacts) and the compression goes on. Stops when the target is reached or
+/// the friction angle falls below `min_friction_deg`. Leaves the last friction angle in place.
+#[allow(clippy::too_many_arguments)]
+pub fn densify_by_friction_reduction(
+    sim: &mut Simulation,
+    target_void_ratio: f64,
+    stress_pa: f64,
+    mu_factor: f64,
+    calm_damping: f64,
+    min_friction_deg: f64,
+    rates: &LoadingRates,
+    tol: &Tolerances,
+) -> Result<DensifyRecord, DemFailure> {
+    if !(mu_factor > 0.0 && mu_factor < 1.0) {
+        return Err(invalid(
+            sim,
+            format!("friction factor must be in (0, 1), got {mu_factor}"),
+        ));
+    }
+    if !(target_void_ratio > 0.0 && stress_pa > 0.0) {
+        return Err(invalid(
+            sim,
+            "target void ratio and stress must be > 0".into(),
+        ));
+    }
+    tol.validate().map_err(|e| invalid(sim, e))?;
+    let start = sim.step_count();
+    sim.cell_mut().reset_reference();
+    set_servo(
+        sim,
+        [AxisGoal::Stress(-stress_pa); 3],
+        Vec3::splat(rates.lateral_per_s),
+        tol,
+    );
+    let mut history = vec![sim.params().friction_deg];
+    let reached;
+    loop {
+        relax(sim, tol)?;
+        sim.set_damping(calm_damping).map_err(|e| invalid(sim, e))?;
+        let e = measures::void_ratio(sim);
+        if e <= target_void_ratio {
+            reached = true;
+            break;
+        }
+        let mu = sim.params().friction_deg * mu_factor;
+        if mu < min_friction_deg {
+            reached = false;
+            break;
+        }
+        sim.set_friction_deg(mu).map_err(|e| invalid(sim, e))?;
+        history.push(mu);
+    }
+    sim.canonicalize()?;
+    let steps = sim.step_count() - start;
+    let final_state = record(sim, steps);
+    Ok(DensifyRecord {
+        void_ratio: final_state.void_ratio,
+        reached_target: reached,
+        friction_history_deg: history,
+        dem_steps: steps,
+        final_state,
+    })
+}
+
+/// A band for density scaling per parameter set (issue 8, "Speed").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DensityBand {
+    /// Time step to aim for [s].
+    pub target_dt_s: f64,
+    /// Largest inertial number `I = rate d sqrt(rho / p)` allowed at the loading rate.
+    pub max_inertial_number: f64,
+    /// Loading strain rate that enters I [1/s].
+    pub strain_rate_per_s: f64,
+    /// Mean stress that enters I [Pa].
+    pub pressure_pa: f64,
+    /// Smallest scaling factor allowed (1: never lighter than the real grains).
+    pub min_scaling: f64,
+}
+
+/// The density scaling factor that brings the current critical time step to the band's target
+/// while keeping the inertial number below its bound. The time step scales as the square root
+/// of the density, so `f = f_now (dt_target / dt_now)^2`, capped by
+/// `rho_grain f <= p (I_max / (rate d_mean))^2` and floored at `min_scaling`.
+/// Apply it with [`Simulation::set_density_scaling`]; call it on a state with contacts.
+pub fn density_scaling_for_band(sim: &Simulation, band: &DensityBand) -> Result<f64, String> {
+    let dt_now = sim.dt();
+    if !(dt_now > 0.0 && dt_now.is_finite()) {
+        return Err("no time step yet: run at least one step first".into());
+    }
+    if !(band.target_dt_s > 0.0
+        && band.max_inertial_number > 0.0
+        && band.strain_rate_per_s > 0.0
+        && band.pressure_pa > 0.0)
+    {
+        return Err(format!("density band values must be positive: {band:?}"));
+    }
+    let f_now = sim.settings().density_scaling;
+    let mut f = f_now * (band.target_dt_s / dt_now).powi(2);
+    let d = 2.0 * sim.grains().mean_radius();
+    let rho_max =
+        band.pressure_pa * (band.max_inertial_number / (band.strain_rate_per_s * d)).powi(2);
+    f = f.min(rho_max / sim.settings().grain_density_kg_m3);
+    Ok(f.max(band.min_scaling))
+}
+
+/// Inertial number of the current loading: `rate d_mean sqrt(rho_scaled / p)`.
+pub fn inertial_number(sim: &Simulation, strain_rate_per_s: f64, pressure_pa: f64) -> f64 {
+    strain_rate_per_s
+        * 2.0
+        * sim.grains().mean_radius()
+        * (sim.settings().scaled_density() / pressure_pa).sqrt()
+}
