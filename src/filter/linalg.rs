@@ -45,7 +45,7 @@ pub(crate) fn cholesky(matrix: &[f64], dim: usize) -> Result<Vec<f64>, String> {
                 s -= l[i * dim + k] * l[j * dim + k];
             }
             if i == j {
-                if !(s > 0.0) || !s.is_finite() {
+                if s.is_nan() || s <= 0.0 || s.is_infinite() {
                     return Err(format!(
                         "not positive definite (pivot {i} is {s:e} after elimination)"
                     ));

@@ -249,15 +249,11 @@ impl NoiseModel {
                     if rho.len() != m || rho.iter().any(|r| r.len() != m) {
                         return bad(format!("the correlation matrix must be {m} x {m}"));
                     }
-                    for i in 0..m {
-                        if rho[i][i] != 1.0 {
-                            return bad(format!(
-                                "correlation[{i}][{i}] must be 1, got {}",
-                                rho[i][i]
-                            ));
+                    for (i, row) in rho.iter().enumerate() {
+                        if row[i] != 1.0 {
+                            return bad(format!("correlation[{i}][{i}] must be 1, got {}", row[i]));
                         }
-                        for j in 0..m {
-                            let r = rho[i][j];
+                        for (j, &r) in row.iter().enumerate() {
                             if !(-1.0..=1.0).contains(&r) || r != rho[j][i] {
                                 return bad(format!(
                                     "correlation[{i}][{j}] = {r} must be in [-1, 1] and equal \
@@ -327,7 +323,7 @@ impl NoiseModel {
                         NoiseKind::RelativeToMax(f) => f * max_abs(observations, j),
                     }
                     .max(o.min_sigma);
-                    if !(s > 0.0) {
+                    if s.is_nan() || s <= 0.0 {
                         return Err(cov_err(format!(
                             "observable {j} has standard deviation 0 (its measurement is {}); \
                              set min_sigma or use an absolute noise",
@@ -368,7 +364,7 @@ impl NoiseModel {
                         y[j]
                     };
                     let v = sigma * w * norm * scale * scale;
-                    if !(v > 0.0) {
+                    if v.is_nan() || v <= 0.0 {
                         return Err(cov_err(format!(
                             "observable {j} has variance 0 (GrainLearning scales it with the \
                              measurement {scale}, which is zero)"

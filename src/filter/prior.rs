@@ -62,7 +62,7 @@ impl ParamPrior {
     }
 
     /// Inverse CDF: u in [0, 1] to the parameter value.
-    fn from_unit(&self, u: f64) -> f64 {
+    fn value_at(&self, u: f64) -> f64 {
         let x = match self.kind {
             PriorKind::Uniform => self.lower + u * (self.upper - self.lower),
             PriorKind::LogUniform => (self.lower.ln() + u * (self.upper / self.lower).ln()).exp(),
@@ -72,7 +72,7 @@ impl ParamPrior {
     }
 
     /// CDF: parameter value to u in [0, 1] (values outside the bounds are clamped).
-    fn to_unit(&self, x: f64) -> f64 {
+    fn unit_of(&self, x: f64) -> f64 {
         let u = match self.kind {
             PriorKind::Uniform => (x - self.lower) / (self.upper - self.lower),
             PriorKind::LogUniform => (x / self.lower).ln() / (self.upper / self.lower).ln(),
@@ -196,7 +196,7 @@ impl Prior {
             .params
             .iter()
             .zip(unit)
-            .map(|(p, &u)| p.from_unit(u))
+            .map(|(p, &u)| p.value_at(u))
             .collect())
     }
 
@@ -213,7 +213,7 @@ impl Prior {
             .params
             .iter()
             .zip(theta)
-            .map(|(p, &x)| p.to_unit(x))
+            .map(|(p, &x)| p.unit_of(x))
             .collect())
     }
 

@@ -383,12 +383,12 @@ fn interrupted_and_resumed_filtering_is_bit_identical() {
             .collect()
     };
     let mut straight = FilterState::new(samples.len());
-    for t in 0..T {
-        straight.assimilate(&preds(t), &obs[t], &cov(t)).unwrap();
+    for (t, y) in obs.iter().enumerate() {
+        straight.assimilate(&preds(t), y, &cov(t)).unwrap();
     }
     let mut first = FilterState::new(samples.len());
-    for t in 0..7 {
-        first.assimilate(&preds(t), &obs[t], &cov(t)).unwrap();
+    for (t, y) in obs.iter().enumerate().take(7) {
+        first.assimilate(&preds(t), y, &cov(t)).unwrap();
     }
     // Store the public fields as plain arrays (as an HDF5 file holds them, bit for bit) and
     // rebuild: these fields are the whole state. (serde_json without its `float_roundtrip`
@@ -402,8 +402,8 @@ fn interrupted_and_resumed_filtering_is_bit_identical() {
         failed_at: first.failed_at.clone(),
         cov_scaled: first.cov_scaled,
     };
-    for t in 7..T {
-        resumed.assimilate(&preds(t), &obs[t], &cov(t)).unwrap();
+    for (t, y) in obs.iter().enumerate().skip(7) {
+        resumed.assimilate(&preds(t), y, &cov(t)).unwrap();
     }
     assert_eq!(resumed, straight);
     assert!(resumed
