@@ -10,7 +10,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::noise::{check_recording, NoiseModel};
+use super::noise::{check_recording, Covariance, NoiseModel};
 use super::update::{EssTarget, FilterState, StepReport};
 use super::FilterError;
 
@@ -261,14 +261,22 @@ pub fn filter_trajectories(
             FilterState::from_log_weights(lw.clone())?
         }
     };
+    let masked = |t: usize| mask.get(t).copied().unwrap_or(false);
+    // Masked steps get no covariance: a relative noise may be zero exactly there.
     let covs = (0..n_steps)
-        .map(|t| noise.covariance(observations, t))
+        .map(|t| {
+            if masked(t) {
+                Ok(None)
+            } else {
+                noise.covariance(observations, t).map(Some)
+            }
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let (global, per_step) = match opts.cov_scale {
         CovScale::None => (1.0, None),
         CovScale::PerStepEss(t) => (1.0, Some(t)),
         CovScale::GlobalEss(t) => (
-            global_ess_scale(trajectories, observations, mask, &covs, &initial, &t)?,
+            global_ess_scale(trajectories, observations, &covs, &initial, &t)?,
             None,
         ),
     };
@@ -276,14 +284,12 @@ pub fn filter_trajectories(
     let mut reports = Vec::with_capacity(n_steps);
     let mut history = Vec::with_capacity(n_steps);
     for t in 0..n_steps {
-        let report = if mask.get(t).copied().unwrap_or(false) {
-            state.skip_masked()
-        } else {
+        let report = if let Some(cov) = &covs[t] {
             let preds = predictions_at(trajectories, t);
             let cov = if global == 1.0 {
-                covs[t].clone()
+                cov.clone()
             } else {
-                covs[t].scaled(global)
+                cov.scaled(global)
             };
             let mut r = state.assimilate_with(&preds, &observations[t], &cov, per_step.as_ref())?;
             if let CovScale::GlobalEss(_) = opts.cov_scale {
@@ -292,6 +298,8 @@ pub fn filter_trajectories(
                 state.cov_scaled = true;
             }
             r
+        } else {
+            state.skip_masked()
         };
         reports.push(report);
         history.push(LogWeights(state.log_weights.clone()));
@@ -317,18 +325,20 @@ fn predictions_at(trajectories: &[Option<Vec<Vec<f64>>>], t: usize) -> Vec<Optio
 fn final_ess(
     trajectories: &[Option<Vec<Vec<f64>>>],
     observations: &[Vec<f64>],
-    mask: &[bool],
-    covs: &[super::noise::Covariance],
+    covs: &[Option<Covariance>],
     initial: &FilterState,
     scale: f64,
 ) -> Result<f64, FilterError> {
     let mut state = initial.clone();
-    for t in 0..observations.len() {
-        if mask.get(t).copied().unwrap_or(false) {
-            state.skip_masked();
-        } else {
-            let preds = predictions_at(trajectories, t);
-            state.assimilate(&preds, &observations[t], &covs[t].scaled(scale))?;
+    for (t, cov) in covs.iter().enumerate() {
+        match cov {
+            Some(cov) => {
+                let preds = predictions_at(trajectories, t);
+                state.assimilate(&preds, &observations[t], &cov.scaled(scale))?;
+            }
+            None => {
+                state.skip_masked();
+            }
         }
     }
     Ok(state.ess())
@@ -339,8 +349,7 @@ fn final_ess(
 fn global_ess_scale(
     trajectories: &[Option<Vec<Vec<f64>>>],
     observations: &[Vec<f64>],
-    mask: &[bool],
-    covs: &[super::noise::Covariance],
+    covs: &[Option<Covariance>],
     initial: &FilterState,
     target: &EssTarget,
 ) -> Result<f64, FilterError> {
@@ -354,7 +363,7 @@ fn global_ess_scale(
         )));
     }
     let goal = target.fraction * trajectories.len() as f64;
-    let ess = |s: f64| final_ess(trajectories, observations, mask, covs, initial, s);
+    let ess = |s: f64| final_ess(trajectories, observations, covs, initial, s);
     if ess(target.max_scale)? < goal {
         return Ok(target.max_scale);
     }

@@ -581,3 +581,22 @@ fn ess_targeted_scales_are_flagged_and_hit_their_targets() {
     let plain = run_filter(&Line, &samples, &obs, &[], &noise).unwrap();
     assert!(!plain.state.cov_scaled && plain.reports.iter().all(|r| !r.ess_targeted));
 }
+
+#[test]
+fn a_masked_step_needs_no_usable_covariance() {
+    // Relative noise is zero where the measurement is zero (e.g. strains at loading step 0):
+    // an error if that step is assimilated, fine if it is masked.
+    let prior = line_prior();
+    let mut obs = line_observations();
+    obs[0][0] = 0.0;
+    let samples = prior
+        .map_unit_samples(&sample_unit(SamplerKind::Halton, 200, 2, 0).unwrap())
+        .unwrap();
+    let rel = NoiseModel::uniform(NoiseKind::RelativeToMeasurement(0.05), 1);
+    let e = run_filter(&Line, &samples, &obs, &[], &rel).unwrap_err();
+    assert!(matches!(e, FilterError::Covariance { step: 0, .. }), "{e}");
+    let mut mask = vec![false; T];
+    mask[0] = true;
+    let run = run_filter(&Line, &samples, &obs, &mask, &rel).unwrap();
+    assert!(run.reports[0].masked && run.log_evidence().is_finite());
+}
