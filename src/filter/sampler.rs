@@ -267,7 +267,7 @@ mod tests {
     }
 
     #[test]
-    fn sobol_is_a_net_in_every_pair_of_dimensions() {
+    fn sobol_first_power_of_two_points_are_stratified() {
         // The first 2^m Sobol points have exactly one point in each of the 2^m intervals of
         // every single coordinate, for every dimension of the table (a (0, m, 1)-net check).
         let m = 10;

@@ -101,6 +101,7 @@ pub fn weighted_mean_std(values: &[f64], weights: &[f64]) -> (f64, f64) {
 }
 
 /// Quantiles of the weighted empirical distribution (see the module doc); `weights` sum to 1.
+/// NaN only if no weight is positive ([`summarize`] refuses such weights before).
 pub fn weighted_quantiles(values: &[f64], weights: &[f64], probabilities: &[f64]) -> Vec<f64> {
     let mut order: Vec<usize> = (0..values.len()).collect();
     order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
