@@ -383,12 +383,12 @@ fn interrupted_and_resumed_filtering_is_bit_identical() {
             .collect()
     };
     let mut straight = FilterState::new(samples.len());
-    for t in 0..T {
-        straight.assimilate(&preds(t), &obs[t], &cov(t)).unwrap();
+    for (t, y) in obs.iter().enumerate() {
+        straight.assimilate(&preds(t), y, &cov(t)).unwrap();
     }
     let mut first = FilterState::new(samples.len());
-    for t in 0..7 {
-        first.assimilate(&preds(t), &obs[t], &cov(t)).unwrap();
+    for (t, y) in obs.iter().enumerate().take(7) {
+        first.assimilate(&preds(t), y, &cov(t)).unwrap();
     }
     // Store the public fields as plain arrays (as an HDF5 file holds them, bit for bit) and
     // rebuild: these fields are the whole state. (serde_json without its `float_roundtrip`
@@ -402,8 +402,8 @@ fn interrupted_and_resumed_filtering_is_bit_identical() {
         failed_at: first.failed_at.clone(),
         cov_scaled: first.cov_scaled,
     };
-    for t in 7..T {
-        resumed.assimilate(&preds(t), &obs[t], &cov(t)).unwrap();
+    for (t, y) in obs.iter().enumerate().skip(7) {
+        resumed.assimilate(&preds(t), y, &cov(t)).unwrap();
     }
     assert_eq!(resumed, straight);
     assert!(resumed
@@ -580,4 +580,23 @@ fn ess_targeted_scales_are_flagged_and_hit_their_targets() {
     }
     let plain = run_filter(&Line, &samples, &obs, &[], &noise).unwrap();
     assert!(!plain.state.cov_scaled && plain.reports.iter().all(|r| !r.ess_targeted));
+}
+
+#[test]
+fn a_masked_step_needs_no_usable_covariance() {
+    // Relative noise is zero where the measurement is zero (e.g. strains at loading step 0):
+    // an error if that step is assimilated, fine if it is masked.
+    let prior = line_prior();
+    let mut obs = line_observations();
+    obs[0][0] = 0.0;
+    let samples = prior
+        .map_unit_samples(&sample_unit(SamplerKind::Halton, 200, 2, 0).unwrap())
+        .unwrap();
+    let rel = NoiseModel::uniform(NoiseKind::RelativeToMeasurement(0.05), 1);
+    let e = run_filter(&Line, &samples, &obs, &[], &rel).unwrap_err();
+    assert!(matches!(e, FilterError::Covariance { step: 0, .. }), "{e}");
+    let mut mask = vec![false; T];
+    mask[0] = true;
+    let run = run_filter(&Line, &samples, &obs, &mask, &rel).unwrap();
+    assert!(run.reports[0].masked && run.log_evidence().is_finite());
 }
