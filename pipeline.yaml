@@ -33,6 +33,8 @@ packings:
 
 dem:
   contact_law: hm                       # cl (linear + moments) | hm (Hertz-Mindlin + moments)
+  moment_law: scaled                    # scaled: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn (both laws)
+                                        # yade: YADE's HM meaning (krot = beta_m N m/rad, twist uncapped)
   boundary: periodic                    # periodic (walls: not available yet)
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0

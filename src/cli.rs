@@ -33,6 +33,29 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         from_yade: Option<PathBuf>,
     },
+    /// Draw the ensemble of parameter vectors from the prior.
+    Sample,
+    /// Isotropic compaction of every particle to the confining stress (loading step 0).
+    Compact,
+    /// One axial strain increment of every particle, from the states of the step before.
+    Shear {
+        #[arg(long)]
+        step: usize,
+    },
+    /// Weights after a loading step, from its observations and the weights before.
+    Filter {
+        #[arg(long)]
+        step: usize,
+    },
+    /// Compaction, then shear and filter step after step; resumes from the files.
+    Assimilate {
+        /// Recompute from this loading step on (needs the states of the step before).
+        #[arg(long)]
+        from_step: Option<usize>,
+        /// Stop after this loading step (default: experiment.steps).
+        #[arg(long)]
+        to_step: Option<usize>,
+    },
     /// Summarise any demcal HDF5 file.
     Inspect {
         file: PathBuf,

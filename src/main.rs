@@ -1,6 +1,7 @@
 //! The `demcal` binary: parse arguments, run a stage, report. Nothing else lives here.
 
 mod cli;
+mod report;
 
 use clap::Parser;
 use cli::{Cli, Command};
@@ -12,9 +13,65 @@ fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Run => {
             let cfg = load()?;
-            for p in stages::prepare::run(&cfg, None)? {
-                let s = stages::inspect::summarize(&p.path)?;
-                print!("{}", stages::inspect::render_text(&s));
+            for p in stages::prepare::run_missing(&cfg)? {
+                println!(
+                    "prepared {}: {} grains, void ratio {:.3}",
+                    p.path.display(),
+                    p.packing.grains(),
+                    p.packing.void_ratio()
+                );
+            }
+            for c in stages::assimilate::run(&cfg, None, None)? {
+                print!("{}", report::calibration(&c));
+            }
+        }
+        Command::Sample => {
+            let cfg = load()?;
+            let (path, e) = stages::sample::run(&cfg)?;
+            println!(
+                "wrote {}: {} particles x {} parameters",
+                path.display(),
+                e.parameters.len(),
+                e.names.len()
+            );
+        }
+        Command::Compact => {
+            let cfg = load()?;
+            for &g in &cfg.config.packings.grains {
+                let s = stages::dem_steps::run_step(&cfg, g, 0)?;
+                println!("{}", report::step(&s));
+            }
+        }
+        Command::Shear { step } => {
+            let cfg = load()?;
+            if *step == 0 || *step > cfg.config.experiment.steps {
+                return Err(Error::input(format!(
+                    "--step {step}: expected 1..={} (experiment.steps); step 0 is `demcal compact`",
+                    cfg.config.experiment.steps
+                )));
+            }
+            for &g in &cfg.config.packings.grains {
+                let s = stages::dem_steps::run_step(&cfg, g, *step)?;
+                println!("{}", report::step(&s));
+            }
+        }
+        Command::Filter { step } => {
+            let cfg = load()?;
+            for &g in &cfg.config.packings.grains {
+                let f = stages::filter_step::run(&cfg, g, *step)?;
+                println!(
+                    "wrote {}: ESS {:.2}, ln evidence {:.3}, failed {}",
+                    f.path.display(),
+                    f.report.ess,
+                    f.report.log_evidence,
+                    f.report.n_failed
+                );
+            }
+        }
+        Command::Assimilate { from_step, to_step } => {
+            let cfg = load()?;
+            for c in stages::assimilate::run(&cfg, *from_step, *to_step)? {
+                print!("{}", report::calibration(&c));
             }
         }
         Command::Prepare { from_yade } => {

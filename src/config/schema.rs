@@ -172,6 +172,17 @@ pub enum ContactLawChoice {
     Hm,
 }
 
+/// The meaning of beta_m and eta_m in the moment law.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MomentLawChoice {
+    /// Both laws: kr = ktw = beta_m ks R1 R2, caps eta_m min(R1, R2) Fn on rolling and twisting.
+    Scaled,
+    /// YADE's own definitions (HM: krot = ktwist = beta_m absolute, rolling cap eta_m Rmean Fn,
+    /// twisting uncapped; CL as scaled), for comparisons with YADE and the paper's HM numbers.
+    Yade,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Boundary {
@@ -184,6 +195,8 @@ pub enum Boundary {
 #[serde(deny_unknown_fields, default)]
 pub struct Dem {
     pub contact_law: ContactLawChoice,
+    /// What beta_m and eta_m mean: `scaled` (dimensionless, both laws alike) or `yade`.
+    pub moment_law: MomentLawChoice,
     pub boundary: Boundary,
     /// Cundall local non-viscous damping coefficient (0 <= d < 1).
     pub damping: f64,
@@ -213,6 +226,7 @@ impl Default for Dem {
     fn default() -> Self {
         Dem {
             contact_law: ContactLawChoice::Hm,
+            moment_law: MomentLawChoice::Scaled,
             boundary: Boundary::Periodic,
             damping: 0.2,
             density_kg_m3: 2650.0,

@@ -1,8 +1,16 @@
 //! One thin module per subcommand: read inputs, call the engine/filter, write outputs.
 
+pub mod assimilate;
+pub mod dem_steps;
 pub mod export;
+pub mod filter_step;
 pub mod inspect;
+pub mod layout;
+pub mod parallel;
 pub mod prepare;
+pub mod records;
+pub mod sample;
+pub mod setup;
 
 use crate::config::{Resolved, Section};
 use crate::error::Result;

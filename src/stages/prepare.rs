@@ -1,15 +1,22 @@
 //! `demcal prepare`: one stress-free packing per grain count, written to
 //! `<run>/prepare/packing_N<Ng>.h5`, made by random sequential addition or read from YADE.
 
-use super::{header, sha256_hex};
-use crate::config::{Resolved, Section};
+use super::sha256_hex;
+use crate::config::Resolved;
 use crate::error::{Error, Result};
 use crate::packing::{cloud, yade_text, Packing};
 use crate::store::packing_file;
+use crate::store::Header;
 use std::path::{Path, PathBuf};
 
-/// The configuration sections a packing depends on.
-pub const SECTIONS: [Section; 1] = [Section::Packings];
+fn packing_header(cfg: &Resolved, grains: usize, imported_sha256: Option<&str>) -> Result<Header> {
+    Ok(Header {
+        stage: packing_file::STAGE.into(),
+        config_sha256: cfg.config_sha256(),
+        inputs_sha256: super::layout::packing_key(cfg, grains, imported_sha256),
+        created_utc: crate::store::run_started_utc(&cfg.run_dir)?,
+    })
+}
 
 /// What `prepare` made: one entry per grain count.
 pub struct Prepared {
@@ -53,13 +60,13 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
                 cfg.config.dem.max_overlap_ratio
             )));
         }
-        let hdr = header(cfg, packing_file::STAGE, &SECTIONS, &[&sha256_hex(&bytes)])?;
+        let hdr = packing_header(cfg, n, Some(&sha256_hex(&bytes)))?;
         let path = packing_file::write(&packing_file::path(&cfg.run_dir, n), &hdr, &packing, None)?;
         return Ok(vec![Prepared { path, packing }]);
     }
-    let hdr = header(cfg, packing_file::STAGE, &SECTIONS, &[])?;
     let mut out = Vec::new();
     for &n in &k.grains {
+        let hdr = packing_header(cfg, n, None)?;
         let spec = cloud::CloudSpec {
             grains: n,
             sieve_diameters: k.grading.sieve_diameters_mm.clone(),
@@ -96,4 +103,26 @@ pub fn load(cfg: &Resolved, grains: usize) -> Result<Packing> {
         )));
     }
     Ok(p)
+}
+
+/// Make the packings that are missing or were made under another `packings` section; keep
+/// the others (densification is expensive). Returns what was made.
+pub fn run_missing(cfg: &Resolved) -> Result<Vec<Prepared>> {
+    let missing: Vec<usize> = cfg
+        .config
+        .packings
+        .grains
+        .iter()
+        .cloned()
+        .filter(|&n| {
+            let key = super::layout::packing_key(cfg, n, None);
+            packing_file::read(&packing_file::path(&cfg.run_dir, n), Some(&key)).is_err()
+        })
+        .collect();
+    if missing.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut only = cfg.clone();
+    only.config.packings.grains = missing;
+    run(&only, None)
 }

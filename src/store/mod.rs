@@ -355,6 +355,16 @@ impl Reader {
         self.root().map(|g| g.link_exists(name)).unwrap_or(false)
     }
 
+    /// True when dataset `name` holds floating-point numbers (HDF5 would convert silently).
+    pub fn is_float(&self, name: &str) -> Result<bool> {
+        let ds = self.resolve(name)?;
+        let d = ds
+            .dtype()
+            .and_then(|t| t.to_descriptor())
+            .map_err(|e| h5err(&self.path, &format!("reading the type of {name}"), e))?;
+        Ok(matches!(d, hdf5::types::TypeDescriptor::Float(_)))
+    }
+
     /// A float dataset: values (row-major) and shape.
     pub fn f64_array(&self, name: &str) -> Result<(Vec<f64>, Vec<usize>)> {
         let ds = self.resolve(name)?;

@@ -1,0 +1,52 @@
+//! The text the binary prints at the end of a stage (formatting only).
+
+use demcal::stages::assimilate::Calibration;
+use demcal::stages::dem_steps::StepSummary;
+
+pub fn step(s: &StepSummary) -> String {
+    let failed = s.outcomes.iter().filter(|o| o.record().is_none()).count();
+    format!(
+        "wrote {}: {} particles, {failed} failed, {:.1} s",
+        s.path.display(),
+        s.outcomes.len(),
+        s.wall_s
+    )
+}
+
+pub fn calibration(c: &Calibration) -> String {
+    let mut t = format!(
+        "\nCalibration on {} grains, loading steps 1..{}: ESS {:.2}, ln evidence {:.3}, {} particle(s) failed, {:.0} s\n",
+        c.grains, c.last_step, c.ess, c.log_evidence, c.failed, c.wall_s
+    );
+    t += &format!(
+        "  {:<20} {:>12} {:>12} {:>12} {:>12}\n",
+        "parameter", "mean", "std", "2.5 %", "97.5 %"
+    );
+    for p in &c.summary.params {
+        let q = |prob: f64| {
+            p.quantiles
+                .iter()
+                .find(|q| (q.probability - prob).abs() < 1e-9)
+                .map(|q| q.value)
+                .unwrap_or(f64::NAN)
+        };
+        t += &format!(
+            "  {:<20} {:>12.4} {:>12.4} {:>12.4} {:>12.4}\n",
+            p.name,
+            p.mean,
+            p.std,
+            q(0.025),
+            q(0.975)
+        );
+    }
+    if let Some(best) = c.summary.top.first() {
+        let vals: Vec<String> = best.params.iter().map(|v| format!("{v:.4}")).collect();
+        t += &format!(
+            "  best particle #{} (weight {:.3}): [{}]\n",
+            best.index,
+            best.weight,
+            vals.join(", ")
+        );
+    }
+    t
+}

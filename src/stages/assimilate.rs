@@ -1,0 +1,138 @@
+//! `demcal assimilate [--from-step t] [--to-step T]`: compaction, then shear and filter step
+//! after step for every particle, resuming from whatever the run directory already holds.
+//!
+//! The loop is the paper's: predict (every particle's DEM one loading step on), weight
+//! (against the recording at that step), carry the weights on. Every step ends in files, so a
+//! run killed anywhere continues where it was and ends with the same bytes.
+
+use super::dem_steps;
+use super::filter_step;
+use super::sample;
+use crate::config::Resolved;
+use crate::error::{Error, Result};
+use crate::filter::PosteriorSummary;
+use std::time::Instant;
+
+/// Where a calibration ended, for the closing summary.
+pub struct Calibration {
+    pub grains: usize,
+    pub last_step: usize,
+    pub ess: f64,
+    pub log_evidence: f64,
+    pub failed: usize,
+    pub summary: PosteriorSummary,
+    pub wall_s: f64,
+}
+
+/// Run (or resume) the calibration of every grain count.
+pub fn run(
+    cfg: &Resolved,
+    from_step: Option<usize>,
+    to_step: Option<usize>,
+) -> Result<Vec<Calibration>> {
+    let steps = cfg.config.experiment.steps;
+    let last = to_step.unwrap_or(steps);
+    if last == 0 || last > steps {
+        return Err(Error::input(format!(
+            "--to-step {last}: expected 1..={steps} (experiment.steps)"
+        )));
+    }
+    if let Some(f) = from_step {
+        if f == 0 || f > last {
+            return Err(Error::input(format!(
+                "--from-step {f}: expected 1..={last}"
+            )));
+        }
+    }
+    sample::load_or_run(cfg)?;
+    let mut out = Vec::new();
+    for &grains in &cfg.config.packings.grains {
+        out.push(one(cfg, grains, from_step, last)?);
+    }
+    Ok(out)
+}
+
+fn one(
+    cfg: &Resolved,
+    grains: usize,
+    from_step: Option<usize>,
+    last: usize,
+) -> Result<Calibration> {
+    let started = Instant::now();
+    let ckey = dem_steps::compact_key(cfg, grains)?;
+    if from_step.is_none() && !dem_steps::is_done(cfg, grains, &ckey, 0) {
+        let s = dem_steps::run_step(cfg, grains, 0)?;
+        let failed = s.outcomes.iter().filter(|o| o.record().is_none()).count();
+        eprintln!(
+            "N{grains} compaction: {} particles, {failed} failed, {:.1} s",
+            s.outcomes.len(),
+            s.wall_s
+        );
+        report_failures(&s.outcomes, 0);
+    }
+    let mut done = None;
+    for t in from_step.unwrap_or(1)..=last {
+        let rerun = from_step.is_some();
+        let shear_done = !rerun && dem_steps::is_done(cfg, grains, &ckey, t);
+        let filter_done = shear_done && filter_step::is_done(cfg, grains, &ckey, t);
+        if filter_done {
+            dem_steps::prune_states(cfg, grains, t - 1);
+            continue;
+        }
+        let t0 = Instant::now();
+        if !shear_done {
+            let s = dem_steps::run_step(cfg, grains, t)?;
+            report_failures(&s.outcomes, t);
+        }
+        let f = filter_step::run(cfg, grains, t)?;
+        dem_steps::prune_states(cfg, grains, t - 1);
+        eprintln!(
+            "N{grains} step {t:>3}/{last}: ESS {:.1}{}, ln evidence {:.2}, failed {}, {:.1} s",
+            f.report.ess,
+            if f.report.masked { " (masked)" } else { "" },
+            f.report.log_evidence,
+            f.report.n_failed,
+            t0.elapsed().as_secs_f64()
+        );
+        if f.report.ess_collapsed {
+            eprintln!("N{grains} step {t}: the effective sample size collapsed to one particle; later weights rest on it alone");
+        }
+        done = Some(f);
+    }
+    let ensemble = sample::load(cfg)?;
+    let state = match done {
+        Some(f) => f.state,
+        None => filter_step::read_state(cfg, grains, &ckey, last, ensemble.parameters.len())?,
+    };
+    let prior = super::setup::prior(cfg)?;
+    let summary = crate::filter::summarize(
+        &prior,
+        &ensemble.parameters,
+        &state.log_weights,
+        &Default::default(),
+    )
+    .map_err(|e| Error::failed(e.to_string()))?;
+    Ok(Calibration {
+        grains,
+        last_step: last,
+        ess: state.ess(),
+        log_evidence: state.log_evidence,
+        failed: state.n_failed(),
+        summary,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+fn report_failures(outcomes: &[super::records::Outcome], step: usize) {
+    for (i, o) in outcomes.iter().enumerate() {
+        if let super::records::Outcome::Failed {
+            reason,
+            loading_step,
+        } = o
+        {
+            if *loading_step == step {
+                eprintln!("  particle {i} failed at loading step {step}: {reason}");
+            }
+        }
+    }
+}

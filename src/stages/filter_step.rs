@@ -1,0 +1,240 @@
+//! `demcal filter --step t`: the weights after loading step t from the DEM observations at t,
+//! the weights at t-1 and the recording (METHOD.md, sequential importance sampling).
+
+use super::dem_steps;
+use super::layout;
+use super::records::Outcome;
+use super::sample;
+use super::setup;
+use crate::config::{Observable, Resolved};
+use crate::error::{Error, Result};
+use crate::filter::{
+    summarize, EssTarget, FilterState, PosteriorSummary, StepReport, SummaryOptions,
+};
+use crate::store::{self, Expect, Header, Reader, Writer};
+use std::path::PathBuf;
+
+pub const STAGE: &str = "filter";
+
+/// What `filter --step t` computed.
+pub struct FilterStep {
+    pub path: PathBuf,
+    pub state: FilterState,
+    pub report: StepReport,
+    pub summary: PosteriorSummary,
+}
+
+/// The filter state after step t (t = 0: uniform weights over the ensemble).
+pub fn read_state(
+    cfg: &Resolved,
+    grains: usize,
+    compact_key: &str,
+    step: usize,
+    particles: usize,
+) -> Result<FilterState> {
+    if step == 0 {
+        return Ok(FilterState::new(particles));
+    }
+    let key = layout::filter_key(cfg, compact_key, step);
+    let rerun = format!("demcal filter --step {step}");
+    let r = Reader::open(
+        &layout::filter_file(cfg, grains, step),
+        &Expect {
+            stage: STAGE,
+            inputs_sha256: Some(&key),
+            rerun: &rerun,
+        },
+    )?;
+    let json = r.str_attr("", "filter_state_json")?;
+    serde_json::from_str(&json).map_err(|e| {
+        Error::input(format!(
+            "{}: filter state unreadable ({e}); rerun `{rerun}`",
+            r.path.display()
+        ))
+    })
+}
+
+/// True when the weights of step t exist for this configuration.
+pub fn is_done(cfg: &Resolved, grains: usize, compact_key: &str, step: usize) -> bool {
+    let key = layout::filter_key(cfg, compact_key, step);
+    Reader::open(
+        &layout::filter_file(cfg, grains, step),
+        &Expect {
+            stage: STAGE,
+            inputs_sha256: Some(&key),
+            rerun: "",
+        },
+    )
+    .is_ok()
+}
+
+fn prediction(cfg: &Resolved, o: &Outcome) -> Option<Vec<f64>> {
+    let r = o.record()?;
+    Some(
+        cfg.config
+            .filter
+            .observables
+            .iter()
+            .map(|ob| match ob {
+                Observable::StressRatio => r.stress_ratio,
+                Observable::VolumetricStrain => r.volumetric_strain,
+                Observable::RadialStrain => r.radial_strain,
+            })
+            .collect(),
+    )
+}
+
+/// Weight the particles at loading step `step` (>= 1) and write `<run>/filter/N<g>/step_<t>.h5`.
+pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
+    if step == 0 || step > cfg.config.experiment.steps {
+        return Err(Error::input(format!(
+            "--step {step}: expected a loading step in 1..={}",
+            cfg.config.experiment.steps
+        )));
+    }
+    let ensemble = sample::load(cfg)?;
+    let ckey = dem_steps::compact_key(cfg, grains)?;
+    let n = ensemble.parameters.len();
+    let mut state = read_state(cfg, grains, &ckey, step - 1, n).map_err(|e| {
+        Error::input(format!(
+            "{e}\n  the weights at step {step} need those at step {}",
+            step - 1
+        ))
+    })?;
+    let outcomes = dem_steps::read_outcomes(cfg, grains, &ckey, step)?;
+    if outcomes.len() != n {
+        return Err(Error::input(format!(
+            "step {step}: {} particles observed, the ensemble has {n}",
+            outcomes.len()
+        )));
+    }
+    let predictions: Vec<Option<Vec<f64>>> = outcomes.iter().map(|o| prediction(cfg, o)).collect();
+    let masked = cfg.config.experiment.masked_steps.contains(&step);
+    let report = if masked {
+        let failed: Vec<usize> = (0..n)
+            .filter(|&i| predictions[i].is_none() && state.failed_at[i].is_none())
+            .collect();
+        if !failed.is_empty() {
+            state
+                .mark_failed(&failed, step)
+                .map_err(|e| Error::failed(e.to_string()))?;
+        }
+        state.skip_masked()
+    } else {
+        let observed = setup::observed(cfg);
+        let cov = setup::noise_model(cfg)?
+            .covariance(&observed, step - 1)
+            .map_err(|e| Error::failed(format!("loading step {step}: {e}")))?;
+        let target = cfg.config.filter.ess_target.map(EssTarget::new);
+        state
+            .assimilate_with(&predictions, &observed[step - 1], &cov, target.as_ref())
+            .map_err(|e| Error::failed(format!("loading step {step}: {e}")))?
+    };
+    let prior = setup::prior(cfg)?;
+    let summary = summarize(
+        &prior,
+        &ensemble.parameters,
+        &state.log_weights,
+        &SummaryOptions::default(),
+    )
+    .map_err(|e| Error::failed(format!("loading step {step}: {e}")))?;
+    let key = layout::filter_key(cfg, &ckey, step);
+    let path = write(cfg, grains, step, &key, &state, &report, &summary)?;
+    Ok(FilterStep {
+        path,
+        state,
+        report,
+        summary,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    key: &str,
+    state: &FilterState,
+    report: &StepReport,
+    summary: &PosteriorSummary,
+) -> Result<PathBuf> {
+    let header = Header {
+        stage: STAGE.into(),
+        config_sha256: cfg.config_sha256(),
+        inputs_sha256: key.into(),
+        created_utc: store::run_started_utc(&cfg.run_dir)?,
+    };
+    let w = Writer::create(&layout::filter_file(cfg, grains, step), &header)?;
+    let root = w.root();
+    let n = state.n_particles();
+    root.u64_attr("step", step as u64)?;
+    root.u64_attr("grains", grains as u64)?;
+    root.u64_attr("particles", n as u64)?;
+    root.u64_attr("masked", report.masked as u64)?;
+    root.f64_attr("ess", report.ess)?;
+    root.f64_attr("log_evidence_increment", report.log_evidence_increment)?;
+    root.f64_attr("log_evidence", report.log_evidence)?;
+    root.f64_attr("covariance_scale", report.cov_scale)?;
+    root.u64_attr("ess_targeted", report.ess_targeted as u64)?;
+    root.u64_attr("failed_particles", report.n_failed as u64)?;
+    let json = serde_json::to_string(state).map_err(|e| Error::failed(e.to_string()))?;
+    root.str_attr("filter_state_json", &json)?;
+    root.f64_array(
+        "log_weight",
+        &[n],
+        &state.log_weights,
+        "1",
+        "normalised log weights (-inf: failed)",
+    )?;
+    root.f64_array("weight", &[n], &state.weights(), "1", "normalised weights")?;
+    let d = summary.params.len();
+    let names: Vec<String> = summary.params.iter().map(|p| p.name.clone()).collect();
+    root.str_list("parameter_names", &names, "order of the posterior columns")?;
+    let col = |f: &dyn Fn(&crate::filter::summary::ParamSummary) -> f64| {
+        summary.params.iter().map(f).collect::<Vec<f64>>()
+    };
+    root.f64_array(
+        "posterior_mean",
+        &[d],
+        &col(&|p| p.mean),
+        "see the ensemble's parameter_units",
+        "weighted mean",
+    )?;
+    root.f64_array(
+        "posterior_std",
+        &[d],
+        &col(&|p| p.std),
+        "see the ensemble's parameter_units",
+        "weighted standard deviation",
+    )?;
+    let q = summary
+        .params
+        .first()
+        .map(|p| p.quantiles.len())
+        .unwrap_or(0);
+    let qv: Vec<f64> = summary
+        .params
+        .iter()
+        .flat_map(|p| p.quantiles.iter().map(|q| q.value))
+        .collect();
+    let qp: Vec<f64> = summary
+        .params
+        .first()
+        .map(|p| p.quantiles.iter().map(|q| q.probability).collect())
+        .unwrap_or_default();
+    root.f64_array(
+        "posterior_quantiles",
+        &[d, q],
+        &qv,
+        "see the ensemble's parameter_units",
+        "weighted quantiles, one row per parameter",
+    )?;
+    root.f64_array(
+        "quantile_probabilities",
+        &[q],
+        &qp,
+        "1",
+        "probabilities of posterior_quantiles' columns",
+    )?;
+    w.commit()
+}

@@ -1,0 +1,127 @@
+//! Where each stage's files live in the run directory, and the input hashes that tie a file
+//! to the configuration and the files it was made from.
+
+use crate::config::Resolved;
+use sha2::{Digest, Sha256};
+use std::path::PathBuf;
+
+/// `<run>/<stage>/N<grains>/step_<t>.h5` (three digits, more when needed).
+pub fn step_file(cfg: &Resolved, stage: &str, grains: usize, step: usize) -> PathBuf {
+    cfg.run_dir
+        .join(stage)
+        .join(format!("N{grains}"))
+        .join(format!("step_{step:03}.h5"))
+}
+
+/// Outcomes of loading step t (0 = after isotropic compaction).
+pub fn outcomes_file(cfg: &Resolved, grains: usize, step: usize) -> PathBuf {
+    step_file(
+        cfg,
+        if step == 0 { "compact" } else { "shear" },
+        grains,
+        step,
+    )
+}
+
+/// Full DEM states of every particle after loading step t.
+pub fn states_file(cfg: &Resolved, grains: usize, step: usize) -> PathBuf {
+    step_file(cfg, "states", grains, step)
+}
+
+/// Weights after loading step t.
+pub fn filter_file(cfg: &Resolved, grains: usize, step: usize) -> PathBuf {
+    step_file(cfg, "filter", grains, step)
+}
+
+/// Wall times of a stage file (kept apart: clocks would break byte identity).
+pub fn timing_file(data_file: &std::path::Path) -> PathBuf {
+    data_file.with_extension("timing.json")
+}
+
+pub fn ensemble_file(cfg: &Resolved) -> PathBuf {
+    cfg.run_dir.join("sample").join("ensemble.h5")
+}
+
+fn hash(parts: &[&str]) -> String {
+    let mut h = Sha256::new();
+    for p in parts {
+        h.update(p.as_bytes());
+        h.update(b"\x1f");
+    }
+    crate::config::hex(&h.finalize())
+}
+
+fn json<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+/// A packing of `grains` grains depends on the packings section (but not on the other grain
+/// counts listed) and, once densified, on the preparation settings of the DEM.
+pub fn packing_key(cfg: &Resolved, grains: usize, imported_sha256: Option<&str>) -> String {
+    let k = &cfg.config.packings;
+    let d = &cfg.config.dem;
+    hash(&[
+        "packing",
+        &grains.to_string(),
+        &json(&(
+            &k.grading,
+            k.target_void_ratio,
+            k.specimen_size_m,
+            k.cloud_solid_fraction,
+            k.seed,
+        )),
+        &json(&(
+            d.preparation_friction_deg,
+            d.preparation_friction_factor,
+            d.density_kg_m3,
+        )),
+        imported_sha256.unwrap_or(""),
+    ])
+}
+
+/// The ensemble depends on the priors and the sampler.
+pub fn ensemble_key(cfg: &Resolved) -> String {
+    let f = &cfg.config.filter;
+    hash(&[
+        "ensemble",
+        &json(&cfg.config.priors),
+        &json(&(f.particles, f.sampler, f.seed, f.iterations)),
+    ])
+}
+
+/// Loading step 0 (compaction) depends on the ensemble, the packing file and the DEM settings.
+pub fn compact_key(cfg: &Resolved, packing_inputs: &str) -> String {
+    hash(&[
+        "compact",
+        &ensemble_key(cfg),
+        packing_inputs,
+        &json(&cfg.config.dem),
+        &json(&cfg.config.experiment.confining_stress_pa),
+    ])
+}
+
+/// Loading step t > 0 depends on step 0 and the loading program.
+pub fn shear_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
+    let e = &cfg.config.experiment;
+    hash(&[
+        "shear",
+        compact_key,
+        &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
+        &step.to_string(),
+    ])
+}
+
+/// Weights at step t depend on the DEM outputs up to t and the likelihood.
+pub fn filter_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
+    let f = &cfg.config.filter;
+    let e = &cfg.config.experiment;
+    hash(&[
+        "filter",
+        compact_key,
+        &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
+        &json(&(&f.observables, &f.noise, f.ess_target)),
+        &json(&e.masked_steps),
+        &cfg.recording.sha256,
+        &step.to_string(),
+    ])
+}
