@@ -30,6 +30,7 @@ packings:
   specimen_size_m: [0.05, 0.05, 0.10]   # specimen once at e0; the grains are scaled to fill it
   cloud_solid_fraction: 0.30            # solid fraction of the loose cloud (0.01-0.45)
   seed: 1
+  densify: true                         # densify the cloud to e0 with the DEM (false: keep the loose cloud)
 
 dem:
   contact_law: hm                       # cl (linear + moments) | hm (Hertz-Mindlin + moments)

@@ -130,6 +130,9 @@ pub struct Packings {
     pub cloud_solid_fraction: f64,
     /// Seed of the cloud generator.
     pub seed: u64,
+    /// Densify the cloud with the DEM to `target_void_ratio` (the authors' protocol); false
+    /// keeps the loose cloud (for quick tests).
+    pub densify: bool,
 }
 
 /// A sieve curve: diameters (mm, increasing) and the cumulative mass fraction passing each.
@@ -159,6 +162,7 @@ impl Default for Packings {
             specimen_size_m: [0.05, 0.05, 0.10],
             cloud_solid_fraction: 0.30,
             seed: 1,
+            densify: true,
         }
     }
 }

@@ -71,6 +71,7 @@ fn one(
         report_failures(&s.outcomes, 0);
     }
     let mut done = None;
+    let mut collapse_told = false;
     for t in from_step.unwrap_or(1)..=last {
         let rerun = from_step.is_some();
         let shear_done = !rerun && dem_steps::is_done(cfg, grains, &ckey, t);
@@ -94,7 +95,8 @@ fn one(
             f.report.n_failed,
             t0.elapsed().as_secs_f64()
         );
-        if f.report.ess_collapsed {
+        if f.report.ess_collapsed && !collapse_told {
+            collapse_told = true;
             eprintln!("N{grains} step {t}: the effective sample size collapsed to one particle; later weights rest on it alone");
         }
         done = Some(f);

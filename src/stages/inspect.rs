@@ -97,11 +97,18 @@ pub fn render_text(s: &Value) -> String {
         );
         if let Some(d) = p.get("densification") {
             t += &format!(
-                "  densified to e = {:.4} at {:.0} Pa in {} DEM steps; friction {:?} deg\n",
+                "  densified to e = {:.4} at {:.0} Pa in {} DEM steps; friction {} deg\n",
                 d["void_ratio"].as_f64().unwrap_or(f64::NAN),
                 d["stress_pa"].as_f64().unwrap_or(f64::NAN),
                 d["dem_steps"],
                 d["friction_history_deg"]
+                    .as_array()
+                    .map(|v| v
+                        .iter()
+                        .map(|x| format!("{:.2}", x.as_f64().unwrap_or(f64::NAN)))
+                        .collect::<Vec<_>>()
+                        .join(" -> "))
+                    .unwrap_or_default()
             );
         }
     }

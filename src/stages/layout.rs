@@ -69,12 +69,20 @@ pub fn packing_key(cfg: &Resolved, grains: usize, imported_sha256: Option<&str>)
             k.specimen_size_m,
             k.cloud_solid_fraction,
             k.seed,
+            k.densify,
         )),
         &json(&(
+            d.contact_law,
+            d.moment_law,
             d.preparation_friction_deg,
             d.preparation_friction_factor,
             d.density_kg_m3,
+            d.density_scaling,
+            d.damping,
+            d.timestep_safety,
+            d.strain_rate_per_s,
         )),
+        &json(&cfg.config.experiment.confining_stress_pa),
         imported_sha256.unwrap_or(""),
     ])
 }

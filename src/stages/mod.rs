@@ -2,6 +2,7 @@
 
 pub mod assimilate;
 pub mod dem_steps;
+pub mod densify;
 pub mod export;
 pub mod filter_step;
 pub mod inspect;

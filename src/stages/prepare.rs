@@ -78,6 +78,11 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
         };
         let packing = cloud::make_cloud(&spec)
             .map_err(|e| Error::input(format!("packings (N = {n}): {e}")))?;
+        let packing = if k.densify {
+            super::densify::densify(cfg, &packing)?
+        } else {
+            packing
+        };
         let path = packing_file::write(
             &packing_file::path(&cfg.run_dir, n),
             &hdr,
