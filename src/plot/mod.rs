@@ -11,6 +11,20 @@
 //! - Output is deterministic: same inputs, same bytes (no timestamps unless the caller gives one).
 //! - Bad input (inconsistent lengths, NaN, nothing recorded yet) gives a [`PlotError`] naming
 //!   what was expected, or a panel marked "no data", never a panic.
+//!
+//! Filling the data from a run (the caller's side):
+//! - one [`data::StepRecord`] per filter step file reached so far (a partial run simply has
+//!   fewer; figures and report mark it);
+//! - [`data::PosteriorSnapshot`]s at the density steps (default
+//!   [`figures::DEFAULT_DENSITY_STEPS`]) and at the last step reached (the corner plot uses
+//!   the snapshot with the highest step);
+//! - [`data::FitCurves`] from every particle's observation history and the last weights:
+//!   [`stats::top_k`] picks the best particles, [`stats::ensemble_band`] gives the band;
+//! - for the report, the numbers as the filter files hold them ([`data::ReportData`]); the
+//!   report prints them and recomputes nothing.
+//!
+//! [`figures::standard_set`] draws every figure that applies, with file names, for
+//! `demcal plot`; [`report::render_html`] makes `demcal report`'s page.
 
 pub mod data;
 pub mod figures;

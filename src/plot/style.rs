@@ -1,14 +1,14 @@
 //! Colours, line styles, markers and text sizes shared by every figure.
 //!
 //! Series are told apart three ways at once (colour, dash pattern, marker) so that a greyscale
-//! print or a colour-blind reader still can. The colours are the Okabe-Ito set, reordered so
-//! neighbours differ in lightness too.
+//! print or a colour-blind reader still can. The colours are the Okabe-Ito set, ordered so
+//! that the first five also differ from their neighbours in lightness.
 
 use plotters::style::{FontDesc, FontFamily, FontStyle, RGBColor, ShapeStyle};
 
 use super::font::FAMILY;
 
-/// Colour-blind-safe colours, ordered so consecutive ones differ in lightness.
+/// Colour-blind-safe colours; the first five differ from their neighbours in lightness.
 pub(crate) const PALETTE: [RGBColor; 7] = [
     RGBColor(0, 0, 0),       // black
     RGBColor(0, 114, 178),   // blue
@@ -135,5 +135,38 @@ pub(crate) fn band_fill(color: RGBColor, alpha: f64) -> ShapeStyle {
         color: plotters::style::Color::mix(&color, alpha),
         filled: true,
         stroke_width: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn luminance(c: RGBColor) -> f64 {
+        0.299 * c.0 as f64 + 0.587 * c.1 as f64 + 0.114 * c.2 as f64
+    }
+
+    #[test]
+    fn series_stay_distinct_in_greyscale() {
+        // The first four series (runs, steps) differ in dash pattern and marker both, so
+        // greyscale alone never has to tell them apart.
+        for i in 0..4 {
+            for j in (i + 1)..4 {
+                let (a, b) = (SeriesStyle::nth(i), SeriesStyle::nth(j));
+                assert!(
+                    a.dash != b.dash && a.marker != b.marker,
+                    "series {i} and {j}"
+                );
+            }
+        }
+        // And neighbouring colours differ in lightness as well.
+        for k in 0..4 {
+            let d = (luminance(PALETTE[k]) - luminance(PALETTE[k + 1])).abs();
+            assert!(
+                d >= 10.0,
+                "colours {k} and {} differ by {d:.0} in lightness",
+                k + 1
+            );
+        }
     }
 }

@@ -127,6 +127,24 @@ fn figure2_densities_and_corner() {
 }
 
 #[test]
+fn figure2_posterior_comparison_of_runs() {
+    let runs = fixture::two_runs();
+    let png = figures::posterior_comparison(&runs, Format::Png).unwrap();
+    keep("fig2_comparison.png", &png);
+    let img = assert_png_has_plot(&png, 1, "posterior comparison");
+    assert!(
+        count_colour(&img, colour(1), 10) > 300,
+        "second run's curves missing"
+    );
+    let svg = figures::posterior_comparison(&runs, Format::Svg).unwrap();
+    assert_svg(
+        &svg,
+        &["CL, 1000 grains, step 100", "HM, 1000 grains, step 100"],
+        "comparison",
+    );
+}
+
+#[test]
 fn figure3_fit_curves() {
     let run = &fixture::two_runs()[0];
     let png = figures::fit_curves(run, Format::Png).unwrap();
@@ -138,6 +156,14 @@ fn figure3_fit_curves() {
     );
     let svg = figures::fit_curves(run, Format::Svg).unwrap();
     keep("fig3.svg", &svg);
+    // The broad posterior has a visible band (grey 150 at 35 % over white).
+    let png = figures::fit_curves(&fixture::two_runs()[1], Format::Png).unwrap();
+    keep("fig3_broad.png", &png);
+    let img = assert_png_has_plot(&png, 3, "figure 3, broad posterior");
+    assert!(
+        count_colour(&img, [218, 218, 218], 3) > 5000,
+        "weighted band not drawn"
+    );
     assert_svg(
         &svg,
         &[
@@ -312,9 +338,61 @@ fn standard_set_names_every_figure() {
         "filter_health",
         "dem_cost",
         "fig2_densities_cl_1000_grains",
+        "fig2_posterior_comparison",
         "fig2_corner_hm_1000_grains",
         "fig3_fit_hm_1000_grains",
     ] {
         assert!(stems.iter().any(|x| x == s), "missing {s} in {stems:?}");
+    }
+}
+
+#[test]
+fn odd_values_never_panic() {
+    use crate::plot::data::RunData;
+    let odd = [
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        -1e300,
+        1e300,
+        0.0,
+        -5.0,
+        1e-300,
+    ];
+    for (k, &v) in odd.iter().enumerate() {
+        let mut run: RunData = fixture::two_runs().remove(1);
+        for s in run.steps.iter_mut().skip(k).step_by(7) {
+            s.mean[0] = v;
+            s.std[k % 5] = v;
+            s.ess = v;
+            s.log_evidence_increment = v;
+            s.wall_time_s = Some(v);
+        }
+        for snap in run.snapshots.iter_mut() {
+            snap.values[k][0] = v;
+            snap.values[k + 1][4] = v;
+        }
+        if let Some(fit) = &mut run.fit {
+            fit.axial_strain_pct[k] = v;
+            fit.observables[0].recorded[k + 3] = v;
+            fit.observables[1].band_low[k] = v;
+            fit.observables[0].top[0][k + 1] = v;
+        }
+        let runs = vec![run.clone()];
+        for format in [Format::Png, Format::Svg] {
+            // Either drawn or refused with a message; never a panic.
+            for fig in figures::standard_set(&runs, &DEFAULT_DENSITY_STEPS, format) {
+                if let Err(e) = &fig.result {
+                    assert!(!e.to_string().is_empty());
+                }
+            }
+        }
+        let mut maps = fixture::residual_maps();
+        maps[0].bias_sigma[0][0] = v;
+        let _ = figures::residual_maps(&maps, Format::Png);
+        let mut overlay = fixture::overlay();
+        overlay.observables[0].before[k] = v;
+        overlay.flagged_ranges_pct.push((v, 2.0));
+        let _ = figures::diagnose_overlay(&overlay, Format::Png);
     }
 }

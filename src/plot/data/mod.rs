@@ -46,13 +46,13 @@ pub struct StepRecord {
     pub mean: Vec<f64>,
     /// Weighted standard deviation of each parameter.
     pub std: Vec<f64>,
-    /// Effective sample size after this step's update [particles].
+    /// Effective sample size after this step's update, in particles.
     pub ess: f64,
     /// ln p(y_t | y_1:t-1), this step's increment of the log evidence.
     pub log_evidence_increment: f64,
     /// DEM time steps spent on this loading step, summed over all particles (None if unknown).
     pub dem_steps: Option<u64>,
-    /// Wall-clock time of this loading step's shear stage [s] (None if unknown).
+    /// Wall-clock time of this loading step's shear stage, in seconds (None if unknown).
     pub wall_time_s: Option<f64>,
 }
 

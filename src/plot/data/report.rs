@@ -89,7 +89,7 @@ pub struct StageCost {
     pub stage: String,
     /// DEM time steps over all particles (None for stages that run no DEM).
     pub dem_steps: Option<u64>,
-    /// Wall-clock time [s].
+    /// Wall-clock time, in seconds.
     pub wall_time_s: Option<f64>,
 }
 

@@ -44,7 +44,11 @@ impl<'a> Evolution<'a> {
             .enumerate()
             .map(|(i, r)| Entry::line(format!("{} (weighted mean)", r.name), SeriesStyle::nth(i)))
             .collect();
-        legend.push(Entry::band("± 1 std", GREY, 0.35));
+        legend.push(Entry::band(
+            "± 1 std (shaded in the run's colour)",
+            GREY,
+            0.35,
+        ));
         Ok(Evolution {
             runs,
             params,

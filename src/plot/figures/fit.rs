@@ -9,12 +9,12 @@ use crate::plot::axes::{Axis, Panel, PanelLayout};
 use crate::plot::data::{FitCurves, RunData};
 use crate::plot::legend::Entry;
 use crate::plot::render::Figure;
-use crate::plot::style::{Marker, SeriesStyle, PALETTE, RECORDING};
+use crate::plot::style::{Marker, SeriesStyle, GREY, RECORDING};
 use crate::plot::PlotError;
 
 const WIDTH: u32 = 1500;
 const PANEL_H: u32 = 560;
-const BAND_COLOR: RGBColor = PALETTE[5];
+const BAND_COLOR: RGBColor = GREY;
 const BAND_ALPHA: f64 = 0.35;
 
 /// Style of the i-th best particle: the best is thick and solid, the others thinner and dashed.

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`parameter_evolution`] | Figure 1: weighted mean +/- 1 std of each parameter vs loading step, one curve per run |
 //! | [`posterior_densities`] | Figure 2: posterior density of each parameter at chosen steps |
+//! | [`posterior_comparison`] | Figure 2 across runs: each run's last stored posterior, overlaid |
 //! | [`corner`] | Figure 2: pair plot of the final posterior |
 //! | [`fit_curves`] | Figure 3: stress ratio and eps_v vs axial strain, recording, top-k, 5-95 % band |
 //! | [`filter_health`] | ESS, log-evidence increments and cumulative log evidence vs step |
@@ -49,7 +50,14 @@ pub fn posterior_densities(
     steps: &[u32],
     format: Format,
 ) -> Result<Vec<u8>, PlotError> {
-    render(&densities::Densities::new(run, steps)?, format)
+    render(&densities::Densities::at_steps(run, steps)?, format)
+}
+
+/// Figure 2 across runs: the last stored posterior of every run overlaid per parameter (do
+/// the posteriors of several packings of one law collapse, as the paper's scaling rule says?).
+/// Panels follow the first run's parameters; a run without snapshots is left out.
+pub fn posterior_comparison(runs: &[RunData], format: Format) -> Result<Vec<u8>, PlotError> {
+    render(&densities::Densities::final_of_runs(runs)?, format)
 }
 
 /// Figure 2 (pair plot): the final posterior (the run's last snapshot): marginal densities on
@@ -98,7 +106,8 @@ pub struct NamedFigure {
     pub result: Result<Vec<u8>, PlotError>,
 }
 
-/// Every figure that applies to `runs`: Figure 1, filter health and cost over all runs, then
+/// Every figure that applies to `runs`: Figure 1, filter health and cost over all runs, the
+/// posterior comparison when there are several runs, then
 /// per run Figure 2 (densities at `density_steps`, corner plot) and Figure 3 (when the run
 /// has fit curves). One figure failing does not stop the others.
 pub fn standard_set(runs: &[RunData], density_steps: &[u32], format: Format) -> Vec<NamedFigure> {
@@ -119,6 +128,13 @@ pub fn standard_set(runs: &[RunData], density_steps: &[u32], format: Format) -> 
             result: dem_cost(runs, format),
         },
     ];
+    if runs.len() > 1 {
+        out.push(NamedFigure {
+            file_stem: "fig2_posterior_comparison".into(),
+            title: "Figure 2: last stored posterior of each run".into(),
+            result: posterior_comparison(runs, format),
+        });
+    }
     let slugs = run_slugs(runs);
     for (run, slug) in runs.iter().zip(&slugs) {
         out.push(NamedFigure {

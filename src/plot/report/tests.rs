@@ -251,8 +251,8 @@ fn report_is_self_contained() {
             assert!(ok, "external{attr}{}", &value[..value.len().min(40)]);
         }
     }
-    // Figure 1, filter health, cost, 3 per run (the HM run also has fit curves), overlay, maps.
-    assert_eq!(payloads.len(), 3 + 3 + 3 + 2, "embedded figures");
+    // Figure 1, health, cost, comparison, 3 per run (both have fit curves), overlay, maps.
+    assert_eq!(payloads.len(), 4 + 3 + 3 + 2, "embedded figures");
     for p in &payloads {
         // Ink in the plot region (a partial run's density figure may hold one black curve only).
         assert_png_has_plot(&decode_base64(p), 0, "embedded figure");
