@@ -5,7 +5,7 @@
 
 use super::figures::{self, DEFAULT_DENSITY_STEPS};
 use super::fixture;
-use super::image_checks::{assert_png_has_plot, check_xml, count_colour};
+use super::image_checks::{assert_png_has_plot, check_xml, count_colour, decode_png, stats};
 use super::style::PALETTE;
 use super::Format;
 
@@ -394,5 +394,32 @@ fn odd_values_never_panic() {
         overlay.observables[0].before[k] = v;
         overlay.flagged_ranges_pct.push((v, 2.0));
         let _ = figures::diagnose_overlay(&overlay, Format::Png);
+    }
+}
+
+#[test]
+fn a_single_parameter_run_draws_every_figure() {
+    let mut run = fixture::two_runs().remove(1);
+    let keep_only = |v: &mut Vec<f64>| *v = vec![v[4]];
+    run.params = vec![run.params[4].clone()];
+    for s in &mut run.steps {
+        keep_only(&mut s.mean);
+        keep_only(&mut s.std);
+    }
+    for snap in &mut run.snapshots {
+        snap.values.iter_mut().for_each(keep_only);
+    }
+    if let Some(fit) = &mut run.fit {
+        fit.observables.truncate(1);
+    }
+    for fig in figures::standard_set(&[run], &DEFAULT_DENSITY_STEPS, Format::Png) {
+        let png = fig
+            .result
+            .unwrap_or_else(|e| panic!("{}: {e}", fig.file_stem));
+        keep(&format!("single_{}.png", fig.file_stem), &png);
+        // One panel leaves much white: ask for ink, not the fill of a multi-panel figure.
+        let img = decode_png(&png);
+        let ink = stats(&img, 0.03, 0.25, 0.97, 0.97).ink;
+        assert!(ink > 0.01, "{}: {:.1} % ink", fig.file_stem, 100.0 * ink);
     }
 }

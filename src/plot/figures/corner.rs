@@ -38,9 +38,12 @@ fn weighted_style() -> SeriesStyle {
     }
 }
 
+/// The best particle: a cross in the scatter panels, a dashed line on the diagonal (the legend
+/// shows both).
 fn best_style() -> SeriesStyle {
     SeriesStyle {
         marker: Marker::Cross,
+        dash: Dash::Dashed,
         ..SeriesStyle::solid(PALETTE[4], 2)
     }
 }
@@ -77,12 +80,19 @@ impl<'a> Corner<'a> {
                 Axis::fit(p.label(), &values, p.log_axis, p.bounds)
             })
             .collect();
-        let legend = vec![
-            Entry::marker("particle (prior sample)", prior_style()),
-            Entry::marker("weighted particle (area ∝ weight)", weighted_style()),
-            Entry::marker("best particle", best_style()),
-            Entry::line("marginal density", SeriesStyle::solid(PALETTE[1], 3)),
-        ];
+        let mut legend = Vec::new();
+        if run.params.len() > 1 {
+            legend.push(Entry::marker("particle (prior sample)", prior_style()));
+            legend.push(Entry::marker(
+                "weighted particle (area ∝ weight)",
+                weighted_style(),
+            ));
+        }
+        legend.push(Entry::line("best particle", best_style()));
+        legend.push(Entry::line(
+            "marginal density",
+            SeriesStyle::solid(PALETTE[1], 3),
+        ));
         Ok(Corner {
             run,
             snapshot,
@@ -176,8 +186,10 @@ impl Corner<'_> {
         panel.line(&x_data, &density, &SeriesStyle::solid(PALETTE[1], 3))?;
         if let Some(b) = self.best {
             let v = self.column(j)[b];
-            let mut s = SeriesStyle::solid(PALETTE[4], 2);
-            s.dash = Dash::Dashed;
+            let s = SeriesStyle {
+                marker: Marker::None,
+                ..best_style()
+            };
             panel.line(&[v, v], &[0.0, peak * 1.15], &s)?;
         }
         Ok(())
