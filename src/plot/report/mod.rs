@@ -106,6 +106,16 @@ fn summary(data: &ReportData) -> String {
         ],
         &rows,
     ));
+    for r in &data.runs {
+        let done = r.data.steps.last().map_or(0, |s| s.step);
+        if let Some(p) = r.steps_planned.filter(|&p| done < p) {
+            out.push_str(&format!(
+                "<p class=\"partial\">{}: partial run (still running or stopped) at step {done} \
+                 of {p}; its numbers and figures are those of the steps reached.</p>\n",
+                escape(&r.data.name)
+            ));
+        }
+    }
     if data.runs.len() > 1 {
         out.push_str(
             "<p class=\"note\">Evidences compare runs only when they share the recording, the \
