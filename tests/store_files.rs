@@ -18,7 +18,7 @@ fn prepare_is_byte_identical_on_rerun_and_inspect_reports() {
     let out = demcal(dir.path(), &["inspect", "stages/prepare/packing_N500.h5"]);
     let text = stdout(&out);
     assert!(
-        text.contains("packing: 500 grains") && text.contains("porosity 0.7000"),
+        text.contains("packing: 500 grains") && text.contains("densified to e = 0.6"),
         "{text}"
     );
     let out = demcal(

@@ -222,6 +222,10 @@ pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummar
             };
             (res, t0.elapsed().as_secs_f64())
         })?;
+        if store::crash_hook("DEMCAL_TEST_DIE_IN_STEP", step) {
+            // Test hook: a crash in the middle of a loading step, some particles done.
+            std::process::abort();
+        }
         for (k, ((outcome, snap), secs)) in results.into_iter().enumerate() {
             if let Some(s) = snap {
                 records::write_snapshot(&states.root().group(&particle_group(idx[k]))?, &s)?;

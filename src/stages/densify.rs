@@ -24,18 +24,40 @@ pub fn preparation_params(cfg: &Resolved) -> MicroParams {
         crate::dem::params::LawKind::Cl => MicroParams::YADE_CL,
         crate::dem::params::LawKind::Hm => MicroParams::YADE_HM,
     };
-    MicroParams { friction_deg: cfg.config.dem.preparation_friction_deg, ..base }
+    MicroParams {
+        friction_deg: cfg.config.dem.preparation_friction_deg,
+        ..base
+    }
 }
 
 /// Densify `cloud` in place of a copy; the result records e, the friction history and steps.
 pub fn densify(cfg: &Resolved, cloud: &Packing) -> Result<Packing> {
-    let positions: Vec<Vec3> = cloud.positions.iter().map(|x| Vec3::new(x[0], x[1], x[2])).collect();
-    let cell = Vec3::new(cloud.cell_size_m[0], cloud.cell_size_m[1], cloud.cell_size_m[2]);
+    let positions: Vec<Vec3> = cloud
+        .positions
+        .iter()
+        .map(|x| Vec3::new(x[0], x[1], x[2]))
+        .collect();
+    let cell = Vec3::new(
+        cloud.cell_size_m[0],
+        cloud.cell_size_m[1],
+        cloud.cell_size_m[2],
+    );
     let params = preparation_params(cfg);
-    let mut sim = Simulation::new(&cloud.radii, &positions, cell, setup::law(cfg), &params, setup::moment_mode(cfg), setup::settings(cfg))
-        .map_err(|e| Error::input(format!("densification: {e}")))?;
+    let mut sim = Simulation::new(
+        &cloud.radii,
+        &positions,
+        cell,
+        setup::law(cfg),
+        &params,
+        setup::moment_mode(cfg),
+        setup::settings(cfg),
+    )
+    .map_err(|e| Error::input(format!("densification: {e}")))?;
     let stress = 0.1 * cfg.config.experiment.confining_stress_pa;
-    let tol = Tolerances { step_budget: cfg.config.dem.step_budget.max(1_000_000), ..Tolerances::preparation() };
+    let tol = Tolerances {
+        step_budget: cfg.config.dem.step_budget.max(1_000_000),
+        ..Tolerances::preparation()
+    };
     let rec = triaxial::densify_by_friction_reduction(
         &mut sim,
         cfg.config.packings.target_void_ratio,
@@ -46,7 +68,12 @@ pub fn densify(cfg: &Resolved, cloud: &Packing) -> Result<Packing> {
         &setup::rates(cfg),
         &tol,
     )
-    .map_err(|e| Error::failed(format!("densification of the {}-grain cloud: {e}", cloud.grains())))?;
+    .map_err(|e| {
+        Error::failed(format!(
+            "densification of the {}-grain cloud: {e}",
+            cloud.grains()
+        ))
+    })?;
     let g = sim.grains();
     let size = sim.cell().size();
     Ok(Packing {
@@ -54,7 +81,10 @@ pub fn densify(cfg: &Resolved, cloud: &Packing) -> Result<Packing> {
         positions: g.pos.iter().map(|p| [p.x, p.y, p.z]).collect(),
         cell_size_m: [size.x, size.y, size.z],
         seed: cloud.seed,
-        origin: format!("{}, densified by friction reduction (demcal prepare)", cloud.origin),
+        origin: format!(
+            "{}, densified by friction reduction (demcal prepare)",
+            cloud.origin
+        ),
         densification: Some(Densification {
             void_ratio: rec.void_ratio,
             stress_pa: stress,

@@ -3,6 +3,7 @@
 use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// `dest` with `.tmp.<pid>` appended, in the same folder (a rename across folders may copy).
 pub fn temp_name(dest: &Path) -> PathBuf {
@@ -14,16 +15,30 @@ pub fn temp_name(dest: &Path) -> PathBuf {
     dest.with_file_name(name)
 }
 
+static PUBLISHED: AtomicUsize = AtomicUsize::new(0);
+
+/// True when the test variable `name` is set to `n` (or to anything non-numeric).
+pub fn crash_hook(name: &str, n: usize) -> bool {
+    match std::env::var(name) {
+        Ok(v) => v.trim().parse::<usize>().map(|k| k == n).unwrap_or(true),
+        Err(_) => false,
+    }
+}
+
 /// Flush `tmp` to disk and rename it onto `dest`; then flush the folder entry.
 pub fn publish(tmp: &Path, dest: &Path) -> Result<()> {
     let sync = |p: &Path| std::fs::File::open(p).and_then(|f| f.sync_all());
     sync(tmp).map_err(|e| Error::failed(format!("{}: cannot flush: {e}", tmp.display())))?;
-    if std::env::var_os("DEMCAL_TEST_DIE_BEFORE_RENAME").is_some() {
-        // Test hook: die as a crash would, between the write and the rename.
+    // Test hooks: die as a crash would, before or after the n-th rename of this process.
+    let n = PUBLISHED.fetch_add(1, Ordering::SeqCst) + 1;
+    if crash_hook("DEMCAL_TEST_DIE_BEFORE_RENAME", n) {
         std::process::abort();
     }
     std::fs::rename(tmp, dest)
         .map_err(|e| Error::failed(format!("{}: cannot rename into place: {e}", dest.display())))?;
+    if crash_hook("DEMCAL_TEST_DIE_AFTER_RENAME", n) {
+        std::process::abort();
+    }
     if let Some(dir) = dest.parent() {
         let _ = sync(if dir.as_os_str().is_empty() {
             Path::new(".")

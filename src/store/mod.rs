@@ -11,6 +11,8 @@ mod atomic;
 pub mod packing_file;
 mod time;
 
+#[doc(hidden)]
+pub use atomic::crash_hook;
 pub use atomic::write_atomically;
 pub use time::run_started_utc;
 
