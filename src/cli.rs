@@ -56,6 +56,28 @@ pub enum Command {
         #[arg(long)]
         to_step: Option<usize>,
     },
+    /// One drained triaxial simulation of one parameter set, one row per loading step.
+    Triax {
+        /// Contact law (default: dem.contact_law).
+        #[arg(long, value_parser = ["cl", "hm"])]
+        law: Option<String>,
+        /// Parameter, e.g. --param Ec=4.12e9 --param nu=0.064 --param mu=30.387 --param beta_m=0.148
+        /// --param eta_m=0.202 (unset ones: the authors' set of the law).
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
+        /// Packing: a demcal packing (.h5) or a YADE text packing (default: the prepared one).
+        #[arg(long)]
+        packing: Option<PathBuf>,
+        /// Loading steps (default: experiment.steps).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Write the curve as CSV.
+        #[arg(long, value_name = "OUT")]
+        csv: Option<PathBuf>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Summarise any demcal HDF5 file.
     Inspect {
         file: PathBuf,

@@ -85,6 +85,32 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
+        Command::Triax { law, params, packing, steps, csv, json } => {
+            let cfg = load()?;
+            let law = match law.as_deref() {
+                Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
+                None => stages::setup::law(&cfg),
+            };
+            let p = stages::triax::parse_params(law, params)?;
+            let pk = match packing {
+                Some(f) => stages::triax::read_packing(f)?,
+                None => stages::prepare::load(&cfg, cfg.config.packings.grains[0])?,
+            };
+            let n = steps.unwrap_or(cfg.config.experiment.steps);
+            let r = stages::triax::run(&cfg, &pk, law, stages::setup::moment_mode(&cfg), &p, n)?;
+            if let Some(f) = csv {
+                stages::triax::write_csv(f, &r)?;
+            }
+            let s = stages::triax::summary(&r);
+            if *json {
+                println!("{}", serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?);
+            } else {
+                print!("{}", report::triax(&s));
+            }
+            if let Some((t, why)) = &r.failure {
+                return Err(Error::failed(format!("the simulation failed at loading step {t}: {why}")));
+            }
+        }
         Command::Inspect { file, json } => {
             let s = stages::inspect::summarize(file)?;
             if *json {

@@ -50,3 +50,21 @@ pub fn calibration(c: &Calibration) -> String {
     }
     t
 }
+
+pub fn triax(s: &serde_json::Value) -> String {
+    let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    format!(
+        "compaction: e = {:.4} in {} DEM steps ({:.1} s)\nshear: {} loading steps, {} DEM steps, {:.1} s\npeak stress ratio {:.3} at axial strain {:.2} %; max contraction {:.3} %; eps_v {:.3} % at {:.2} %\n",
+        f("void_ratio_after_compaction"),
+        s["compaction_dem_steps"],
+        f("compaction_wall_s"),
+        s["loading_steps"],
+        s["shear_dem_steps"],
+        f("shear_wall_s"),
+        f("peak_stress_ratio"),
+        100.0 * f("axial_strain_at_peak"),
+        100.0 * f("max_contraction"),
+        100.0 * f("final_volumetric_strain"),
+        100.0 * f("final_axial_strain"),
+    )
+}

@@ -12,6 +12,7 @@ pub mod prepare;
 pub mod records;
 pub mod sample;
 pub mod setup;
+pub mod triax;
 
 use crate::config::{Resolved, Section};
 use crate::error::Result;

@@ -1,0 +1,158 @@
+//! `demcal triax`: one full drained triaxial simulation of one parameter set (compaction, then
+//! the loading steps), one row per step: how a user looks at a single curve, and how demcal is
+//! compared with YADE (`bench/yade/`).
+
+use super::setup;
+use crate::config::Resolved;
+use crate::dem::math::Vec3;
+use crate::dem::params::{LawKind, MicroParams, MomentMode};
+use crate::dem::simulation::Simulation;
+use crate::dem::triaxial::{self, LoadingStepRecord};
+use crate::error::{Error, Result};
+use crate::packing::{yade_text, Packing};
+use crate::store::{packing_file, write_atomically, Reader};
+use serde_json::json;
+use std::path::Path;
+use std::time::Instant;
+
+/// What one simulation gave.
+pub struct TriaxRun {
+    pub compaction: LoadingStepRecord,
+    /// One record per loading step, with its wall time (s).
+    pub steps: Vec<(LoadingStepRecord, f64)>,
+    pub compaction_wall_s: f64,
+    /// The loading step it failed at and why, if it did.
+    pub failure: Option<(usize, String)>,
+}
+
+/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, or the ensemble names).
+pub fn parse_params(law: LawKind, given: &[String]) -> Result<MicroParams> {
+    let mut p = match law {
+        LawKind::Cl => MicroParams::YADE_CL,
+        LawKind::Hm => MicroParams::YADE_HM,
+    };
+    for g in given {
+        let (k, v) = g
+            .split_once('=')
+            .ok_or_else(|| Error::input(format!("--param {g}: expected NAME=VALUE, e.g. --param Ec=4.12e9")))?;
+        let v: f64 = v
+            .trim()
+            .parse()
+            .ok()
+            .filter(|x: &f64| x.is_finite())
+            .ok_or_else(|| Error::input(format!("--param {g}: expected a number after '='")))?;
+        match k.trim() {
+            "Ec" | "young_pa" | "E" => p.young_pa = v,
+            "log10_young_pa" | "log10_Ec" => p.young_pa = 10f64.powf(v),
+            "nu" | "poisson" | "nu_c" => p.poisson = v,
+            "mu" | "friction_deg" => p.friction_deg = v,
+            "beta_m" | "rolling_stiffness" => p.rolling_stiffness = v,
+            "eta_m" | "rolling_strength" => p.rolling_strength = v,
+            other => {
+                return Err(Error::input(format!(
+                    "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m or eta_m"
+                )))
+            }
+        }
+    }
+    p.validate(law).map_err(|e| Error::input(format!("--param: {e}")))?;
+    Ok(p)
+}
+
+/// Read a packing: a demcal packing file (.h5) or a YADE text packing.
+pub fn read_packing(path: &Path) -> Result<Packing> {
+    if path.extension().is_some_and(|e| e == "h5") {
+        let r = Reader::open_any(path)?;
+        return packing_file::read_from(&r);
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| Error::input(format!("{}: cannot read: {e}", path.display())))?;
+    yade_text::parse(&text, &path.display().to_string()).map_err(Error::input)
+}
+
+/// Run compaction and `steps` loading steps; a failure ends the run but keeps what was done.
+pub fn run(cfg: &Resolved, packing: &Packing, law: LawKind, mode: MomentMode, params: &MicroParams, steps: usize) -> Result<TriaxRun> {
+    let positions: Vec<Vec3> = packing.positions.iter().map(|x| Vec3::new(x[0], x[1], x[2])).collect();
+    let cell = Vec3::new(packing.cell_size_m[0], packing.cell_size_m[1], packing.cell_size_m[2]);
+    let mut sim = Simulation::new(&packing.radii, &positions, cell, law, params, mode, setup::settings(cfg))
+        .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
+    let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
+    let sigma = cfg.config.experiment.confining_stress_pa;
+    let t0 = Instant::now();
+    let compaction = triaxial::compact_isotropic(&mut sim, sigma, &rates, &tol)
+        .map_err(|e| Error::failed(format!("isotropic compaction failed: {e}")))?;
+    let compaction_wall_s = t0.elapsed().as_secs_f64();
+    triaxial::begin_shear(&mut sim, sigma, &rates, &tol);
+    let mut out = TriaxRun { compaction, steps: Vec::new(), compaction_wall_s, failure: None };
+    let d_eps = cfg.config.experiment.axial_strain_per_step;
+    for t in 1..=steps {
+        let t1 = Instant::now();
+        match triaxial::shear_increment(&mut sim, d_eps, sigma, &rates, &tol) {
+            Ok(r) => out.steps.push((r, t1.elapsed().as_secs_f64())),
+            Err(e) => {
+                out.failure = Some((t, e.to_string()));
+                break;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The CSV of a run: a units line, a header, one row per loading step (fractions, compression positive).
+pub fn csv(run: &TriaxRun) -> String {
+    let mut s = String::from("# units: strains as fractions (compression positive), stresses in Pa, wall_s in s\n");
+    s += "step,axial_strain,stress_ratio,radial_strain,volumetric_strain,p,q,void_ratio,coordination,unbalanced_force,max_overlap_ratio,dem_steps,wall_s\n";
+    let mut wall = 0.0;
+    for (i, (r, w)) in run.steps.iter().enumerate() {
+        wall += w;
+        s += &format!(
+            "{},{:.8e},{:.8e},{:.8e},{:.8e},{:.6e},{:.6e},{:.6e},{:.4},{:.3e},{:.4e},{},{:.3}\n",
+            i + 1,
+            r.axial_strain,
+            r.stress_ratio,
+            r.radial_strain,
+            r.volumetric_strain,
+            r.p_pa,
+            r.q_pa,
+            r.void_ratio,
+            r.coordination,
+            r.unbalanced,
+            r.max_overlap_ratio,
+            r.dem_steps,
+            wall
+        );
+    }
+    s
+}
+
+/// The JSON summary: peak stress ratio, strain at peak, final eps_v, DEM steps, wall time.
+pub fn summary(run: &TriaxRun) -> serde_json::Value {
+    let peak = run
+        .steps
+        .iter()
+        .map(|(r, _)| r)
+        .fold(None::<&LoadingStepRecord>, |b, r| match b {
+            Some(b) if b.stress_ratio >= r.stress_ratio => Some(b),
+            _ => Some(r),
+        });
+    let last = run.steps.last().map(|(r, _)| r);
+    let contraction = run.steps.iter().map(|(r, _)| r.volumetric_strain).fold(0.0, f64::max);
+    json!({
+        "void_ratio_after_compaction": run.compaction.void_ratio,
+        "compaction_dem_steps": run.compaction.dem_steps,
+        "compaction_wall_s": run.compaction_wall_s,
+        "loading_steps": run.steps.len(),
+        "peak_stress_ratio": peak.map(|r| r.stress_ratio),
+        "axial_strain_at_peak": peak.map(|r| r.axial_strain),
+        "max_contraction": contraction,
+        "final_volumetric_strain": last.map(|r| r.volumetric_strain),
+        "final_axial_strain": last.map(|r| r.axial_strain),
+        "shear_dem_steps": run.steps.iter().map(|(r, _)| r.dem_steps).sum::<u64>(),
+        "shear_wall_s": run.steps.iter().map(|(_, w)| w).sum::<f64>(),
+        "failure": run.failure.as_ref().map(|(t, why)| json!({"loading_step": t, "reason": why})),
+    })
+}
+
+/// Write the CSV (atomically) when asked.
+pub fn write_csv(path: &Path, run: &TriaxRun) -> Result<()> {
+    write_atomically(path, csv(run).as_bytes())
+}
