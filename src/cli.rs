@@ -78,6 +78,23 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's figures (and more) as PNG and SVG, from a finished or partial run.
+    Plot {
+        /// Output folder (default: <run>/figures).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Loading steps of the posterior densities (Figure 2).
+        #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
+        steps: Vec<u32>,
+    },
+    /// One self-contained HTML report of a finished or partial run.
+    Report {
+        /// Output file (default: <run>/report.html).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
+        steps: Vec<u32>,
+    },
     /// Summarise any demcal HDF5 file.
     Inspect {
         file: PathBuf,

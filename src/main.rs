@@ -85,7 +85,14 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
-        Command::Triax { law, params, packing, steps, csv, json } => {
+        Command::Triax {
+            law,
+            params,
+            packing,
+            steps,
+            csv,
+            json,
+        } => {
             let cfg = load()?;
             let law = match law.as_deref() {
                 Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
@@ -103,13 +110,36 @@ fn run(cli: Cli) -> Result<()> {
             }
             let s = stages::triax::summary(&r);
             if *json {
-                println!("{}", serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?
+                );
             } else {
                 print!("{}", report::triax(&s));
             }
             if let Some((t, why)) = &r.failure {
-                return Err(Error::failed(format!("the simulation failed at loading step {t}: {why}")));
+                return Err(Error::failed(format!(
+                    "the simulation failed at loading step {t}: {why}"
+                )));
             }
+        }
+        Command::Plot { out, steps } => {
+            let cfg = load()?;
+            let runs = stages::figures::read_runs(&cfg, steps)?;
+            let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
+            for p in stages::figures::plot(&runs, steps, &dir)? {
+                println!("wrote {}", p.display());
+            }
+        }
+        Command::Report { out, steps } => {
+            let cfg = load()?;
+            let runs = stages::figures::read_runs(&cfg, steps)?;
+            let html = stages::figures::report(&cfg, runs, steps);
+            let dest = out
+                .clone()
+                .unwrap_or_else(|| cfg.run_dir.join("report.html"));
+            demcal::store::write_atomically(&dest, html.as_bytes())?;
+            println!("wrote {}", dest.display());
         }
         Command::Inspect { file, json } => {
             let s = stages::inspect::summarize(file)?;

@@ -40,8 +40,96 @@ pub fn summarize(path: &Path) -> Result<Value> {
         }
         out.insert("packing".into(), pk);
     }
+    match r.header.stage.as_str() {
+        "filter" => {
+            out.insert("filter".into(), filter_summary(&r, path)?);
+        }
+        "sample" => {
+            let e = super::sample::read(&r)?;
+            let d = e.names.len();
+            let range = |k: usize| {
+                let col: Vec<f64> = e.parameters.iter().map(|p| p[k]).collect();
+                json!([
+                    col.iter().cloned().fold(f64::INFINITY, f64::min),
+                    col.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                ])
+            };
+            out.insert(
+                "ensemble".into(),
+                json!({
+                    "particles": e.parameters.len(),
+                    "sampler": r.str_attr("", "sampler").unwrap_or_default(),
+                    "parameters": e.names,
+                    "ranges": (0..d).map(range).collect::<Vec<_>>(),
+                }),
+            );
+        }
+        "compact" | "shear" => {
+            let o = super::records::read_outcomes(&r)?;
+            let ok: Vec<_> = o.iter().filter_map(|x| x.record()).collect();
+            let mean = |f: &dyn Fn(&crate::dem::triaxial::LoadingStepRecord) -> f64| {
+                if ok.is_empty() {
+                    f64::NAN
+                } else {
+                    ok.iter().map(|r| f(r)).sum::<f64>() / ok.len() as f64
+                }
+            };
+            out.insert(
+                "step".into(),
+                json!({
+                    "loading_step": r.u64_attr("", "step").unwrap_or(0),
+                    "particles": o.len(),
+                    "failed": o.len() - ok.len(),
+                    "mean_stress_ratio": mean(&|r| r.stress_ratio),
+                    "mean_volumetric_strain": mean(&|r| r.volumetric_strain),
+                    "mean_void_ratio": mean(&|r| r.void_ratio),
+                    "dem_steps": ok.iter().map(|r| r.dem_steps).sum::<u64>(),
+                }),
+            );
+        }
+        _ => {}
+    }
     out.insert("datasets".into(), Value::Array(datasets(&r, "")?));
     Ok(Value::Object(out))
+}
+
+/// Step, ESS, evidence, posterior mean +/- std and the top particles of a filter file (the
+/// parameters come from the run's ensemble, found beside it).
+fn filter_summary(r: &Reader, path: &Path) -> Result<Value> {
+    let names = r.str_list("parameter_names")?;
+    let mean = r.f64_array("posterior_mean")?.0;
+    let std = r.f64_array("posterior_std")?.0;
+    let weights = r.f64_array("weight")?.0;
+    let mut order: Vec<usize> = (0..weights.len()).collect();
+    order.sort_by(|&a, &b| weights[b].total_cmp(&weights[a]).then(a.cmp(&b)));
+    let ensemble = path
+        .parent()
+        .and_then(|p| p.parent())
+        .and_then(|p| p.parent())
+        .map(|run| run.join("sample").join("ensemble.h5"))
+        .and_then(|p| Reader::open_any(&p).ok())
+        .and_then(|e| super::sample::read(&e).ok());
+    let top: Vec<Value> = order
+        .iter()
+        .take(5)
+        .map(|&i| {
+            json!({
+                "particle": i,
+                "weight": weights[i],
+                "parameters": ensemble.as_ref().and_then(|e| e.parameters.get(i).cloned()),
+            })
+        })
+        .collect();
+    Ok(json!({
+        "loading_step": r.u64_attr("", "step")?,
+        "masked": r.u64_attr("", "masked")? == 1,
+        "ess": r.f64_attr("", "ess")?,
+        "log_evidence": r.f64_attr("", "log_evidence")?,
+        "log_evidence_increment": r.f64_attr("", "log_evidence_increment")?,
+        "failed_particles": r.u64_attr("", "failed_particles")?,
+        "posterior": names.iter().enumerate().map(|(k, n)| json!({"name": n, "mean": mean[k], "std": std[k]})).collect::<Vec<_>>(),
+        "top_particles": top,
+    }))
 }
 
 fn datasets(r: &Reader, group: &str) -> Result<Vec<Value>> {
@@ -110,6 +198,40 @@ pub fn render_text(s: &Value) -> String {
                         .join(" -> "))
                     .unwrap_or_default()
             );
+        }
+    }
+    if let Some(f) = s.get("filter") {
+        let n = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+        t += &format!(
+            "  loading step {}{}: ESS {:.2}, ln evidence {:.3} (increment {:.3}), {} failed\n  posterior:\n",
+            f["loading_step"],
+            if f["masked"].as_bool() == Some(true) { " (masked)" } else { "" },
+            n("ess"),
+            n("log_evidence"),
+            n("log_evidence_increment"),
+            f["failed_particles"]
+        );
+        for p in f["posterior"].as_array().into_iter().flatten() {
+            t += &format!(
+                "    {:<20} {:>12.5} +/- {:<12.5}\n",
+                p["name"].as_str().unwrap_or(""),
+                p["mean"].as_f64().unwrap_or(f64::NAN),
+                p["std"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        t += "  top particles:\n";
+        for p in f["top_particles"].as_array().into_iter().flatten() {
+            t += &format!(
+                "    #{:<5} weight {:.4}  {}\n",
+                p["particle"],
+                p["weight"].as_f64().unwrap_or(f64::NAN),
+                p["parameters"]
+            );
+        }
+    }
+    for key in ["ensemble", "step"] {
+        if let Some(v) = s.get(key) {
+            t += &format!("  {key}: {v}\n");
         }
     }
     if let Some(Value::Array(ds)) = s.get("datasets") {

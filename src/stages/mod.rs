@@ -4,6 +4,7 @@ pub mod assimilate;
 pub mod dem_steps;
 pub mod densify;
 pub mod export;
+pub mod figures;
 pub mod filter_step;
 pub mod inspect;
 pub mod layout;

@@ -32,9 +32,11 @@ pub fn parse_params(law: LawKind, given: &[String]) -> Result<MicroParams> {
         LawKind::Hm => MicroParams::YADE_HM,
     };
     for g in given {
-        let (k, v) = g
-            .split_once('=')
-            .ok_or_else(|| Error::input(format!("--param {g}: expected NAME=VALUE, e.g. --param Ec=4.12e9")))?;
+        let (k, v) = g.split_once('=').ok_or_else(|| {
+            Error::input(format!(
+                "--param {g}: expected NAME=VALUE, e.g. --param Ec=4.12e9"
+            ))
+        })?;
         let v: f64 = v
             .trim()
             .parse()
@@ -55,7 +57,8 @@ pub fn parse_params(law: LawKind, given: &[String]) -> Result<MicroParams> {
             }
         }
     }
-    p.validate(law).map_err(|e| Error::input(format!("--param: {e}")))?;
+    p.validate(law)
+        .map_err(|e| Error::input(format!("--param: {e}")))?;
     Ok(p)
 }
 
@@ -65,16 +68,40 @@ pub fn read_packing(path: &Path) -> Result<Packing> {
         let r = Reader::open_any(path)?;
         return packing_file::read_from(&r);
     }
-    let text = std::fs::read_to_string(path).map_err(|e| Error::input(format!("{}: cannot read: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(format!("{}: cannot read: {e}", path.display())))?;
     yade_text::parse(&text, &path.display().to_string()).map_err(Error::input)
 }
 
 /// Run compaction and `steps` loading steps; a failure ends the run but keeps what was done.
-pub fn run(cfg: &Resolved, packing: &Packing, law: LawKind, mode: MomentMode, params: &MicroParams, steps: usize) -> Result<TriaxRun> {
-    let positions: Vec<Vec3> = packing.positions.iter().map(|x| Vec3::new(x[0], x[1], x[2])).collect();
-    let cell = Vec3::new(packing.cell_size_m[0], packing.cell_size_m[1], packing.cell_size_m[2]);
-    let mut sim = Simulation::new(&packing.radii, &positions, cell, law, params, mode, setup::settings(cfg))
-        .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
+pub fn run(
+    cfg: &Resolved,
+    packing: &Packing,
+    law: LawKind,
+    mode: MomentMode,
+    params: &MicroParams,
+    steps: usize,
+) -> Result<TriaxRun> {
+    let positions: Vec<Vec3> = packing
+        .positions
+        .iter()
+        .map(|x| Vec3::new(x[0], x[1], x[2]))
+        .collect();
+    let cell = Vec3::new(
+        packing.cell_size_m[0],
+        packing.cell_size_m[1],
+        packing.cell_size_m[2],
+    );
+    let mut sim = Simulation::new(
+        &packing.radii,
+        &positions,
+        cell,
+        law,
+        params,
+        mode,
+        setup::settings(cfg),
+    )
+    .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
     let sigma = cfg.config.experiment.confining_stress_pa;
     let t0 = Instant::now();
@@ -82,7 +109,12 @@ pub fn run(cfg: &Resolved, packing: &Packing, law: LawKind, mode: MomentMode, pa
         .map_err(|e| Error::failed(format!("isotropic compaction failed: {e}")))?;
     let compaction_wall_s = t0.elapsed().as_secs_f64();
     triaxial::begin_shear(&mut sim, sigma, &rates, &tol);
-    let mut out = TriaxRun { compaction, steps: Vec::new(), compaction_wall_s, failure: None };
+    let mut out = TriaxRun {
+        compaction,
+        steps: Vec::new(),
+        compaction_wall_s,
+        failure: None,
+    };
     let d_eps = cfg.config.experiment.axial_strain_per_step;
     for t in 1..=steps {
         let t1 = Instant::now();
@@ -99,7 +131,9 @@ pub fn run(cfg: &Resolved, packing: &Packing, law: LawKind, mode: MomentMode, pa
 
 /// The CSV of a run: a units line, a header, one row per loading step (fractions, compression positive).
 pub fn csv(run: &TriaxRun) -> String {
-    let mut s = String::from("# units: strains as fractions (compression positive), stresses in Pa, wall_s in s\n");
+    let mut s = String::from(
+        "# units: strains as fractions (compression positive), stresses in Pa, wall_s in s\n",
+    );
     s += "step,axial_strain,stress_ratio,radial_strain,volumetric_strain,p,q,void_ratio,coordination,unbalanced_force,max_overlap_ratio,dem_steps,wall_s\n";
     let mut wall = 0.0;
     for (i, (r, w)) in run.steps.iter().enumerate() {
@@ -135,7 +169,11 @@ pub fn summary(run: &TriaxRun) -> serde_json::Value {
             _ => Some(r),
         });
     let last = run.steps.last().map(|(r, _)| r);
-    let contraction = run.steps.iter().map(|(r, _)| r.volumetric_strain).fold(0.0, f64::max);
+    let contraction = run
+        .steps
+        .iter()
+        .map(|(r, _)| r.volumetric_strain)
+        .fold(0.0, f64::max);
     json!({
         "void_ratio_after_compaction": run.compaction.void_ratio,
         "compaction_dem_steps": run.compaction.dem_steps,
