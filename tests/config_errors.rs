@@ -107,3 +107,14 @@ fn each_bad_input_exits_2_with_a_located_message() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn the_shipped_configurations_are_valid() {
+    for f in ["pipeline.yaml", "paper.yaml"] {
+        let cfg = demcal::config::load(&root().join(f), &[], None);
+        assert!(cfg.is_ok(), "{f}: {}", cfg.err().map(|e| e.to_string()).unwrap_or_default());
+    }
+    let paper = demcal::config::load(&root().join("paper.yaml"), &[], None).unwrap();
+    assert_eq!(paper.config.filter.particles, 2000);
+    assert_eq!(paper.config.packings.grains, vec![1000, 2000, 5000]);
+}

@@ -218,7 +218,8 @@ pub struct Dem {
     pub strain_rate_per_s: f64,
     /// DEM steps after which a loading step without equilibrium is declared failed.
     pub step_budget: u64,
-    /// Overlap / radius above which a particle is marked physically invalid.
+    /// Largest overlap / smaller radius above which a particle is marked physically invalid
+    /// (0.10: the authors' own HM posterior reaches 0.05 at peak, in YADE and here).
     pub max_overlap_ratio: f64,
     /// Friction-reduction factor of the densification protocol.
     pub preparation_friction_factor: f64,
@@ -240,7 +241,7 @@ impl Default for Dem {
             stress_tolerance: 1e-3,
             strain_rate_per_s: 0.1,
             step_budget: 200_000,
-            max_overlap_ratio: 0.05,
+            max_overlap_ratio: 0.10,
             preparation_friction_factor: 0.75,
             preparation_friction_deg: 29.0,
         }
