@@ -20,7 +20,9 @@ run() { # name args...
   echo "== $name $(date -Is) load: $(cat /proc/loadavg)" | tee -a out/run_seeds.log
   echo "   cmd: yade -j1 -n -x triax.py $* --out out/$name.csv" | tee -a out/run_seeds.log
   nice -n 10 $TIME yade -j1 -n -x triax.py "$@" --out out/$name.csv > out/$name.log 2>&1
-  echo "   rc=$? end $(date -Is) load: $(cat /proc/loadavg)" | tee -a out/run_seeds.log
+  local rc=$?
+  sed -i "s#$(pwd)/##g" out/$name.json out/$name.log 2>/dev/null   # keep files free of machine paths
+  echo "   rc=$rc end $(date -Is) load: $(cat /proc/loadavg)" | tee -a out/run_seeds.log
 }
 for k in ${*:-2 3}; do
   pack=out/pack_N1000_seed${k}_e0.68.txt
