@@ -102,12 +102,18 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Export a packing to another code's format.
+    /// Export a packing to YADE's text format, or a DEM state to VTK (ParaView).
     Export {
-        /// The packing file (stages/prepare/packing_N*.h5), written in YADE's text format.
-        #[arg(long, value_name = "PACKING.h5")]
-        yade: PathBuf,
-        /// Output file (default: the packing's name with .txt).
+        /// A packing file (stages/prepare/packing_N*.h5), written in YADE's text format.
+        #[arg(long, value_name = "PACKING.h5", conflicts_with = "vtk", required_unless_present = "vtk")]
+        yade: Option<PathBuf>,
+        /// A states file (stages/states/N*/step_*.h5): grains and contact network as VTK.
+        #[arg(long, value_name = "STATE.h5")]
+        vtk: Option<PathBuf>,
+        /// The particle (ensemble index) whose state is exported with --vtk.
+        #[arg(long, default_value_t = 0)]
+        particle: usize,
+        /// Output file (--yade; default: the packing's name with .txt) or folder (--vtk).
         #[arg(long)]
         out: Option<PathBuf>,
     },

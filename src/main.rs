@@ -152,9 +152,16 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", stages::inspect::render_text(&s));
             }
         }
-        Command::Export { yade, out } => {
-            let dest = stages::export::yade(yade, out.as_deref())?;
-            println!("wrote {}", dest.display());
+        Command::Export { yade, vtk, particle, out } => {
+            if let Some(y) = yade {
+                let dest = stages::export::yade(y, out.as_deref())?;
+                println!("wrote {}", dest.display());
+            }
+            if let Some(v) = vtk {
+                for p in stages::vtk::export(v, *particle, out.as_deref())? {
+                    println!("wrote {}", p.display());
+                }
+            }
         }
     }
     Ok(())

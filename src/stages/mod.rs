@@ -14,6 +14,7 @@ pub mod records;
 pub mod sample;
 pub mod setup;
 pub mod triax;
+pub mod vtk;
 
 use crate::config::{Resolved, Section};
 use crate::error::Result;
