@@ -83,6 +83,9 @@ pub enum Command {
         /// Output folder (default: <run>/figures).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Draw the runs of another configuration too (repeatable), e.g. CL beside HM.
+        #[arg(long = "with", value_name = "CONFIG")]
+        with: Vec<PathBuf>,
         /// Loading steps of the posterior densities (Figure 2).
         #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
         steps: Vec<u32>,
@@ -92,6 +95,9 @@ pub enum Command {
         /// Output file (default: <run>/report.html).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Report the runs of another configuration too (repeatable).
+        #[arg(long = "with", value_name = "CONFIG")]
+        with: Vec<PathBuf>,
         #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
         steps: Vec<u32>,
     },

@@ -123,17 +123,23 @@ fn run(cli: Cli) -> Result<()> {
                 )));
             }
         }
-        Command::Plot { out, steps } => {
+        Command::Plot { out, steps, with } => {
             let cfg = load()?;
-            let runs = stages::figures::read_runs(&cfg, steps)?;
+            let mut runs = stages::figures::read_runs(&cfg, steps)?;
+            for other in with {
+                runs.extend(stages::figures::read_runs(&config::load(other, &[], None)?, steps)?);
+            }
             let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
             for p in stages::figures::plot(&runs, steps, &dir)? {
                 println!("wrote {}", p.display());
             }
         }
-        Command::Report { out, steps } => {
+        Command::Report { out, steps, with } => {
             let cfg = load()?;
-            let runs = stages::figures::read_runs(&cfg, steps)?;
+            let mut runs = stages::figures::read_runs(&cfg, steps)?;
+            for other in with {
+                runs.extend(stages::figures::read_runs(&config::load(other, &[], None)?, steps)?);
+            }
             let html = stages::figures::report(&cfg, runs, steps);
             let dest = out
                 .clone()

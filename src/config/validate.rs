@@ -242,10 +242,10 @@ pub fn check(c: &Config) -> Problems {
             "expected at least one particle".into(),
         ));
     }
-    if f.iterations == 0 {
+    if f.iterations != 1 {
         p.push((
             "filter.iterations".into(),
-            "expected at least one iteration".into(),
+            format!("got {}; the pipeline runs the paper's single pass (1): iterative resampling is not wired into the stages yet", f.iterations),
         ));
     }
     if f.observables.is_empty() {
