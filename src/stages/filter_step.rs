@@ -86,6 +86,7 @@ fn prediction(cfg: &Resolved, o: &Outcome) -> Option<Vec<f64>> {
 
 /// Weight the particles at loading step `step` (>= 1) and write `<run>/filter/N<g>/step_<t>.h5`.
 pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
+    let started = std::time::Instant::now();
     if step == 0 || step > cfg.config.experiment.steps {
         return Err(Error::input(format!(
             "--step {step}: expected a loading step in 1..={}",
@@ -140,6 +141,8 @@ pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
     .map_err(|e| Error::failed(format!("loading step {step}: {e}")))?;
     let key = layout::filter_key(cfg, &ckey, step);
     let path = write(cfg, grains, step, &key, &state, &report, &summary)?;
+    let timing = serde_json::json!({ "stage": STAGE, "step": step, "wall_s": started.elapsed().as_secs_f64() });
+    store::write_atomically(&layout::timing_file(&path), format!("{timing:#}\n").as_bytes())?;
     Ok(FilterStep {
         path,
         state,
