@@ -111,7 +111,12 @@ pub enum Command {
     /// Export a packing to YADE's text format, or a DEM state to VTK (ParaView).
     Export {
         /// A packing file (stages/prepare/packing_N*.h5), written in YADE's text format.
-        #[arg(long, value_name = "PACKING.h5", conflicts_with = "vtk", required_unless_present = "vtk")]
+        #[arg(
+            long,
+            value_name = "PACKING.h5",
+            conflicts_with = "vtk",
+            required_unless_present = "vtk"
+        )]
         yade: Option<PathBuf>,
         /// A states file (stages/states/N*/step_*.h5): grains and contact network as VTK.
         #[arg(long, value_name = "STATE.h5")]

@@ -127,7 +127,10 @@ fn run(cli: Cli) -> Result<()> {
             let cfg = load()?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
             for other in with {
-                runs.extend(stages::figures::read_runs(&config::load(other, &[], None)?, steps)?);
+                runs.extend(stages::figures::read_runs(
+                    &config::load(other, &[], None)?,
+                    steps,
+                )?);
             }
             let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
             for p in stages::figures::plot(&runs, steps, &dir)? {
@@ -138,7 +141,10 @@ fn run(cli: Cli) -> Result<()> {
             let cfg = load()?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
             for other in with {
-                runs.extend(stages::figures::read_runs(&config::load(other, &[], None)?, steps)?);
+                runs.extend(stages::figures::read_runs(
+                    &config::load(other, &[], None)?,
+                    steps,
+                )?);
             }
             let html = stages::figures::report(&cfg, runs, steps);
             let dest = out
@@ -158,7 +164,12 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", stages::inspect::render_text(&s));
             }
         }
-        Command::Export { yade, vtk, particle, out } => {
+        Command::Export {
+            yade,
+            vtk,
+            particle,
+            out,
+        } => {
             if let Some(y) = yade {
                 let dest = stages::export::yade(y, out.as_deref())?;
                 println!("wrote {}", dest.display());

@@ -112,7 +112,11 @@ fn each_bad_input_exits_2_with_a_located_message() {
 fn the_shipped_configurations_are_valid() {
     for f in ["pipeline.yaml", "paper.yaml"] {
         let cfg = demcal::config::load(&root().join(f), &[], None);
-        assert!(cfg.is_ok(), "{f}: {}", cfg.err().map(|e| e.to_string()).unwrap_or_default());
+        assert!(
+            cfg.is_ok(),
+            "{f}: {}",
+            cfg.err().map(|e| e.to_string()).unwrap_or_default()
+        );
     }
     let paper = demcal::config::load(&root().join("paper.yaml"), &[], None).unwrap();
     assert_eq!(paper.config.filter.particles, 2000);

@@ -73,14 +73,39 @@ fn plot_and_report_of_a_small_real_run() {
         "report lacks ln evidence {lz:.2}"
     );
     // A stored state exports to VTK: 200 grains with radii, and one line per contact.
-    let out = demcal(dir.path(), &["export", "--vtk", "stages/states/N200/step_004.h5", "--particle", "3", "--out", "vtk"]);
+    let out = demcal(
+        dir.path(),
+        &[
+            "export",
+            "--vtk",
+            "stages/states/N200/step_004.h5",
+            "--particle",
+            "3",
+            "--out",
+            "vtk",
+        ],
+    );
     assert!(out.status.success(), "{}", stderr(&out));
-    let grains = std::fs::read_to_string(dir.path().join("vtk/step_004_particle3_grains.vtk")).unwrap();
+    let grains =
+        std::fs::read_to_string(dir.path().join("vtk/step_004_particle3_grains.vtk")).unwrap();
     assert!(grains.contains("POINTS 200 double") && grains.contains("SCALARS radius double 1"));
-    let contacts = std::fs::read_to_string(dir.path().join("vtk/step_004_particle3_contacts.vtk")).unwrap();
-    let lines: usize = contacts.lines().find_map(|l| l.strip_prefix("LINES ")).and_then(|l| l.split(' ').next()?.parse().ok()).unwrap();
+    let contacts =
+        std::fs::read_to_string(dir.path().join("vtk/step_004_particle3_contacts.vtk")).unwrap();
+    let lines: usize = contacts
+        .lines()
+        .find_map(|l| l.strip_prefix("LINES "))
+        .and_then(|l| l.split(' ').next()?.parse().ok())
+        .unwrap();
     assert!(lines > 200, "only {lines} contacts in a packing at 0.2 MPa");
-    let forces: Vec<f64> = contacts.lines().skip_while(|l| !l.starts_with("LOOKUP_TABLE")).skip(1).map(|l| l.parse().unwrap()).collect();
+    let forces: Vec<f64> = contacts
+        .lines()
+        .skip_while(|l| !l.starts_with("LOOKUP_TABLE"))
+        .skip(1)
+        .map(|l| l.parse().unwrap())
+        .collect();
     assert_eq!(forces.len(), lines);
-    assert!(forces.iter().all(|f| *f >= 0.0) && forces.iter().sum::<f64>() > 0.0, "normal forces must be compressive");
+    assert!(
+        forces.iter().all(|f| *f >= 0.0) && forces.iter().sum::<f64>() > 0.0,
+        "normal forces must be compressive"
+    );
 }

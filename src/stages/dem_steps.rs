@@ -7,7 +7,6 @@ use super::records::{self, Outcome};
 use super::sample::{self, Ensemble};
 use super::setup;
 use crate::config::Resolved;
-use crate::dem::math::Vec3;
 use crate::dem::simulation::Simulation;
 use crate::dem::triaxial;
 use crate::error::{Error, Result};
@@ -259,22 +258,8 @@ fn compact(
     e: &Ensemble,
     i: usize,
 ) -> (Outcome, Option<crate::dem::snapshot::Snapshot>) {
-    let positions: Vec<Vec3> = p
-        .positions
-        .iter()
-        .map(|x| Vec3::new(x[0], x[1], x[2]))
-        .collect();
-    let cell = Vec3::new(p.cell_size_m[0], p.cell_size_m[1], p.cell_size_m[2]);
     let params = setup::micro_params(&e.parameters[i]);
-    let sim = Simulation::new(
-        &p.radii,
-        &positions,
-        cell,
-        setup::law(cfg),
-        &params,
-        setup::moment_mode(cfg),
-        setup::settings(cfg),
-    );
+    let sim = setup::simulation(cfg, p, setup::law(cfg), setup::moment_mode(cfg), &params);
     let mut sim = match sim {
         Ok(s) => s,
         Err(reason) => {

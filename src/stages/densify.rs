@@ -4,9 +4,7 @@
 
 use super::setup;
 use crate::config::Resolved;
-use crate::dem::math::Vec3;
 use crate::dem::params::MicroParams;
-use crate::dem::simulation::Simulation;
 use crate::dem::triaxial::{self, Tolerances};
 use crate::error::{Error, Result};
 use crate::packing::{Densification, Packing};
@@ -32,25 +30,13 @@ pub fn preparation_params(cfg: &Resolved) -> MicroParams {
 
 /// Densify `cloud` in place of a copy; the result records e, the friction history and steps.
 pub fn densify(cfg: &Resolved, cloud: &Packing) -> Result<Packing> {
-    let positions: Vec<Vec3> = cloud
-        .positions
-        .iter()
-        .map(|x| Vec3::new(x[0], x[1], x[2]))
-        .collect();
-    let cell = Vec3::new(
-        cloud.cell_size_m[0],
-        cloud.cell_size_m[1],
-        cloud.cell_size_m[2],
-    );
     let params = preparation_params(cfg);
-    let mut sim = Simulation::new(
-        &cloud.radii,
-        &positions,
-        cell,
+    let mut sim = setup::simulation(
+        cfg,
+        cloud,
         setup::law(cfg),
-        &params,
         setup::moment_mode(cfg),
-        setup::settings(cfg),
+        &params,
     )
     .map_err(|e| Error::input(format!("densification: {e}")))?;
     let stress = 0.1 * cfg.config.experiment.confining_stress_pa;

@@ -142,7 +142,10 @@ pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
     let key = layout::filter_key(cfg, &ckey, step);
     let path = write(cfg, grains, step, &key, &state, &report, &summary)?;
     let timing = serde_json::json!({ "stage": STAGE, "step": step, "wall_s": started.elapsed().as_secs_f64() });
-    store::write_atomically(&layout::timing_file(&path), format!("{timing:#}\n").as_bytes())?;
+    store::write_atomically(
+        &layout::timing_file(&path),
+        format!("{timing:#}\n").as_bytes(),
+    )?;
     Ok(FilterStep {
         path,
         state,

@@ -4,12 +4,15 @@ use crate::config::{
     ContactLawChoice, MomentLawChoice, NoiseKind as CfgNoise, Observable, PriorShape, Resolved,
     SamplerChoice,
 };
+use crate::dem::math::Vec3;
 use crate::dem::params::{LawKind, MicroParams, MomentMode, Settings};
+use crate::dem::simulation::Simulation;
 use crate::dem::triaxial::{LoadingRates, Tolerances};
 use crate::error::{Error, Result};
 use crate::filter::{
     NoiseKind, NoiseModel, ObservableNoise, ParamPrior, Prior, PriorKind, SamplerKind,
 };
+use crate::packing::Packing;
 
 /// Names of the five micro-parameters, in ensemble order.
 pub const PARAM_NAMES: [&str; 5] = [
@@ -166,4 +169,29 @@ pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
 /// An engine error about the configuration, as an input error.
 pub fn dem_config_error(what: &str, e: String) -> Error {
     Error::input(format!("{what}: {e}"))
+}
+
+/// A simulation of `packing` with the configuration's DEM settings.
+pub fn simulation(
+    cfg: &Resolved,
+    packing: &Packing,
+    law: LawKind,
+    mode: MomentMode,
+    params: &MicroParams,
+) -> std::result::Result<Simulation, String> {
+    let positions: Vec<Vec3> = packing
+        .positions
+        .iter()
+        .map(|x| Vec3::new(x[0], x[1], x[2]))
+        .collect();
+    let [x, y, z] = packing.cell_size_m;
+    Simulation::new(
+        &packing.radii,
+        &positions,
+        Vec3::new(x, y, z),
+        law,
+        params,
+        mode,
+        settings(cfg),
+    )
 }

@@ -4,9 +4,7 @@
 
 use super::setup;
 use crate::config::Resolved;
-use crate::dem::math::Vec3;
 use crate::dem::params::{LawKind, MicroParams, MomentMode};
-use crate::dem::simulation::Simulation;
 use crate::dem::triaxial::{self, LoadingStepRecord};
 use crate::error::{Error, Result};
 use crate::packing::{yade_text, Packing};
@@ -82,26 +80,8 @@ pub fn run(
     params: &MicroParams,
     steps: usize,
 ) -> Result<TriaxRun> {
-    let positions: Vec<Vec3> = packing
-        .positions
-        .iter()
-        .map(|x| Vec3::new(x[0], x[1], x[2]))
-        .collect();
-    let cell = Vec3::new(
-        packing.cell_size_m[0],
-        packing.cell_size_m[1],
-        packing.cell_size_m[2],
-    );
-    let mut sim = Simulation::new(
-        &packing.radii,
-        &positions,
-        cell,
-        law,
-        params,
-        mode,
-        setup::settings(cfg),
-    )
-    .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
+    let mut sim = setup::simulation(cfg, packing, law, mode, params)
+        .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
     let sigma = cfg.config.experiment.confining_stress_pa;
     let t0 = Instant::now();

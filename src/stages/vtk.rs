@@ -22,7 +22,11 @@ pub fn export(states: &Path, particle: usize, out_dir: Option<&Path>) -> Result<
     }
     let group = format!("particle_{particle:05}");
     if !r.has(&group) {
-        let have: Vec<String> = r.members("")?.into_iter().filter(|m| m.starts_with("particle_")).collect();
+        let have: Vec<String> = r
+            .members("")?
+            .into_iter()
+            .filter(|m| m.starts_with("particle_"))
+            .collect();
         return Err(Error::input(format!(
             "{}: no state of particle {particle} (failed, or not in this file); it holds {} particle state(s){}",
             states.display(),
@@ -31,9 +35,15 @@ pub fn export(states: &Path, particle: usize, out_dir: Option<&Path>) -> Result<
         )));
     }
     let snap = records::read_snapshot(&r, &group)?;
-    let sim = Simulation::restore(&snap).map_err(|e| Error::input(format!("{}: {group}: {e}", states.display())))?;
-    let stem = states.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-    let dir = out_dir.map(Path::to_path_buf).unwrap_or_else(|| states.parent().unwrap_or(Path::new(".")).to_path_buf());
+    let sim = Simulation::restore(&snap)
+        .map_err(|e| Error::input(format!("{}: {group}: {e}", states.display())))?;
+    let stem = states
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let dir = out_dir
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| states.parent().unwrap_or(Path::new(".")).to_path_buf());
     let grains_path = dir.join(format!("{stem}_particle{particle}_grains.vtk"));
     let contacts_path = dir.join(format!("{stem}_particle{particle}_contacts.vtk"));
     write_atomically(&grains_path, grains_vtk(&sim).as_bytes())?;
@@ -44,7 +54,9 @@ pub fn export(states: &Path, particle: usize, out_dir: Option<&Path>) -> Result<
 fn grains_vtk(sim: &Simulation) -> String {
     let g = sim.grains();
     let n = g.len();
-    let mut s = format!("# vtk DataFile Version 3.0\ndemcal grains\nASCII\nDATASET POLYDATA\nPOINTS {n} double\n");
+    let mut s = format!(
+        "# vtk DataFile Version 3.0\ndemcal grains\nASCII\nDATASET POLYDATA\nPOINTS {n} double\n"
+    );
     for p in &g.pos {
         let _ = writeln!(s, "{:e} {:e} {:e}", p.x, p.y, p.z);
     }
@@ -52,11 +64,18 @@ fn grains_vtk(sim: &Simulation) -> String {
     for i in 0..n {
         let _ = writeln!(s, "1 {i}");
     }
-    let _ = writeln!(s, "POINT_DATA {n}\nSCALARS radius double 1\nLOOKUP_TABLE default");
+    let _ = writeln!(
+        s,
+        "POINT_DATA {n}\nSCALARS radius double 1\nLOOKUP_TABLE default"
+    );
     for r in &g.radius {
         let _ = writeln!(s, "{r:e}");
     }
-    for (name, v) in [("velocity", &g.vel), ("force", &g.force), ("spin", &g.angvel)] {
+    for (name, v) in [
+        ("velocity", &g.vel),
+        ("force", &g.force),
+        ("spin", &g.angvel),
+    ] {
         let _ = writeln!(s, "VECTORS {name} double");
         for x in v.iter() {
             let _ = writeln!(s, "{:e} {:e} {:e}", x.x, x.y, x.z);
@@ -78,18 +97,34 @@ fn contacts_vtk(sim: &Simulation) -> String {
         let (i, j) = (c.i as usize, c.j as usize);
         let a = g.pos[i];
         let b = g.pos[j] + cell.image_shift(c.image);
-        let _ = writeln!(s, "{:e} {:e} {:e}\n{:e} {:e} {:e}", a.x, a.y, a.z, b.x, b.y, b.z);
+        let _ = writeln!(
+            s,
+            "{:e} {:e} {:e}\n{:e} {:e} {:e}",
+            a.x, a.y, a.z, b.x, b.y, b.z
+        );
         let d = b - a;
         let dist = d.norm();
         let overlap = g.radius[i] + g.radius[j] - dist;
-        let geom = PairGeometry { normal: d * (1.0 / dist.max(1e-300)), overlap, r1: g.radius[i], r2: g.radius[j] };
-        forces.push(if overlap > 0.0 { sim.law().normal_force(&geom) } else { 0.0 });
+        let geom = PairGeometry {
+            normal: d * (1.0 / dist.max(1e-300)),
+            overlap,
+            r1: g.radius[i],
+            r2: g.radius[j],
+        };
+        forces.push(if overlap > 0.0 {
+            sim.law().normal_force(&geom)
+        } else {
+            0.0
+        });
     }
     let _ = writeln!(s, "LINES {m} {}", 3 * m);
     for k in 0..m {
         let _ = writeln!(s, "2 {} {}", 2 * k, 2 * k + 1);
     }
-    let _ = writeln!(s, "CELL_DATA {m}\nSCALARS normal_force double 1\nLOOKUP_TABLE default");
+    let _ = writeln!(
+        s,
+        "CELL_DATA {m}\nSCALARS normal_force double 1\nLOOKUP_TABLE default"
+    );
     for f in forces {
         let _ = writeln!(s, "{f:e}");
     }
