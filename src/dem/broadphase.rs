@@ -88,11 +88,13 @@ impl NeighborList {
                 ));
             }
         }
-        // Bins at least one cutoff wide along each axis.
+        // Bins at least one cutoff wide along each axis, and not many more bins than grains
+        // (a dilute cloud in a large cell would otherwise allocate a huge empty grid).
+        let width = cutoff.max((size.x * size.y * size.z / n.max(1) as f64).cbrt());
         let nb = [
-            ((size.x / cutoff).floor() as usize).max(1),
-            ((size.y / cutoff).floor() as usize).max(1),
-            ((size.z / cutoff).floor() as usize).max(1),
+            ((size.x / width).floor() as usize).max(1),
+            ((size.y / width).floor() as usize).max(1),
+            ((size.z / width).floor() as usize).max(1),
         ];
         let nbins = nb[0] * nb[1] * nb[2];
         let bin_coord = |p: Vec3| -> [usize; 3] {

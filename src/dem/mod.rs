@@ -39,6 +39,10 @@
 //! laws. [`MomentMode::YadeCompatible`] reproduces the authors' HM runs: krot = ktwist = beta_m
 //! in N m/rad, rolling cap eta_m (R1 + R2)/2 Fn, twisting uncapped.
 
+// `!(a < b)` is used on purpose: it is also true when a value is NaN, which must count as
+// "not safe" (rebuild, not touching, invalid input) rather than slip through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod bench;
 pub mod broadphase;
 pub mod cell;

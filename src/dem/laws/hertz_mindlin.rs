@@ -18,8 +18,12 @@
 //!   follow the CL definitions with the current Mindlin `ks`: `kr = ktw = beta_m ks R1 R2`, both
 //!   capped at `eta_m min(R1, R2) Fn`.
 
-use super::{cap_length, carry_in_plane, ContactLaw, ContactResponse, PairGeometry, PairMotion};
+use super::{
+    cap_length, carry_in_plane, spring_dissipation, ContactLaw, ContactResponse, PairGeometry,
+    PairMotion,
+};
 use crate::dem::contacts::ContactHistory;
+use crate::dem::math::Vec3;
 use crate::dem::params::{MicroParams, MomentMode};
 
 /// The HM law.
@@ -98,19 +102,30 @@ impl ContactLaw for HertzMindlin {
         let kn = 2.0 * self.e_star * a;
         let ks = self.shear_coeff * a;
         let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let slip_dissipated = cap_length(&mut fs, fn_ * self.tan_friction, ks);
+        let slip_dissipated = if cap_length(&mut fs, fn_ * self.tan_friction) {
+            spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
+        } else {
+            0.0
+        };
         h.shear_force = fs;
         let (kr, ktw, bend_cap, twist_cap) = self.moment_constants(g, ks, fn_);
         let d_twist = m.rotation_increment.dot(n);
         let d_bend = m.rotation_increment - n * d_twist;
         let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
         let mut mt = h.twist_moment - ktw * d_twist;
-        let mut moment_dissipated = cap_length(&mut mb, bend_cap, kr);
+        let mut moment_dissipated = if cap_length(&mut mb, bend_cap) {
+            spring_dissipation(h.bend_moment, mb, d_bend, kr)
+        } else {
+            0.0
+        };
         if mt.abs() > twist_cap {
             let capped = twist_cap.copysign(mt);
-            if ktw > 0.0 {
-                moment_dissipated += (mt * mt - capped * capped) / (2.0 * ktw);
-            }
+            moment_dissipated += spring_dissipation(
+                Vec3::new(h.twist_moment, 0.0, 0.0),
+                Vec3::new(capped, 0.0, 0.0),
+                Vec3::new(d_twist, 0.0, 0.0),
+                ktw,
+            );
             mt = capped;
         }
         h.bend_moment = mb;

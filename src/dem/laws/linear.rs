@@ -14,8 +14,12 @@
 //!   dtheta_twist`, each capped at `eta_m min(R1, R2) Fn` (`maxRollPl = min(etaRoll Da,
 //!   etaRoll Db)`, `maxTwistPl` likewise).
 
-use super::{cap_length, carry_in_plane, ContactLaw, ContactResponse, PairGeometry, PairMotion};
+use super::{
+    cap_length, carry_in_plane, spring_dissipation, ContactLaw, ContactResponse, PairGeometry,
+    PairMotion,
+};
 use crate::dem::contacts::ContactHistory;
+use crate::dem::math::Vec3;
 use crate::dem::params::MicroParams;
 
 /// The CL law (linear normal and tangential springs, Coulomb slip, rolling/twisting springs).
@@ -66,7 +70,11 @@ impl ContactLaw for LinearMoment {
         let fn_ = kn * g.overlap;
         // Tangential force: carry with the contact frame, add the elastic increment, cap.
         let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let slip_dissipated = cap_length(&mut fs, fn_ * self.tan_friction, ks);
+        let slip_dissipated = if cap_length(&mut fs, fn_ * self.tan_friction) {
+            spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
+        } else {
+            0.0
+        };
         h.shear_force = fs;
         // Moments (always on for CL: always_use_moment_law).
         let kr = self.beta_m * ks * g.r1 * g.r2;
@@ -76,12 +84,19 @@ impl ContactLaw for LinearMoment {
         let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
         let mut mt = h.twist_moment - ktw * d_twist;
         let m_max = self.eta_m * g.r1.min(g.r2) * fn_;
-        let mut moment_dissipated = cap_length(&mut mb, m_max, kr);
+        let mut moment_dissipated = if cap_length(&mut mb, m_max) {
+            spring_dissipation(h.bend_moment, mb, d_bend, kr)
+        } else {
+            0.0
+        };
         if mt.abs() > m_max {
             let capped = m_max.copysign(mt);
-            if ktw > 0.0 {
-                moment_dissipated += (mt * mt - capped * capped) / (2.0 * ktw);
-            }
+            moment_dissipated += spring_dissipation(
+                Vec3::new(h.twist_moment, 0.0, 0.0),
+                Vec3::new(capped, 0.0, 0.0),
+                Vec3::new(d_twist, 0.0, 0.0),
+                ktw,
+            );
             mt = capped;
         }
         h.bend_moment = mb;

@@ -89,33 +89,45 @@ pub trait ContactLaw {
     fn normal_force(&self, g: &PairGeometry) -> f64;
 }
 
-/// Carries a tangent-plane vector of the contact history with the rotating contact frame:
-/// YADE's first-order `ScGeom::rotate` (`v -= v x orthonormal_axis; v -= v x twist_axis`),
-/// followed by a projection onto the current contact plane (YADE leaves the out-of-plane
-/// rounding residue in; removing it keeps the tangential force strictly tangential).
+/// Carries a tangent-plane vector of the contact history with the rotating contact frame.
+///
+/// YADE's `ScGeom::rotate` applies the rotation `theta = n_old x n_new + dt/2 n.(w1 + w2) n`
+/// to first order (`v -= v x orthonormal_axis; v -= v x twist_axis`), which lengthens the vector
+/// by a factor 1 + theta^2/2 per step. Here the same rotation is applied to second order,
+/// `v + theta x v + 1/2 theta x (theta x v)` (length kept to O(theta^4)), and the result is
+/// projected onto the current contact plane, so a pair in rigid rotation carries its tangential
+/// force without spurious growth or normal component.
 #[inline(always)]
 pub fn carry_in_plane(v: Vec3, normal: Vec3, m: &PairMotion) -> Vec3 {
-    let w = v - v.cross(m.normal_turn);
-    let w = w - w.cross(normal * m.twist_turn);
+    let theta = m.normal_turn + normal * m.twist_turn;
+    let tv = theta.cross(v);
+    let w = v + tv + theta.cross(tv) * 0.5;
     w - normal * w.dot(normal)
 }
 
-/// Scales `v` back to length `max` when it is longer (`|v|^2 > max^2`); returns the energy a
-/// linear spring of stiffness `k` loses in that plastic slip, `(|v|^2 - max^2)/(2k)`.
+/// Scales `v` back to length `max` when it is longer (`|v|^2 > max^2`); returns whether it did.
 #[inline(always)]
-pub fn cap_length(v: &mut Vec3, max: f64, k: f64) -> f64 {
+pub fn cap_length(v: &mut Vec3, max: f64) -> bool {
     let l2 = v.norm2();
-    let m2 = max * max;
-    if l2 > m2 {
-        let l = l2.sqrt();
-        *v *= max / l;
-        if k > 0.0 {
-            (l2 - m2) / (2.0 * k)
-        } else {
-            0.0
-        }
+    if l2 > max * max {
+        *v *= max / l2.sqrt();
+        true
     } else {
-        0.0
+        false
+    }
+}
+
+/// Energy a spring of stiffness `k` dissipated in a step where its force went from `old` to
+/// `new` while the relative displacement grew by `du` (force law `new = old - k du` when
+/// elastic): stored energy lost, `(|old|^2 - |new|^2)/(2k)`, plus the work done on it,
+/// `-(old + new).du/2` (trapezoidal, with the forces actually applied). Zero for an elastic
+/// step; the plastic work at the Coulomb or moment limit otherwise.
+#[inline(always)]
+pub fn spring_dissipation(old: Vec3, new: Vec3, du: Vec3, k: f64) -> f64 {
+    if k > 0.0 {
+        (old.norm2() - new.norm2()) / (2.0 * k) - (old + new).dot(du) * 0.5
+    } else {
+        -(old + new).dot(du) * 0.5
     }
 }
 

@@ -1,1 +1,6 @@
 //! Physics tests of the engine (issue 3 and issue 8 lists).
+
+mod loading;
+mod packings;
+mod pair_contacts;
+mod support;

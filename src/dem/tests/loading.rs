@@ -1,0 +1,179 @@
+//! Loading-programme tests: servo compaction, exact strain increments, a small triaxial run,
+//! failure reporting, and bit-identical resume from a snapshot.
+
+use super::support::{cloud, compacted_cl, compacted_hm, soft_cl};
+use crate::dem::failure::FailureReason;
+use crate::dem::measures;
+use crate::dem::params::{LawKind, MomentMode, Settings};
+use crate::dem::simulation::Simulation;
+use crate::dem::snapshot::Snapshot;
+use crate::dem::triaxial::{self, LoadingRates, Tolerances};
+
+fn tol() -> Tolerances {
+    Tolerances {
+        step_budget: 100_000,
+        ..Tolerances::default()
+    }
+}
+
+#[test]
+fn servo_compacts_isotropically_to_sigma_c_within_tolerance() {
+    let sim = compacted_cl();
+    let s = measures::stress_diagonal(&sim);
+    for a in 0..3 {
+        assert!(
+            ((-s[a] - 1e5) / 1e5).abs() <= 1e-3,
+            "axis {a}: stress {} vs goal 1e5 Pa",
+            -s[a]
+        );
+    }
+    assert!(measures::unbalanced_force(&sim) < 1e-3);
+    let rec = triaxial::record(&sim, 0);
+    assert!(
+        rec.void_ratio < 0.9,
+        "dense after compaction, e = {}",
+        rec.void_ratio
+    );
+    assert!(rec.coordination > 3.5, "coordination {}", rec.coordination);
+}
+
+#[test]
+fn a_strain_controlled_step_moves_the_cell_by_exactly_the_increment() {
+    let mut sim = compacted_cl();
+    let rates = LoadingRates::default();
+    let r1 = triaxial::shear_increment(&mut sim, 0.002, 1e5, &rates, &tol()).unwrap();
+    assert!(
+        (r1.axial_strain - 0.002).abs() < 1e-12,
+        "first increment: {}",
+        r1.axial_strain
+    );
+    let r2 = triaxial::shear_increment(&mut sim, 0.002, 1e5, &rates, &tol()).unwrap();
+    assert!(
+        (r2.axial_strain - 0.004).abs() < 1e-12,
+        "second increment: {}",
+        r2.axial_strain
+    );
+    assert!(
+        ((r2.sigma_r_pa - 1e5) / 1e5).abs() <= 1e-3,
+        "lateral stress held: {}",
+        r2.sigma_r_pa
+    );
+    assert!(r2.unbalanced < 1e-3);
+    // The increment cannot be met faster than the axial rate cap allows.
+    let min_steps = (0.002 / (rates.axial_per_s * sim.dt())).floor() as u64;
+    assert!(
+        r2.dem_steps >= min_steps * 9 / 10,
+        "{} steps for a capped rate",
+        r2.dem_steps
+    );
+}
+
+#[test]
+fn a_small_triaxial_run_behaves_like_a_dense_sand() {
+    let mut sim = compacted_hm();
+    let rates = LoadingRates::default();
+    let mut recs = vec![];
+    for _ in 0..8 {
+        recs.push(triaxial::shear_increment(&mut sim, 0.0025, 1e5, &rates, &tol()).unwrap());
+    }
+    let q: Vec<f64> = recs.iter().map(|r| r.stress_ratio).collect();
+    assert!(q[0] > 1.05, "stress ratio rises at once: {q:?}");
+    assert!(
+        q.iter().cloned().fold(0.0, f64::max) > 1.8,
+        "mobilised friction: {q:?}"
+    );
+    assert!(q[1] > q[0], "hardening at small strain: {q:?}");
+    for r in &recs {
+        assert!(((r.sigma_r_pa - 1e5) / 1e5).abs() <= 1e-3);
+        // Volume change stays of the order of the axial strain (no collapse, no explosion).
+        assert!(
+            r.volumetric_strain.abs() < 2.0 * r.axial_strain + 1e-3,
+            "{r:?}"
+        );
+    }
+    // Contraction first (compression positive), as dense sand does at small strain.
+    assert!(
+        recs[0].volumetric_strain > 0.0,
+        "initial contraction: {:?}",
+        recs[0]
+    );
+}
+
+#[test]
+fn an_unstable_time_step_is_reported_as_a_failure_not_a_panic() {
+    let pack = cloud(150, 0.7, 3);
+    let s = Settings {
+        timestep_safety: 8.0,
+        ..Settings::default()
+    };
+    let mut sim =
+        Simulation::from_packing(&pack, LawKind::Cl, &soft_cl(), MomentMode::Scaled, s).unwrap();
+    let err =
+        triaxial::compact_isotropic(&mut sim, 1e5, &LoadingRates::default(), &tol()).unwrap_err();
+    assert!(
+        matches!(
+            err.reason,
+            FailureReason::BlowUp(_) | FailureReason::NonFinite(_)
+        ),
+        "{err}"
+    );
+    assert!(err.dem_step > 0 && err.dem_step < 100_000);
+    // And a budget that is too small is a NoEquilibrium failure.
+    let mut sim = Simulation::from_packing(
+        &pack,
+        LawKind::Cl,
+        &soft_cl(),
+        MomentMode::Scaled,
+        Settings::default(),
+    )
+    .unwrap();
+    let small = Tolerances {
+        step_budget: 50,
+        ..tol()
+    };
+    let err =
+        triaxial::compact_isotropic(&mut sim, 1e5, &LoadingRates::default(), &small).unwrap_err();
+    assert!(
+        matches!(err.reason, FailureReason::NoEquilibrium { budget: 50, .. }),
+        "{err}"
+    );
+}
+
+fn shear_records(sim: &mut Simulation, n: usize) -> Vec<triaxial::LoadingStepRecord> {
+    (0..n)
+        .map(|_| {
+            triaxial::shear_increment(sim, 0.001, 1e5, &LoadingRates::default(), &tol()).unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn restore_then_continue_is_bit_identical_to_never_stopping() {
+    for base in [compacted_cl(), compacted_hm()] {
+        let mut straight = base.clone();
+        let all = shear_records(&mut straight, 4);
+        let mut first = base.clone();
+        let head = shear_records(&mut first, 2);
+        let snap: Snapshot = first.snapshot();
+        drop(first);
+        let mut resumed = Simulation::restore(&snap).unwrap();
+        assert_eq!(resumed.snapshot(), snap, "restore reproduces the snapshot");
+        let tail = shear_records(&mut resumed, 2);
+        let joined: Vec<_> = head.into_iter().chain(tail).collect();
+        assert_eq!(joined, all, "observations");
+        assert_eq!(resumed.snapshot(), straight.snapshot(), "states");
+    }
+}
+
+#[test]
+fn restore_refuses_a_damaged_snapshot() {
+    let sim = compacted_cl();
+    let mut s = sim.snapshot();
+    s.counters.retain(|c| c.name != "law_kind");
+    assert!(Simulation::restore(&s).unwrap_err().contains("law_kind"));
+    let mut s = sim.snapshot();
+    if let Some(a) = s.arrays.iter_mut().find(|a| a.name == "radius") {
+        a.shape = vec![1];
+    }
+    assert!(Simulation::restore(&s).unwrap_err().contains("radius"));
+}
