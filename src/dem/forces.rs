@@ -35,8 +35,6 @@ pub struct ForcePass {
     pub fd_diag: Vec3,
     /// Largest overlap / min(r1, r2) over contacts.
     pub max_overlap_ratio: f64,
-    /// Sum over contacts of overlap / min(r1, r2).
-    pub sum_overlap_ratio: f64,
     /// Energy dissipated by Coulomb sliding in this pass [J].
     pub slip_dissipated: f64,
     /// Energy dissipated at the rolling/twisting limits in this pass [J].
@@ -64,9 +62,25 @@ impl StiffnessSums {
     }
 }
 
+/// A touching pair found by the geometry pass: its index in the pair list, the branch vector,
+/// the distance and its inverse.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Touch {
+    pair: u32,
+    d: Vec3,
+    dist: f64,
+    inv: f64,
+    f2: f64,
+    scalar: f64,
+}
+
 /// Computes all contact forces at the current positions. Forces and torques must be zero on
 /// entry. `STIFF` also accumulates the time-step stiffness sums (YADE
 /// `GlobalStiffnessTimeStepper::computeStiffnesses`, which skips contacts with zero force).
+///
+/// Two passes: the first finds the touching pairs and their distances (independent square roots
+/// and divisions, so the processor overlaps them), the second runs the law on each contact in
+/// pair order. `touches` is scratch space reused between calls.
 #[allow(clippy::too_many_arguments)]
 pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
     law: &L,
@@ -76,6 +90,7 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
     dt: f64,
     prevent_ratcheting: bool,
     stiff: &mut StiffnessSums,
+    touches: &mut Vec<Touch>,
 ) -> ForcePass {
     let size = cell.size();
     let lg = cell.vel_grad();
@@ -92,9 +107,10 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         torque,
         ..
     } = grains;
-    for p in pairs.iter_mut() {
+    // Pass 1: geometry.
+    touches.clear();
+    for (k, p) in pairs.iter_mut().enumerate() {
         let (i, j) = (p.i as usize, p.j as usize);
-        let (r1, r2) = (radius[i], radius[j]);
         let mut d = pos[j] - pos[i];
         if p.image != [0, 0, 0] {
             d += Vec3::new(
@@ -103,18 +119,38 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
                 p.image[2] as f64 * size.z,
             );
         }
-        let rsum = r1 + r2;
+        let rsum = radius[i] + radius[j];
         let dist2 = d.norm2();
-        if !(dist2 < rsum * rsum) {
-            if p.touching {
-                p.touching = false;
-                p.hist = ContactHistory::default();
-            }
-            continue;
+        if dist2 < rsum * rsum {
+            p.touching = true;
+            touches.push(Touch {
+                pair: k as u32,
+                d,
+                dist: dist2,
+                inv: 0.0,
+                f2: 0.0,
+                scalar: 0.0,
+            });
+        } else if p.touching {
+            p.touching = false;
+            p.hist = ContactHistory::default();
         }
-        p.touching = true;
-        let dist = dist2.sqrt();
-        let inv = 1.0 / dist;
+    }
+    for t in touches.iter_mut() {
+        let dist = t.dist.sqrt();
+        t.dist = dist;
+        t.inv = 1.0 / dist;
+        let p = &pairs[t.pair as usize];
+        let (r1, r2) = (radius[p.i as usize], radius[p.j as usize]);
+        t.scalar = law.pair_scalar(r1, r2, r1 + r2 - dist);
+    }
+    // Pass 2: kinematics, law, accumulation.
+    for t in touches.iter_mut() {
+        let p = &mut pairs[t.pair as usize];
+        let (i, j) = (p.i as usize, p.j as usize);
+        let (r1, r2) = (radius[i], radius[j]);
+        let rsum = r1 + r2;
+        let (d, dist, inv) = (t.d, t.dist, t.inv);
         let n = d * inv;
         let un = rsum - dist;
         let (w1, w2) = (angvel[i], angvel[j]);
@@ -138,6 +174,7 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
             overlap: un,
             r1,
             r2,
+            law_scalar: t.scalar,
         };
         let resp = law.interact(&geom, &motion, &mut p.hist);
         let f = resp.force;
@@ -147,13 +184,12 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         force[j] += f;
         torque[i] -= nxf * (r1 - 0.5 * un) + resp.moment;
         torque[j] += resp.moment - nxf * (r2 - 0.5 * un);
-        out.contacts += 1;
-        out.sum_contact_force += f.norm();
+        t.f2 = f.norm2();
         out.fd_diag += f.mul_elem(d);
-        let ratio = un / r1.min(r2);
-        out.sum_overlap_ratio += ratio;
-        if ratio > out.max_overlap_ratio {
-            out.max_overlap_ratio = ratio;
+        // Largest overlap ratio without a division per contact.
+        let rmin = r1.min(r2);
+        if un > out.max_overlap_ratio * rmin {
+            out.max_overlap_ratio = un / rmin;
         }
         out.slip_dissipated += resp.slip_dissipated;
         out.moment_dissipated += resp.moment_dissipated;
@@ -168,5 +204,8 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
             stiff.rot[j] += rr * (r2 * r2) + mm;
         }
     }
+    // Pass 3: contact force magnitudes (independent square roots).
+    out.sum_contact_force = touches.iter().map(|t| t.f2.sqrt()).sum();
+    out.contacts = touches.len();
     out
 }

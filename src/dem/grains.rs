@@ -26,6 +26,11 @@ pub struct Grains {
     pub force: Vec<Vec3>,
     /// Resultant contact torque of the current step [N m].
     pub torque: Vec<Vec3>,
+    /// 1 / mass, kept in step with `mass` by [`Grains::set_density`] (masses and inertias are
+    /// derived from radius and density; change them through `set_density` only).
+    pub(crate) inv_mass: Vec<f64>,
+    /// 1 / inertia, kept in step with `inertia`.
+    pub(crate) inv_inertia: Vec<f64>,
 }
 
 impl Grains {
@@ -64,6 +69,8 @@ impl Grains {
             inertia: vec![0.0; n],
             force: vec![Vec3::ZERO; n],
             torque: vec![Vec3::ZERO; n],
+            inv_mass: vec![0.0; n],
+            inv_inertia: vec![0.0; n],
         };
         g.set_density(density_kg_m3);
         Ok(g)
@@ -86,6 +93,8 @@ impl Grains {
             let m = density_kg_m3 * sphere_volume(r);
             self.mass[i] = m;
             self.inertia[i] = 0.4 * m * r * r;
+            self.inv_mass[i] = 1.0 / self.mass[i];
+            self.inv_inertia[i] = 1.0 / self.inertia[i];
         }
     }
 
@@ -125,6 +134,7 @@ impl Grains {
         (self.pos.capacity() + self.vel.capacity() + self.angvel.capacity()) * v3
             + (self.force.capacity() + self.torque.capacity()) * v3
             + (self.radius.capacity() + self.mass.capacity() + self.inertia.capacity()) * f
+            + (self.inv_mass.capacity() + self.inv_inertia.capacity()) * f
     }
 }
 

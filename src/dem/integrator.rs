@@ -13,16 +13,11 @@ use super::cell::PeriodicCell;
 use super::grains::Grains;
 use super::math::Vec3;
 
-/// YADE's `math::sign`: -1, 0 or +1 (`f64::signum` would give +1 at zero).
+/// YADE's `math::sign`: -1, 0 or +1 (`f64::signum` would give +1 at zero). Written without
+/// branches: the sign of the power changes at random from grain to grain.
 #[inline(always)]
 fn sign(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
+    ((x > 0.0) as u8 as f64) - ((x < 0.0) as u8 as f64)
 }
 
 #[inline(always)]
@@ -52,16 +47,18 @@ pub fn leapfrog<const ENERGY: bool>(
         inertia,
         force,
         torque,
+        inv_mass,
+        inv_inertia,
         ..
     } = grains;
     for k in 0..pos.len() {
-        let inv_m = 1.0 / mass[k];
+        let inv_m = inv_mass[k];
         let a0 = force[k] * inv_m;
         let u0 = vel[k];
         let a = damp(a0, u0, dt, damping);
         let u1 = u0 + a * dt;
         vel[k] = u1;
-        let inv_i = 1.0 / inertia[k];
+        let inv_i = inv_inertia[k];
         let b0 = torque[k] * inv_i;
         let w0 = angvel[k];
         let b = damp(b0, w0, dt, damping);

@@ -136,6 +136,38 @@ impl Packing {
         self.cell_size.x * self.cell_size.y * self.cell_size.z / vs - 1.0
     }
 
+    /// The same packing with the grains reordered along a Morton (Z-order) curve of their
+    /// wrapped positions, so grains near each other in space are near each other in memory.
+    /// The force loop then finds neighbours in cache; on large packings this is worth tens of
+    /// percent. Returns the packing and, for each new index, the original grain index.
+    pub fn spatially_sorted(&self) -> (Packing, Vec<usize>) {
+        let c = self.cell_size;
+        let key = |p: &Vec3| -> u64 {
+            let mut k = 0u64;
+            let q: Vec<u64> = (0..3)
+                .map(|a| {
+                    let s = p[a] / c[a];
+                    let s = s - s.floor();
+                    ((s * 1024.0) as u64).min(1023)
+                })
+                .collect();
+            for bit in (0..10).rev() {
+                for qa in q.iter().rev() {
+                    k = (k << 1) | ((qa >> bit) & 1);
+                }
+            }
+            k
+        };
+        let mut order: Vec<usize> = (0..self.len()).collect();
+        order.sort_by_key(|&i| (key(&self.positions[i]), i));
+        let p = Packing {
+            radii: order.iter().map(|&i| self.radii[i]).collect(),
+            positions: order.iter().map(|&i| self.positions[i]).collect(),
+            cell_size: self.cell_size,
+        };
+        (p, order)
+    }
+
     /// The periodic packing repeated `n[a]` times along each axis (a valid periodic packing of
     /// `n0 n1 n2` times the grains; used to test how the cost scales with the grain count).
     pub fn tile(&self, n: [usize; 3]) -> Packing {
@@ -183,6 +215,37 @@ mod tests {
         assert!(err.contains("line 2"), "{err}");
         assert!(Packing::from_yade_text("0 0 0 1\n").is_err());
         assert!(Packing::from_yade_text("##PERIODIC:: 1 1 1\n0 0 0 -1 -1\n").is_err());
+    }
+
+    #[test]
+    fn spatial_sort_is_a_permutation_that_groups_neighbours() {
+        let text: String = std::iter::once("##PERIODIC:: 1 1 1\n".to_string())
+            .chain((0..64).map(|k| {
+                let (x, y, z) = (
+                    (k * 37 % 64) as f64 / 64.0,
+                    (k * 11 % 64) as f64 / 64.0,
+                    (k * 5 % 64) as f64 / 64.0,
+                );
+                format!("{x} {y} {z} 0.01\n")
+            }))
+            .collect();
+        let p = Packing::from_yade_text(&text).unwrap();
+        let (q, order) = p.spatially_sorted();
+        let mut seen = order.clone();
+        seen.sort();
+        assert_eq!(seen, (0..64).collect::<Vec<_>>());
+        for (k, &i) in order.iter().enumerate() {
+            assert_eq!(q.positions[k], p.positions[i]);
+        }
+        // Consecutive grains are closer on average after sorting.
+        let mean_step = |pk: &Packing| -> f64 {
+            pk.positions
+                .windows(2)
+                .map(|w| (w[1] - w[0]).norm())
+                .sum::<f64>()
+                / 63.0
+        };
+        assert!(mean_step(&q) < 0.7 * mean_step(&p));
     }
 
     #[test]

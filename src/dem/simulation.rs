@@ -16,7 +16,7 @@ use super::broadphase::NeighborList;
 use super::cell::PeriodicCell;
 use super::contacts::{ContactRecord, Pair};
 use super::failure::{DemFailure, FailureReason};
-use super::forces::{self, ForcePass, StiffnessSums};
+use super::forces::{self, ForcePass, StiffnessSums, Touch};
 use super::grains::Grains;
 use super::integrator;
 use super::laws::{ContactLaw, Law, PairGeometry};
@@ -93,6 +93,7 @@ pub struct Simulation {
     pub(crate) stepper: TimeStepper,
     pub(crate) control: CellControl,
     stiff: StiffnessSums,
+    touches: Vec<Touch>,
     /// Time step of the last integration (the increments of the next force pass use it).
     pub(crate) dt: f64,
     pub(crate) step_count: u64,
@@ -156,6 +157,7 @@ impl Simulation {
             stepper: TimeStepper::new(settings.timestep_safety, settings.timestep_interval),
             control: CellControl::Fixed,
             stiff: StiffnessSums::default(),
+            touches: Vec::new(),
             dt: 0.0,
             step_count: 0,
             time: 0.0,
@@ -284,18 +286,23 @@ impl Simulation {
 
     fn force_pass(&mut self, want_stiff: bool) -> ForcePass {
         let ratchet = self.settings.prevent_ratcheting;
-        let (g, c, p, dt, s) = (
+        let (g, c, p, dt, s, t) = (
             &mut self.grains,
             &self.cell,
             &mut self.neighbors.pairs[..],
             self.dt,
             &mut self.stiff,
+            &mut self.touches,
         );
         match (&self.law, want_stiff) {
-            (Law::Cl(l), true) => forces::contact_forces::<_, true>(l, g, c, p, dt, ratchet, s),
-            (Law::Cl(l), false) => forces::contact_forces::<_, false>(l, g, c, p, dt, ratchet, s),
-            (Law::Hm(l), true) => forces::contact_forces::<_, true>(l, g, c, p, dt, ratchet, s),
-            (Law::Hm(l), false) => forces::contact_forces::<_, false>(l, g, c, p, dt, ratchet, s),
+            (Law::Cl(l), true) => forces::contact_forces::<_, true>(l, g, c, p, dt, ratchet, s, t),
+            (Law::Cl(l), false) => {
+                forces::contact_forces::<_, false>(l, g, c, p, dt, ratchet, s, t)
+            }
+            (Law::Hm(l), true) => forces::contact_forces::<_, true>(l, g, c, p, dt, ratchet, s, t),
+            (Law::Hm(l), false) => {
+                forces::contact_forces::<_, false>(l, g, c, p, dt, ratchet, s, t)
+            }
         }
     }
 
@@ -522,6 +529,7 @@ impl Simulation {
                 overlap: un,
                 r1,
                 r2,
+                law_scalar: self.law.pair_scalar(r1, r2, un),
             },
             d,
         ))

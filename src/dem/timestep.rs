@@ -54,7 +54,9 @@ impl TimeStepper {
             self.dt = dt;
             return dt;
         }
-        let mut new_dt = f64::INFINITY;
+        // min_i c sqrt(x_i) = c sqrt(min_i x_i) and min_a I / R_a = I / max_a R_a exactly
+        // (rounding is monotonic), so one square root and two divisions per grain suffice.
+        let mut min_sq = f64::INFINITY;
         let mut computed = false;
         for k in 0..grains.len() {
             let t = stiff.trans[k];
@@ -62,20 +64,17 @@ impl TimeStepper {
                 continue;
             }
             let kmax = t.max_elem();
-            let mut sq = f64::INFINITY;
             if kmax != 0.0 {
-                sq = grains.mass[k] / kmax;
+                min_sq = min_sq.min(grains.mass[k] / kmax);
                 computed = true;
             }
-            let r = stiff.rot[k];
-            for a in 0..3 {
-                if r[a] != 0.0 {
-                    sq = sq.min(grains.inertia[k] / r[a]);
-                    computed = true;
-                }
+            let rmax = stiff.rot[k].max_elem();
+            if rmax > 0.0 {
+                min_sq = min_sq.min(grains.inertia[k] / rmax);
+                computed = true;
             }
-            new_dt = new_dt.min(YADE_SQRT2 * self.safety * sq.sqrt());
         }
+        let new_dt = YADE_SQRT2 * self.safety * min_sq.sqrt();
         if computed {
             self.dt = new_dt.min(1.05 * self.dt);
             self.computed_once = true;

@@ -63,12 +63,6 @@ impl HertzMindlin {
         4.0 / 3.0 * self.e_star * (r1 * r2 / (r1 + r2)).sqrt()
     }
 
-    /// Contact radius sqrt(R* un) [m].
-    #[inline(always)]
-    fn contact_radius(g: &PairGeometry) -> f64 {
-        (g.r1 * g.r2 / (g.r1 + g.r2) * g.overlap).sqrt()
-    }
-
     /// (kr, ktw, bending cap, twisting cap) for the given tangential stiffness and normal force;
     /// a cap of +infinity means uncapped.
     #[inline(always)]
@@ -90,6 +84,11 @@ impl HertzMindlin {
 
 impl ContactLaw for HertzMindlin {
     #[inline(always)]
+    fn pair_scalar(&self, r1: f64, r2: f64, overlap: f64) -> f64 {
+        (r1 * r2 / (r1 + r2) * overlap).sqrt()
+    }
+
+    #[inline(always)]
     fn interact(
         &self,
         g: &PairGeometry,
@@ -97,7 +96,7 @@ impl ContactLaw for HertzMindlin {
         h: &mut ContactHistory,
     ) -> ContactResponse {
         let n = g.normal;
-        let a = Self::contact_radius(g);
+        let a = g.law_scalar;
         let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
         let kn = 2.0 * self.e_star * a;
         let ks = self.shear_coeff * a;
@@ -144,14 +143,14 @@ impl ContactLaw for HertzMindlin {
     }
 
     fn normal_force(&self, g: &PairGeometry) -> f64 {
-        4.0 / 3.0 * self.e_star * Self::contact_radius(g) * g.overlap
+        4.0 / 3.0 * self.e_star * g.law_scalar * g.overlap
     }
 
     fn elastic_energy(&self, g: &PairGeometry, h: &ContactHistory) -> f64 {
         // Normal: integral of kno u^1.5 = 2/5 kno un^2.5 = 2/5 Fn un (YADE normElastEnergy).
         // Tangential and moments: F^2/(2k) with the current tangent stiffnesses (YADE integrates
         // the tangential energy incrementally instead; both agree while ks changes slowly).
-        let a = Self::contact_radius(g);
+        let a = g.law_scalar;
         let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
         let ks = self.shear_coeff * a;
         let mut e = 0.4 * fn_ * g.overlap;
@@ -184,6 +183,7 @@ mod tests {
             overlap: un,
             r1,
             r2,
+            law_scalar: law.pair_scalar(r1, r2, un),
         };
         let m = PairMotion {
             shear_increment: Vec3::ZERO,

@@ -58,6 +58,11 @@ impl LinearMoment {
 
 impl ContactLaw for LinearMoment {
     #[inline(always)]
+    fn pair_scalar(&self, r1: f64, r2: f64, _overlap: f64) -> f64 {
+        self.kn(r1, r2)
+    }
+
+    #[inline(always)]
     fn interact(
         &self,
         g: &PairGeometry,
@@ -65,7 +70,7 @@ impl ContactLaw for LinearMoment {
         h: &mut ContactHistory,
     ) -> ContactResponse {
         let n = g.normal;
-        let kn = self.kn(g.r1, g.r2);
+        let kn = g.law_scalar;
         let ks = self.stiffness_ratio * kn;
         let fn_ = kn * g.overlap;
         // Tangential force: carry with the contact frame, add the elastic increment, cap.
@@ -141,11 +146,13 @@ mod tests {
     use crate::dem::math::Vec3;
 
     fn geom(overlap: f64) -> PairGeometry {
+        let law = LinearMoment::new(&MicroParams::YADE_CL);
         PairGeometry {
             normal: Vec3::new(0.0, 0.0, 1.0),
             overlap,
             r1: 0.002,
             r2: 0.003,
+            law_scalar: law.pair_scalar(0.002, 0.003, overlap),
         }
     }
 

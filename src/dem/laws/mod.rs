@@ -31,6 +31,8 @@ pub struct PairGeometry {
     pub r1: f64,
     /// Radius of grain 2 [m].
     pub r2: f64,
+    /// The law's own per-contact scalar from [`ContactLaw::pair_scalar`].
+    pub law_scalar: f64,
 }
 
 /// Relative motion of the pair during the last step.
@@ -74,6 +76,11 @@ pub struct ContactResponse {
 
 /// A contact law: history update, force and moment for one touching pair.
 pub trait ContactLaw {
+    /// A scalar of the pair the law needs, computed by the engine in a separate pass over all
+    /// contacts where its divisions and square roots overlap (e.g. HM's contact radius
+    /// `sqrt(R* un)`, CL's `kn`). Handed back in [`PairGeometry::law_scalar`].
+    fn pair_scalar(&self, r1: f64, r2: f64, overlap: f64) -> f64;
+
     /// Updates `hist` for the step and returns the contact response.
     fn interact(
         &self,
@@ -167,6 +174,14 @@ impl Law {
         match self {
             Law::Cl(l) => l.elastic_energy(g, hist),
             Law::Hm(l) => l.elastic_energy(g, hist),
+        }
+    }
+
+    /// The law's per-pair scalar (dispatches on the law).
+    pub fn pair_scalar(&self, r1: f64, r2: f64, overlap: f64) -> f64 {
+        match self {
+            Law::Cl(l) => l.pair_scalar(r1, r2, overlap),
+            Law::Hm(l) => l.pair_scalar(r1, r2, overlap),
         }
     }
 

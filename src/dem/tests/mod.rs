@@ -4,3 +4,4 @@ mod loading;
 mod packings;
 mod pair_contacts;
 mod support;
+mod yade_peer;

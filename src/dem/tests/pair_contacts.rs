@@ -277,6 +277,7 @@ fn rolling_and_twisting_moments_grow_with_their_stiffness_and_cap_at_the_eta_lim
             overlap: un,
             r1: R,
             r2: R,
+            law_scalar: law.pair_scalar(R, R, un),
         };
         let fn_ = law.normal_force(&g);
         let ks = match &law {
