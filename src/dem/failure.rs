@@ -24,10 +24,12 @@ pub enum FailureReason {
     },
     /// Grains interpenetrate more than the configured bound (physically invalid result).
     #[error(
-        "largest overlap is {max_ratio:.4} of the smaller radius, beyond the bound {bound:.4}"
+        "mean overlap is {mean_ratio:.4} of the mean pair radius (largest {max_ratio:.4}), beyond the bound {bound:.4}"
     )]
     OverlapBeyondBound {
-        /// Largest overlap / min(r1, r2).
+        /// Mean overlap / ((r1 + r2)/2).
+        mean_ratio: f64,
+        /// Largest overlap / ((r1 + r2)/2).
         max_ratio: f64,
         /// The bound.
         bound: f64,

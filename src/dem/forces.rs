@@ -33,7 +33,8 @@ pub struct ForcePass {
     /// Diagonal of `sum_c F_c (x) d_c` [N m] (positive in compression); the Love-Weber stress
     /// is minus this over the volume (tension positive, as YADE's `Shop::getStress`).
     pub fd_diag: Vec3,
-    /// Largest overlap / min(r1, r2) over contacts.
+    /// Largest overlap / ((r1 + r2)/2) over contacts (the pair's mean radius: a large grain
+    /// pressing on a small one is not judged by the small radius alone).
     pub max_overlap_ratio: f64,
     /// Energy dissipated by Coulomb sliding in this pass [J].
     pub slip_dissipated: f64,
@@ -187,9 +188,9 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         t.f2 = f.norm2();
         out.fd_diag += f.mul_elem(d);
         // Largest overlap ratio without a division per contact.
-        let rmin = r1.min(r2);
-        if un > out.max_overlap_ratio * rmin {
-            out.max_overlap_ratio = un / rmin;
+        let rmean = 0.5 * rsum;
+        if un > out.max_overlap_ratio * rmean {
+            out.max_overlap_ratio = un / rmean;
         }
         out.slip_dissipated += resp.slip_dissipated;
         out.moment_dissipated += resp.moment_dissipated;

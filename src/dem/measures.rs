@@ -68,12 +68,12 @@ pub fn elastic_energy(sim: &Simulation) -> f64 {
     sim.elastic_energy()
 }
 
-/// Mean and largest overlap / min(r1, r2) over the touching contacts at the current positions.
+/// Mean and largest overlap / ((r1 + r2)/2) over the touching contacts at the current positions.
 pub fn overlap_ratios(sim: &Simulation) -> (f64, f64) {
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
     for p in sim.pairs().iter().filter(|p| p.touching) {
         if let Some((g, _)) = sim.pair_geometry(p) {
-            let r = g.overlap / g.r1.min(g.r2);
+            let r = 2.0 * g.overlap / (g.r1 + g.r2);
             sum += r;
             max = max.max(r);
             n += 1;

@@ -183,6 +183,27 @@ impl Simulation {
     /// Advances one DEM step.
     pub fn step(&mut self) -> Result<(), DemFailure> {
         let fail = |r: FailureReason, s: u64| DemFailure::new(r, s);
+        let n = self.grains.len();
+        let g = &self.grains;
+        if [
+            g.pos.len(),
+            g.vel.len(),
+            g.angvel.len(),
+            g.mass.len(),
+            g.inertia.len(),
+            g.force.len(),
+            g.torque.len(),
+        ]
+        .iter()
+        .any(|&l| l != n)
+        {
+            return Err(fail(
+                FailureReason::InvalidInput(
+                    "grain arrays of different lengths: grains were resized".into(),
+                ),
+                self.step_count,
+            ));
+        }
         let profile = self.settings.profile;
         let t0 = if profile { Some(Instant::now()) } else { None };
         if self.neighbors.needs_rebuild(&self.grains, &self.cell) {
@@ -212,7 +233,7 @@ impl Simulation {
         if pass.max_overlap_ratio > BLOWUP_OVERLAP_RATIO {
             return Err(fail(
                 FailureReason::BlowUp(format!(
-                    "an overlap reached {:.2} times the smaller radius (time step {:.3e} s)",
+                    "an overlap reached {:.2} times the mean radius of its pair (time step {:.3e} s)",
                     pass.max_overlap_ratio, self.dt
                 )),
                 self.step_count,

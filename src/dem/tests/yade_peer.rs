@@ -81,7 +81,7 @@ fn triaxial_on_yade_packing() {
         "COMPACTION e {:.4} steps {} wall {:.2} s dt {:.3e} coord {:.3}",
         c.void_ratio, c.dem_steps, tc, c.dt_s, c.coordination
     );
-    println!("ROW inc,e_a,stress_ratio,e_v,e_r,void_ratio,dem_steps,dt,wall_s,unbalanced,coordination,max_overlap");
+    println!("ROW inc,e_a,stress_ratio,e_v,e_r,void_ratio,dem_steps,dt,wall_s,unbalanced,coordination,mean_overlap,max_overlap");
     let t1 = Instant::now();
     let (mut peak, mut at_peak, mut steps, mut last_ev, mut max_contr) =
         (0.0f64, 0.0, 0u64, 0.0, 0.0f64);
@@ -95,7 +95,7 @@ fn triaxial_on_yade_packing() {
         last_ev = r.volumetric_strain;
         max_contr = max_contr.max(r.volumetric_strain);
         println!(
-            "ROW {k},{:.6},{:.5},{:.6},{:.6},{:.5},{},{:.4e},{:.2},{:.3e},{:.3},{:.4}",
+            "ROW {k},{:.6},{:.5},{:.6},{:.6},{:.5},{},{:.4e},{:.2},{:.3e},{:.3},{:.4},{:.4}",
             r.axial_strain,
             r.stress_ratio,
             r.volumetric_strain,
@@ -106,6 +106,7 @@ fn triaxial_on_yade_packing() {
             t1.elapsed().as_secs_f64(),
             r.unbalanced,
             r.coordination,
+            r.mean_overlap_ratio,
             r.max_overlap_ratio
         );
     }
