@@ -1,1 +1,7 @@
 //! Physics tests of the engine (issue 3 and issue 8 lists).
+
+mod loading;
+mod packings;
+mod pair_contacts;
+mod support;
+mod yade_peer;
