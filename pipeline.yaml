@@ -45,7 +45,7 @@ dem:
   stress_tolerance: 1.0e-3              # ... and this relative error of the controlled stresses
   strain_rate_per_s: 0.1                # axial strain rate cap (lateral: 10x)
   step_budget: 200000                   # DEM steps per loading step before it is declared failed
-  max_overlap_ratio: 0.10               # largest overlap/smaller radius beyond which a particle is invalid
+  mean_overlap_bound: 0.05              # mean overlap / mean pair radius beyond which a particle is invalid
   preparation_friction_factor: 0.75     # densification: friction x this at each equilibrium
   preparation_friction_deg: 29.0        # densification starts from this friction
 

@@ -101,6 +101,27 @@ pub enum Command {
         #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
         steps: Vec<u32>,
     },
+    /// DEM speed: grain-steps per second on a confined packing, and where the time goes.
+    Bench {
+        /// Packing: a demcal packing (.h5) or a YADE text packing (default: one made now).
+        #[arg(long)]
+        packing: Option<PathBuf>,
+        /// Contact law (default: dem.contact_law).
+        #[arg(long, value_parser = ["cl", "hm"])]
+        law: Option<String>,
+        /// Parameter, as for `triax` (unset ones: the authors' set of the law).
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
+        /// Grains of the packing made now when --packing is not given.
+        #[arg(long, default_value_t = 1000)]
+        grains: usize,
+        /// DEM steps timed after the compaction.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Summarise any demcal HDF5 file.
     Inspect {
         file: PathBuf,

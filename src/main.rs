@@ -153,6 +153,31 @@ fn run(cli: Cli) -> Result<()> {
             demcal::store::write_atomically(&dest, html.as_bytes())?;
             println!("wrote {}", dest.display());
         }
+        Command::Bench {
+            packing,
+            law,
+            params,
+            grains,
+            steps,
+            json,
+        } => {
+            let cfg = load()?;
+            let law = match law.as_deref() {
+                Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
+                None => stages::setup::law(&cfg),
+            };
+            let p = stages::triax::parse_params(law, params)?;
+            let pk = match packing {
+                Some(f) => stages::triax::read_packing(f)?,
+                None => stages::bench::fresh_packing(&cfg, *grains)?,
+            };
+            let r = stages::bench::run(&cfg, &pk, law, p, *steps)?;
+            if *json {
+                println!("{}", r.to_json());
+            } else {
+                print!("{}", report::bench(&r));
+            }
+        }
         Command::Inspect { file, json } => {
             let s = stages::inspect::summarize(file)?;
             if *json {

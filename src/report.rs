@@ -68,3 +68,26 @@ pub fn triax(s: &serde_json::Value) -> String {
         100.0 * f("final_axial_strain"),
     )
 }
+
+pub fn bench(r: &demcal::dem::bench::BenchReport) -> String {
+    let total = (r.broad_phase_s + r.laws_s + r.integration_s).max(1e-12);
+    format!(
+        "{} grains, {} law, {} DEM steps in {:.2} s (dt {:.3e} s; e = {:.3} after {} compaction steps)\n  {:.3} M grain-steps/s{}\n  contacts per grain {:.2}, neighbour pairs per grain {:.2}, memory {:.0} bytes per grain, {} neighbour-list rebuilds\n  time split: broad phase {:.0} %, contact laws {:.0} %, integration {:.0} %\n",
+        r.grains,
+        r.law,
+        r.steps,
+        r.wall_s,
+        r.dt_s,
+        r.void_ratio,
+        r.compaction_steps,
+        r.grain_steps_per_s / 1e6,
+        r.grain_steps_per_cpu_s.map(|c| format!(" ({:.3} M per CPU second)", c / 1e6)).unwrap_or_default(),
+        r.contacts_per_grain,
+        r.pairs_per_grain,
+        r.bytes_per_grain,
+        r.rebuilds,
+        100.0 * r.broad_phase_s / total,
+        100.0 * r.laws_s / total,
+        100.0 * r.integration_s / total,
+    )
+}

@@ -218,9 +218,10 @@ pub struct Dem {
     pub strain_rate_per_s: f64,
     /// DEM steps after which a loading step without equilibrium is declared failed.
     pub step_budget: u64,
-    /// Largest overlap / smaller radius above which a particle is marked physically invalid
-    /// (0.10: the authors' own HM posterior reaches 0.05 at peak, in YADE and here).
-    pub max_overlap_ratio: f64,
+    /// Mean overlap / mean pair radius above which a particle is marked physically invalid
+    /// (the largest overlap belongs to one force chain: 5 % at peak with the authors' HM
+    /// posterior, while the mean stays near 1.5 %; the soft end of the prior gives tens of %).
+    pub mean_overlap_bound: f64,
     /// Friction-reduction factor of the densification protocol.
     pub preparation_friction_factor: f64,
     /// Friction (deg) the densification starts from.
@@ -241,7 +242,7 @@ impl Default for Dem {
             stress_tolerance: 1e-3,
             strain_rate_per_s: 0.1,
             step_budget: 200_000,
-            max_overlap_ratio: 0.10,
+            mean_overlap_bound: 0.05,
             preparation_friction_factor: 0.75,
             preparation_friction_deg: 29.0,
         }

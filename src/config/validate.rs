@@ -197,8 +197,8 @@ pub fn check(c: &Config) -> Problems {
     }
     positive(
         &mut p,
-        "dem.max_overlap_ratio",
-        d.max_overlap_ratio,
+        "dem.mean_overlap_bound",
+        d.mean_overlap_bound,
         "ratio",
     );
     in_range(

@@ -1,6 +1,7 @@
 //! One thin module per subcommand: read inputs, call the engine/filter, write outputs.
 
 pub mod assimilate;
+pub mod bench;
 pub mod dem_steps;
 pub mod densify;
 pub mod export;

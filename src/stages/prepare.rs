@@ -49,15 +49,15 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
             )));
         }
         let (overlap, pair) = packing.max_overlap_ratio();
-        if overlap > cfg.config.dem.max_overlap_ratio {
+        if overlap > cfg.config.dem.mean_overlap_bound {
             let (i, j) = pair.unwrap_or((0, 0));
             return Err(Error::input(format!(
-                "{}: grains {} and {} overlap by {:.1} % of the smaller radius (bound: dem.max_overlap_ratio = {})",
+                "{}: grains {} and {} overlap by {:.1} % of the smaller radius (bound: dem.mean_overlap_bound = {})",
                 file.display(),
                 i + 1,
                 j + 1,
                 100.0 * overlap,
-                cfg.config.dem.max_overlap_ratio
+                cfg.config.dem.mean_overlap_bound
             )));
         }
         let hdr = packing_header(cfg, n, Some(&sha256_hex(&bytes)))?;

@@ -56,7 +56,7 @@ pub fn tolerances(cfg: &Resolved) -> Tolerances {
         unbalanced: d.unbalanced_tolerance,
         rel_stress: d.stress_tolerance,
         step_budget: d.step_budget,
-        max_overlap_ratio: d.max_overlap_ratio,
+        mean_overlap_bound: d.mean_overlap_bound,
         ..Tolerances::default()
     }
 }

@@ -105,7 +105,11 @@ fn contacts_vtk(sim: &Simulation) -> String {
         let d = b - a;
         let dist = d.norm();
         let overlap = g.radius[i] + g.radius[j] - dist;
+        let law_scalar = sim
+            .law()
+            .pair_scalar(g.radius[i], g.radius[j], overlap.max(0.0));
         let geom = PairGeometry {
+            law_scalar,
             normal: d * (1.0 / dist.max(1e-300)),
             overlap,
             r1: g.radius[i],
