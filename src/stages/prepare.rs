@@ -83,6 +83,7 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
         } else {
             packing
         };
+        let packing = spatially_sorted(packing);
         let path = packing_file::write(
             &packing_file::path(&cfg.run_dir, n),
             &hdr,
@@ -130,4 +131,15 @@ pub fn run_missing(cfg: &Resolved) -> Result<Vec<Prepared>> {
     let mut only = cfg.clone();
     only.config.packings.grains = missing;
     run(&only, None)
+}
+
+/// The grains renumbered along a space-filling order, so that neighbours sit near each other
+/// in memory: every particle's simulation starts from this packing and runs faster for it.
+fn spatially_sorted(p: Packing) -> Packing {
+    let (sorted, _) = super::bench::engine_packing(&p).spatially_sorted();
+    Packing {
+        radii: sorted.radii,
+        positions: sorted.positions.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        ..p
+    }
 }
