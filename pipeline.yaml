@@ -57,7 +57,7 @@ priors:                                 # uniform | log_uniform on [lower, upper
   friction_deg: {kind: uniform, lower: 0.0, upper: 60.0}     # mu
 
 filter:
-  particles: 32                         # parameter samples, each a whole DEM simulation
+  particles: 64                         # parameter samples, each a whole DEM simulation
   sampler: halton                       # halton | scrambled_halton | sobol | lhs
   observables: [stress_ratio, volumetric_strain]
   noise:                                # per observable: absolute | relative_to_measurement | relative_to_max

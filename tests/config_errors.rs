@@ -16,13 +16,13 @@ fn cases() -> Vec<Case> {
     vec![
         (
             "unknown key",
-            Box::new(|y: String| y.replace("  particles: 32", "  particels: 32")),
+            Box::new(|y: String| y.replace("  particles: 64", "  particels: 64")),
             vec![],
             "demcal: error: pipeline.yaml:{L:particels:}:3: unknown field `particels`, expected one of particles, sampler, observables, noise, iterations, ess_target, seed",
         ),
         (
             "wrong type",
-            Box::new(|y: String| y.replace("  particles: 32", "  particles: many")),
+            Box::new(|y: String| y.replace("  particles: 64", "  particles: many")),
             vec![],
             "demcal: error: pipeline.yaml:{L:particles: many}:14: expected a whole number >= 0",
         ),

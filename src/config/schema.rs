@@ -392,7 +392,7 @@ pub struct Filter {
 impl Default for Filter {
     fn default() -> Self {
         Filter {
-            particles: 32,
+            particles: 64,
             sampler: SamplerChoice::Halton,
             observables: vec![Observable::StressRatio, Observable::VolumetricStrain],
             noise: Noise::default(),
