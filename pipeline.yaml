@@ -40,6 +40,9 @@ dem:
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0
   density_scaling: 1000.0               # the authors' x1000
+  # adaptive_density: {target_time_step_s: 1.2e-4, max_inertial_number: 1.0e-3}
+                                        # per particle: density scaled so dt reaches the target
+                                        # while the inertial number stays below the bound
   timestep_safety: 0.8                  # fraction of the critical time step
   unbalanced_tolerance: 1.0e-3          # a loading step is relaxed below this unbalanced force ratio
   stress_tolerance: 1.0e-3              # ... and this relative error of the controlled stresses

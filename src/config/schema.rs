@@ -208,6 +208,9 @@ pub struct Dem {
     pub density_kg_m3: f64,
     /// Density scaling factor (the authors: 1000).
     pub density_scaling: f64,
+    /// Per parameter set, rescale the density so the time step reaches a target while the
+    /// inertial number stays small (absent: the fixed `density_scaling` for every particle).
+    pub adaptive_density: Option<AdaptiveDensity>,
     /// Time step as a fraction of the critical one from the global stiffness.
     pub timestep_safety: f64,
     /// Unbalanced force ratio below which a loading step is relaxed.
@@ -228,6 +231,19 @@ pub struct Dem {
     pub preparation_friction_deg: f64,
 }
 
+/// A band for the per-particle density scaling: the prior spans Ec over four decades and the
+/// critical time step shrinks as sqrt(1/Ec), so one fixed density makes the stiffest particles
+/// cost 100x the softest. A quasi-static test does not depend on the density while the
+/// inertial number stays small.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveDensity {
+    /// Time step to aim for, s (the authors' HM set gives about 1.2e-4 s).
+    pub target_time_step_s: f64,
+    /// Largest inertial number allowed at the loading rate and confining stress.
+    pub max_inertial_number: f64,
+}
+
 impl Default for Dem {
     fn default() -> Self {
         Dem {
@@ -237,6 +253,7 @@ impl Default for Dem {
             damping: 0.2,
             density_kg_m3: 2650.0,
             density_scaling: 1000.0,
+            adaptive_density: None,
             timestep_safety: 0.8,
             unbalanced_tolerance: 1e-3,
             stress_tolerance: 1e-3,

@@ -175,6 +175,10 @@ pub fn check(c: &Config) -> Problems {
     in_range(&mut p, "dem.damping", d.damping, 0.0, 0.99);
     positive(&mut p, "dem.density_kg_m3", d.density_kg_m3, "density");
     positive(&mut p, "dem.density_scaling", d.density_scaling, "factor");
+    if let Some(a) = &d.adaptive_density {
+        positive(&mut p, "dem.adaptive_density.target_time_step_s", a.target_time_step_s, "time step in s");
+        positive(&mut p, "dem.adaptive_density.max_inertial_number", a.max_inertial_number, "inertial number");
+    }
     in_range(&mut p, "dem.timestep_safety", d.timestep_safety, 1e-3, 1.0);
     positive(
         &mut p,

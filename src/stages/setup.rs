@@ -195,3 +195,22 @@ pub fn simulation(
         settings(cfg),
     )
 }
+
+/// Apply `dem.adaptive_density` to a fresh simulation: one DEM step to know the time step,
+/// then the density scaling of the band. Returns the factor used.
+pub fn apply_density_band(cfg: &Resolved, sim: &mut Simulation) -> std::result::Result<f64, String> {
+    let Some(a) = &cfg.config.dem.adaptive_density else {
+        return Ok(sim.settings().density_scaling);
+    };
+    sim.step().map_err(|e| e.to_string())?;
+    let band = crate::dem::triaxial::DensityBand {
+        target_dt_s: a.target_time_step_s,
+        max_inertial_number: a.max_inertial_number,
+        strain_rate_per_s: cfg.config.dem.strain_rate_per_s,
+        pressure_pa: cfg.config.experiment.confining_stress_pa,
+        min_scaling: 1.0,
+    };
+    let f = crate::dem::triaxial::density_scaling_for_band(sim, &band)?;
+    sim.set_density_scaling(f)?;
+    Ok(f)
+}

@@ -21,6 +21,8 @@ pub struct TriaxRun {
     pub compaction_wall_s: f64,
     /// The loading step it failed at and why, if it did.
     pub failure: Option<(usize, String)>,
+    /// Density scaling factor used (fixed, or from `dem.adaptive_density`).
+    pub density_scaling: f64,
 }
 
 /// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, or the ensemble names).
@@ -82,6 +84,7 @@ pub fn run(
 ) -> Result<TriaxRun> {
     let mut sim = setup::simulation(cfg, packing, law, mode, params)
         .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
+    let density_scaling = setup::apply_density_band(cfg, &mut sim).map_err(|e| Error::failed(format!("density scaling: {e}")))?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
     let sigma = cfg.config.experiment.confining_stress_pa;
     let t0 = Instant::now();
@@ -94,6 +97,7 @@ pub fn run(
         steps: Vec::new(),
         compaction_wall_s,
         failure: None,
+        density_scaling,
     };
     let d_eps = cfg.config.experiment.axial_strain_per_step;
     for t in 1..=steps {
@@ -112,14 +116,14 @@ pub fn run(
 /// The CSV of a run: a units line, a header, one row per loading step (fractions, compression positive).
 pub fn csv(run: &TriaxRun) -> String {
     let mut s = String::from(
-        "# units: strains as fractions (compression positive), stresses in Pa, wall_s in s\n",
+        "# units: strains as fractions (compression positive), stresses in Pa, time_step and wall_s in s\n",
     );
-    s += "step,axial_strain,stress_ratio,radial_strain,volumetric_strain,p,q,void_ratio,coordination,unbalanced_force,max_overlap_ratio,dem_steps,wall_s\n";
+    s += "step,axial_strain,stress_ratio,radial_strain,volumetric_strain,p,q,void_ratio,coordination,unbalanced_force,mean_overlap_ratio,max_overlap_ratio,dem_steps,time_step,wall_s\n";
     let mut wall = 0.0;
     for (i, (r, w)) in run.steps.iter().enumerate() {
         wall += w;
         s += &format!(
-            "{},{:.8e},{:.8e},{:.8e},{:.8e},{:.6e},{:.6e},{:.6e},{:.4},{:.3e},{:.4e},{},{:.3}\n",
+            "{},{:.8e},{:.8e},{:.8e},{:.8e},{:.6e},{:.6e},{:.6e},{:.4},{:.3e},{:.4e},{:.4e},{},{:.6e},{:.3}\n",
             i + 1,
             r.axial_strain,
             r.stress_ratio,
@@ -130,8 +134,10 @@ pub fn csv(run: &TriaxRun) -> String {
             r.void_ratio,
             r.coordination,
             r.unbalanced,
+            r.mean_overlap_ratio,
             r.max_overlap_ratio,
             r.dem_steps,
+            r.dt_s,
             wall
         );
     }
@@ -156,6 +162,7 @@ pub fn summary(run: &TriaxRun) -> serde_json::Value {
         .fold(0.0, f64::max);
     json!({
         "void_ratio_after_compaction": run.compaction.void_ratio,
+        "density_scaling": run.density_scaling,
         "compaction_dem_steps": run.compaction.dem_steps,
         "compaction_wall_s": run.compaction_wall_s,
         "loading_steps": run.steps.len(),
