@@ -411,16 +411,17 @@ impl Simulation {
     }
 
     /// Changes the density scaling factor: masses and inertias are recomputed (velocities kept),
-    /// and a servo's cell mass follows the new total mass.
+    /// and a servo's cell mass scales with the total mass.
     pub fn set_density_scaling(&mut self, factor: f64) -> Result<(), String> {
         let mut s = self.settings;
         s.density_scaling = factor;
         s.validate()?;
+        let m0 = self.grains.total_mass();
         self.settings = s;
         self.grains.set_density(s.scaled_density());
         let m = self.grains.total_mass();
         if let CellControl::Servo(servo) = &mut self.control {
-            servo.mass = m;
+            servo.mass *= m / m0;
         }
         Ok(())
     }

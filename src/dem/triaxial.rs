@@ -77,21 +77,51 @@ impl Tolerances {
     }
 }
 
-/// Loading rates (YADE `maxStrainRate`: lateral 10x the axial rate).
+/// Loading rates and servo gain (YADE `maxStrainRate`: lateral 10x the axial rate).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LoadingRates {
     /// Axial strain rate cap during shear [1/s] (the authors: 0.1).
     pub axial_per_s: f64,
     /// Strain rate cap of stress-controlled axes, and of all axes during compaction [1/s].
     pub lateral_per_s: f64,
+    /// Cell mass of the servo as a fraction of the total grain mass (YADE: 1). A lighter cell
+    /// corrects the lateral stress faster: after each axial increment YADE's servo spends most
+    /// of the relaxation bringing the lateral stress within 0.1 %; with 0.1 the loading steps
+    /// need about a quarter fewer DEM steps for the same equilibrium criteria.
+    pub cell_mass_factor: f64,
 }
 
 impl Default for LoadingRates {
+    /// The authors' set-up: 0.1/s axial, 1/s lateral, YADE's cell mass.
     fn default() -> LoadingRates {
         LoadingRates {
             axial_per_s: 0.1,
             lateral_per_s: 1.0,
+            cell_mass_factor: 1.0,
         }
+    }
+}
+
+impl LoadingRates {
+    /// demcal's faster relaxation: the authors' rates with a cell of 0.1 the grain mass.
+    pub fn fast_servo() -> LoadingRates {
+        LoadingRates {
+            cell_mass_factor: 0.1,
+            ..LoadingRates::default()
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if !(self.axial_per_s > 0.0 && self.lateral_per_s > 0.0 && self.cell_mass_factor > 0.0)
+            || !(self.axial_per_s.is_finite()
+                && self.lateral_per_s.is_finite()
+                && self.cell_mass_factor.is_finite())
+        {
+            return Err(format!(
+                "loading rates and cell mass factor must be positive: {self:?}"
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -243,8 +273,14 @@ fn check_overlap(
     Ok(())
 }
 
-fn set_servo(sim: &mut Simulation, goals: [AxisGoal; 3], rates: Vec3, tol: &Tolerances) {
-    let mass = sim.grains().total_mass();
+fn set_servo(
+    sim: &mut Simulation,
+    goals: [AxisGoal; 3],
+    rates: Vec3,
+    mass_factor: f64,
+    tol: &Tolerances,
+) {
+    let mass = mass_factor * sim.grains().total_mass();
     let min_edge = 2.1 * 2.0 * sim.grains().max_radius();
     let mut servo = Servo::new(goals, rates, mass, min_edge);
     servo.rel_stress_tol = tol.rel_stress;
@@ -268,11 +304,13 @@ pub fn compact_isotropic(
         ));
     }
     tol.validate().map_err(|e| invalid(sim, e))?;
+    rates.validate().map_err(|e| invalid(sim, e))?;
     sim.cell_mut().reset_reference();
     set_servo(
         sim,
         [AxisGoal::Stress(-sigma_c_pa); 3],
         Vec3::splat(rates.lateral_per_s),
+        rates.cell_mass_factor,
         tol,
     );
     let steps = relax(sim, tol)?;
@@ -296,6 +334,7 @@ pub fn begin_shear(sim: &mut Simulation, sigma_r_pa: f64, rates: &LoadingRates, 
             AxisGoal::Strain(0.0),
         ],
         Vec3::new(rates.lateral_per_s, rates.lateral_per_s, rates.axial_per_s),
+        rates.cell_mass_factor,
         tol,
     );
 }
@@ -331,6 +370,7 @@ pub fn shear_increment(
         ));
     }
     tol.validate().map_err(|e| invalid(sim, e))?;
+    rates.validate().map_err(|e| invalid(sim, e))?;
     if !is_shearing(sim) {
         begin_shear(sim, sigma_r_pa, rates, tol);
     }
@@ -379,12 +419,14 @@ pub fn densify_by_friction_reduction(
         ));
     }
     tol.validate().map_err(|e| invalid(sim, e))?;
+    rates.validate().map_err(|e| invalid(sim, e))?;
     let start = sim.step_count();
     sim.cell_mut().reset_reference();
     set_servo(
         sim,
         [AxisGoal::Stress(-stress_pa); 3],
         Vec3::splat(rates.lateral_per_s),
+        rates.cell_mass_factor,
         tol,
     );
     let mut history = vec![sim.params().friction_deg];

@@ -55,6 +55,12 @@ fn bench_on_yade_packing() {
     cfg.law = kind;
     cfg.params = params;
     cfg.moment_mode = mode;
+    if let Some(k) = std::env::var("DEMCAL_DT_INTERVAL")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        cfg.settings.timestep_interval = k;
+    }
     let r = bench::run(&cfg).expect("bench runs");
     println!("BENCH {}", r.to_json());
 }
@@ -72,9 +78,16 @@ fn triaxial_on_yade_packing() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);
     let mut sim = Simulation::from_packing(&p, kind, &params, mode, Settings::default()).unwrap();
-    let rates = LoadingRates::default();
+    let mut rates = LoadingRates::default();
+    if let Some(f) = std::env::var("DEMCAL_CELL_MASS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        rates.cell_mass_factor = f;
+    }
     let tol = Tolerances::default();
     let t0 = Instant::now();
+    let c0 = bench::thread_cpu_time_s();
     let c = triaxial::compact_isotropic(&mut sim, 2e5, &rates, &tol).expect("compaction");
     let tc = t0.elapsed().as_secs_f64();
     println!(
@@ -110,8 +123,12 @@ fn triaxial_on_yade_packing() {
             r.max_overlap_ratio
         );
     }
+    let cpu = match (c0, bench::thread_cpu_time_s()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     println!(
-        "SUMMARY law {} peak_stress_ratio {:.4} axial_strain_at_peak {:.4} max_contraction {:.5} final_ev {:.5} shear_dem_steps {} shear_wall_s {:.2}",
-        kind.name(), peak, at_peak, max_contr, last_ev, steps, t1.elapsed().as_secs_f64()
+        "SUMMARY law {} cell_mass_factor {} peak_stress_ratio {:.4} axial_strain_at_peak {:.4} max_contraction {:.5} final_ev {:.5} shear_dem_steps {} shear_wall_s {:.2} total_wall_s {:.2} total_cpu_s {:.2}",
+        kind.name(), rates.cell_mass_factor, peak, at_peak, max_contr, last_ev, steps, t1.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64(), cpu
     );
 }
