@@ -112,13 +112,10 @@ impl LoadingRates {
     }
 
     fn validate(&self) -> Result<(), String> {
-        if !(self.axial_per_s > 0.0 && self.lateral_per_s > 0.0 && self.cell_mass_factor > 0.0)
-            || !(self.axial_per_s.is_finite()
-                && self.lateral_per_s.is_finite()
-                && self.cell_mass_factor.is_finite())
-        {
+        let ok = |v: f64| v > 0.0 && v.is_finite();
+        if !(ok(self.axial_per_s) && ok(self.lateral_per_s) && ok(self.cell_mass_factor)) {
             return Err(format!(
-                "loading rates and cell mass factor must be positive: {self:?}"
+                "loading rates and cell mass factor must be positive and finite: {self:?}"
             ));
         }
         Ok(())
