@@ -63,15 +63,14 @@ impl StiffnessSums {
     }
 }
 
-/// A touching pair found by the geometry pass: its index in the pair list, the branch vector,
-/// the distance and its inverse.
+/// A touching pair found by the geometry pass: its index in the pair list, the distance (its
+/// square until the second loop), the inverse distance and the law's scalar. Kept small (32
+/// bytes): on large packings the force pass is limited by memory traffic.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Touch {
     pair: u32,
-    d: Vec3,
     dist: f64,
     inv: f64,
-    f2: f64,
     scalar: f64,
 }
 
@@ -126,10 +125,8 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
             p.touching = true;
             touches.push(Touch {
                 pair: k as u32,
-                d,
                 dist: dist2,
                 inv: 0.0,
-                f2: 0.0,
                 scalar: 0.0,
             });
         } else if p.touching {
@@ -145,13 +142,23 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         let (r1, r2) = (radius[p.i as usize], radius[p.j as usize]);
         t.scalar = law.pair_scalar(r1, r2, r1 + r2 - dist);
     }
-    // Pass 2: kinematics, law, accumulation.
-    for t in touches.iter_mut() {
+    // Pass 2: kinematics, law, accumulation (the branch vector is recomputed: cheaper than
+    // storing it).
+    let mut sum_f = 0.0;
+    for t in touches.iter() {
         let p = &mut pairs[t.pair as usize];
         let (i, j) = (p.i as usize, p.j as usize);
         let (r1, r2) = (radius[i], radius[j]);
         let rsum = r1 + r2;
-        let (d, dist, inv) = (t.d, t.dist, t.inv);
+        let mut d = pos[j] - pos[i];
+        if p.image != [0, 0, 0] {
+            d += Vec3::new(
+                p.image[0] as f64 * size.x,
+                p.image[1] as f64 * size.y,
+                p.image[2] as f64 * size.z,
+            );
+        }
+        let (dist, inv) = (t.dist, t.inv);
         let n = d * inv;
         let un = rsum - dist;
         let (w1, w2) = (angvel[i], angvel[j]);
@@ -185,7 +192,7 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         force[j] += f;
         torque[i] -= nxf * (r1 - 0.5 * un) + resp.moment;
         torque[j] += resp.moment - nxf * (r2 - 0.5 * un);
-        t.f2 = f.norm2();
+        sum_f += f.norm();
         out.fd_diag += f.mul_elem(d);
         // Largest overlap ratio without a division per contact.
         let rmean = 0.5 * rsum;
@@ -205,8 +212,7 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
             stiff.rot[j] += rr * (r2 * r2) + mm;
         }
     }
-    // Pass 3: contact force magnitudes (independent square roots).
-    out.sum_contact_force = touches.iter().map(|t| t.f2.sqrt()).sum();
+    out.sum_contact_force = sum_f;
     out.contacts = touches.len();
     out
 }

@@ -533,6 +533,7 @@ impl Simulation {
             + self.neighbors.heap_bytes()
             + (self.stiff.trans.capacity() + self.stiff.rot.capacity())
                 * std::mem::size_of::<Vec3>()
+            + self.touches.capacity() * std::mem::size_of::<Touch>()
     }
 
     /// Geometry of a pair at the current positions, or None when it does not overlap.

@@ -72,7 +72,10 @@ fn triaxial_on_yade_packing() {
         eprintln!("DEMCAL_YADE_PACK not set: skipped");
         return;
     };
-    let (kind, params, mode) = law();
+    let (kind, mut params, mode) = law();
+    if let Some(e) = std::env::var("DEMCAL_EC").ok().and_then(|s| s.parse().ok()) {
+        params.young_pa = e;
+    }
     let incs = std::env::var("DEMCAL_INCREMENTS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -94,6 +97,29 @@ fn triaxial_on_yade_packing() {
         "COMPACTION e {:.4} steps {} wall {:.2} s dt {:.3e} coord {:.3}",
         c.void_ratio, c.dem_steps, tc, c.dt_s, c.coordination
     );
+    // Optional density scaling into a band (issue 8, "Speed"): DEMCAL_TARGET_DT [s].
+    if let Some(target) = std::env::var("DEMCAL_TARGET_DT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        let band = triaxial::DensityBand {
+            target_dt_s: target,
+            max_inertial_number: 1e-2,
+            strain_rate_per_s: rates.axial_per_s,
+            pressure_pa: 2e5,
+            min_scaling: 1.0,
+        };
+        let f = triaxial::density_scaling_for_band(&sim, &band).unwrap();
+        sim.set_density_scaling(f).unwrap();
+        let c = triaxial::compact_isotropic(&mut sim, 2e5, &rates, &tol).expect("re-equilibration");
+        println!(
+            "DENSITY scaling {:.1} dt {:.3e} inertial number {:.2e} (re-equilibrated in {} steps)",
+            f,
+            c.dt_s,
+            triaxial::inertial_number(&sim, rates.axial_per_s, 2e5),
+            c.dem_steps
+        );
+    }
     println!("ROW inc,e_a,stress_ratio,e_v,e_r,void_ratio,dem_steps,dt,wall_s,unbalanced,coordination,mean_overlap,max_overlap");
     let t1 = Instant::now();
     let (mut peak, mut at_peak, mut steps, mut last_ev, mut max_contr) =
