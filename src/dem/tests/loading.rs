@@ -177,3 +177,56 @@ fn restore_refuses_a_damaged_snapshot() {
     }
     assert!(Simulation::restore(&s).unwrap_err().contains("radius"));
 }
+
+#[test]
+fn densification_by_friction_reduction_reaches_the_target_void_ratio() {
+    let pack = cloud(200, 0.72, 8);
+    let mut sim = Simulation::from_packing(
+        &pack,
+        LawKind::Cl,
+        &soft_cl(),
+        MomentMode::Scaled,
+        Settings::default(),
+    )
+    .unwrap();
+    let prep = Tolerances {
+        step_budget: 100_000,
+        ..Tolerances::preparation()
+    };
+    // A first compaction at full friction tells how loose the packing stays.
+    let mut probe = sim.clone();
+    let loose =
+        triaxial::compact_isotropic(&mut probe, 2e4, &LoadingRates::default(), &prep).unwrap();
+    let target = loose.void_ratio - 0.04;
+    let rec = triaxial::densify_by_friction_reduction(
+        &mut sim,
+        target,
+        2e4,
+        0.5,
+        0.9,
+        0.5,
+        &LoadingRates::default(),
+        &prep,
+    )
+    .unwrap();
+    assert!(rec.reached_target, "{rec:?}");
+    assert!(
+        rec.void_ratio <= target,
+        "e = {} for target {target}",
+        rec.void_ratio
+    );
+    assert!(
+        rec.friction_history_deg.len() >= 2,
+        "friction was reduced: {:?}",
+        rec.friction_history_deg
+    );
+    assert!(rec
+        .friction_history_deg
+        .windows(2)
+        .all(|w| (w[1] - 0.5 * w[0]).abs() < 1e-12));
+    assert_eq!(
+        sim.params().friction_deg,
+        *rec.friction_history_deg.last().unwrap()
+    );
+    assert_eq!(rec.dem_steps, sim.step_count());
+}
