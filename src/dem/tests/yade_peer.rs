@@ -55,6 +55,12 @@ fn bench_on_yade_packing() {
     cfg.law = kind;
     cfg.params = params;
     cfg.moment_mode = mode;
+    if let Some(k) = std::env::var("DEMCAL_DT_INTERVAL")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        cfg.settings.timestep_interval = k;
+    }
     let r = bench::run(&cfg).expect("bench runs");
     println!("BENCH {}", r.to_json());
 }
@@ -66,21 +72,54 @@ fn triaxial_on_yade_packing() {
         eprintln!("DEMCAL_YADE_PACK not set: skipped");
         return;
     };
-    let (kind, params, mode) = law();
+    let (kind, mut params, mode) = law();
+    if let Some(e) = std::env::var("DEMCAL_EC").ok().and_then(|s| s.parse().ok()) {
+        params.young_pa = e;
+    }
     let incs = std::env::var("DEMCAL_INCREMENTS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);
     let mut sim = Simulation::from_packing(&p, kind, &params, mode, Settings::default()).unwrap();
-    let rates = LoadingRates::default();
+    let mut rates = LoadingRates::default();
+    if let Some(f) = std::env::var("DEMCAL_CELL_MASS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        rates.cell_mass_factor = f;
+    }
     let tol = Tolerances::default();
     let t0 = Instant::now();
+    let c0 = bench::thread_cpu_time_s();
     let c = triaxial::compact_isotropic(&mut sim, 2e5, &rates, &tol).expect("compaction");
     let tc = t0.elapsed().as_secs_f64();
     println!(
         "COMPACTION e {:.4} steps {} wall {:.2} s dt {:.3e} coord {:.3}",
         c.void_ratio, c.dem_steps, tc, c.dt_s, c.coordination
     );
+    // Optional density scaling into a band (issue 8, "Speed"): DEMCAL_TARGET_DT [s].
+    if let Some(target) = std::env::var("DEMCAL_TARGET_DT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        let band = triaxial::DensityBand {
+            target_dt_s: target,
+            max_inertial_number: 1e-2,
+            strain_rate_per_s: rates.axial_per_s,
+            pressure_pa: 2e5,
+            min_scaling: 1.0,
+        };
+        let f = triaxial::density_scaling_for_band(&sim, &band).unwrap();
+        sim.set_density_scaling(f).unwrap();
+        let c = triaxial::compact_isotropic(&mut sim, 2e5, &rates, &tol).expect("re-equilibration");
+        println!(
+            "DENSITY scaling {:.1} dt {:.3e} inertial number {:.2e} (re-equilibrated in {} steps)",
+            f,
+            c.dt_s,
+            triaxial::inertial_number(&sim, rates.axial_per_s, 2e5),
+            c.dem_steps
+        );
+    }
     println!("ROW inc,e_a,stress_ratio,e_v,e_r,void_ratio,dem_steps,dt,wall_s,unbalanced,coordination,mean_overlap,max_overlap");
     let t1 = Instant::now();
     let (mut peak, mut at_peak, mut steps, mut last_ev, mut max_contr) =
@@ -110,8 +149,12 @@ fn triaxial_on_yade_packing() {
             r.max_overlap_ratio
         );
     }
+    let cpu = match (c0, bench::thread_cpu_time_s()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     println!(
-        "SUMMARY law {} peak_stress_ratio {:.4} axial_strain_at_peak {:.4} max_contraction {:.5} final_ev {:.5} shear_dem_steps {} shear_wall_s {:.2}",
-        kind.name(), peak, at_peak, max_contr, last_ev, steps, t1.elapsed().as_secs_f64()
+        "SUMMARY law {} cell_mass_factor {} peak_stress_ratio {:.4} axial_strain_at_peak {:.4} max_contraction {:.5} final_ev {:.5} shear_dem_steps {} shear_wall_s {:.2} total_wall_s {:.2} total_cpu_s {:.2}",
+        kind.name(), rates.cell_mass_factor, peak, at_peak, max_contr, last_ev, steps, t1.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64(), cpu
     );
 }
