@@ -1,1 +1,27 @@
-//! (module under construction; see docs/architecture.md)
+//! Diagnosis of missing physics: when the calibrated model and the recording differ, locate
+//! where, rank the candidate mechanisms of a catalogue, add the best one, recalibrate and
+//! verify the fit improves (the method of `DISCREPANCY.md`).
+//!
+//! - [`layout`]: what a history's rows are (tests at one or more confining stresses).
+//! - [`mechanisms`]: the catalogue, one file per mechanism.
+//! - [`standin`]: a fast stress-dilatancy **test/demo** model with the DEM-like terms.
+//!
+//! Histories are rows (loading steps) x [stress ratio sigma_a/sigma_r, eps_v], eps_v a
+//! fraction, compression positive.
+
+pub mod layout;
+pub mod mechanisms;
+pub mod model;
+pub mod standin;
+pub mod stats;
+
+/// Everything that can go wrong in diagnose. Messages say what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DiagnoseError {
+    /// An argument is unusable (wrong length, out of range, non-finite).
+    #[error("{0}")]
+    InvalidInput(String),
+    /// A model run failed.
+    #[error("model run failed: {0}")]
+    Model(String),
+}
