@@ -9,11 +9,17 @@
 //! Histories are rows (loading steps) x [stress ratio sigma_a/sigma_r, eps_v], eps_v a
 //! fraction, compression positive.
 
+pub mod calibrate;
+pub mod ensemble;
 pub mod layout;
 pub mod mechanisms;
 pub mod model;
+pub mod noise;
+pub mod optimise;
+pub mod proposal;
 pub mod standin;
 pub mod stats;
+pub mod synth;
 
 /// Everything that can go wrong in diagnose. Messages say what was expected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -21,6 +27,9 @@ pub enum DiagnoseError {
     /// An argument is unusable (wrong length, out of range, non-finite).
     #[error("{0}")]
     InvalidInput(String),
+    /// The filter refused (message from the filter).
+    #[error("filter: {0}")]
+    Filter(String),
     /// A model run failed.
     #[error("model run failed: {0}")]
     Model(String),

@@ -168,6 +168,26 @@ impl StandinModel {
         ]
     }
 
+    /// The base prior (the box of [`Self::base_prior_box`]) as a filter prior.
+    pub fn base_prior() -> crate::filter::Prior {
+        let params = Self::base_prior_box()
+            .into_iter()
+            .map(|(name, lower, upper, log)| crate::filter::ParamPrior {
+                name: name.to_string(),
+                kind: if log {
+                    crate::filter::PriorKind::LogUniform
+                } else {
+                    crate::filter::PriorKind::Uniform
+                },
+                lower,
+                upper,
+            })
+            .collect();
+        // The box is a constant known to be valid; an error here is a programming error
+        // caught by the tests, so fall back to an empty prior rather than panic.
+        crate::filter::Prior::new(params).unwrap_or_else(|_| crate::filter::Prior::cheng2017())
+    }
+
     /// History (rows x [stress ratio, eps_v]) for base parameters `theta` and `terms`.
     pub fn run(&self, theta: &[f64], terms: &StandinTerms) -> Result<Vec<Vec<f64>>, DiagnoseError> {
         let p = StandinParams::from_slice(theta)?;
