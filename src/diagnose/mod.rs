@@ -11,15 +11,22 @@
 
 pub mod calibrate;
 pub mod ensemble;
+pub mod extend;
+pub mod gate;
 pub mod layout;
+pub mod locate;
 pub mod mechanisms;
 pub mod model;
 pub mod noise;
 pub mod optimise;
+pub mod procedure;
 pub mod proposal;
+pub mod rank;
+pub mod sensitivity;
 pub mod standin;
 pub mod stats;
 pub mod synth;
+pub mod twin_suite;
 
 /// Everything that can go wrong in diagnose. Messages say what was expected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

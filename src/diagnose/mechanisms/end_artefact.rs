@@ -37,7 +37,7 @@ impl Mechanism for EndArtefact {
             unit: "loading steps",
             null_value: 0.0,
             lower: 0.0,
-            upper: 10.0,
+            upper: 20.0,
             role: ParamRole::Amplitude { probe: 5.0 },
         }]
     }

@@ -1,0 +1,245 @@
+//! The statistical loop: gate -> locate -> rank -> extend -> verify, forward selection one
+//! mechanism at a time until the gate passes. Verdicts:
+//! - `no_discrepancy`: the gate passes on the base calibration ("no detectable discrepancy at
+//!   this noise level");
+//! - `extended`: at least one mechanism was added and verified;
+//! - `ambiguous`: the gate flags but the leading candidates tie, or the leader cannot be told
+//!   apart from a base parameter (it fails verification while mostly absorbed by it), or no
+//!   candidate verifies: "add a test at another confining stress".
+
+use serde::{Deserialize, Serialize};
+
+use super::calibrate::{calibrate, CalibrationOptions};
+use super::ensemble::Ensemble;
+use super::extend::{extend, AcceptanceRule, Extension};
+use super::gate::{gate, GateOptions, GateResult};
+use super::locate::{locate, LocateOptions, MismatchMap};
+use super::model::{DiagnosableModel, ExtendedModel};
+use super::noise::FrozenNoise;
+use super::rank::{rank, RankOptions, Ranking};
+use super::DiagnoseError;
+use crate::filter::Prior;
+
+/// Options of the whole loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnoseOptions {
+    pub calibration: CalibrationOptions,
+    pub gate: GateOptions,
+    pub locate: LocateOptions,
+    pub rank: RankOptions,
+    pub acceptance: AcceptanceRule,
+    /// Most mechanisms added by forward selection.
+    pub max_additions: usize,
+    /// Candidates tried per round when the leader fails verification.
+    pub max_tries_per_round: usize,
+}
+
+impl Default for DiagnoseOptions {
+    fn default() -> Self {
+        DiagnoseOptions {
+            calibration: CalibrationOptions::default(),
+            gate: GateOptions::default(),
+            locate: LocateOptions::default(),
+            rank: RankOptions::default(),
+            acceptance: AcceptanceRule::default(),
+            max_additions: 2,
+            max_tries_per_round: 2,
+        }
+    }
+}
+
+/// The verdict of a diagnosis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    NoDiscrepancy,
+    Extended,
+    Ambiguous,
+}
+
+impl Verdict {
+    /// The JSON spelling.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Verdict::NoDiscrepancy => "no_discrepancy",
+            Verdict::Extended => "extended",
+            Verdict::Ambiguous => "ambiguous",
+        }
+    }
+}
+
+/// One round of the loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Round {
+    /// Mechanisms in the model this round started from.
+    pub model_mechanisms: Vec<String>,
+    pub gate: GateResult,
+    pub map: Option<MismatchMap>,
+    pub ranking: Option<Ranking>,
+    pub tried: Vec<Extension>,
+    pub added: Option<String>,
+}
+
+/// Everything the loop found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Diagnosis {
+    pub verdict: Verdict,
+    /// Names of the tied explanations when ambiguous (a mechanism and a rival mechanism or
+    /// base parameter).
+    pub ambiguous_between: Option<(String, String)>,
+    pub rounds: Vec<Round>,
+    /// Mechanisms added, in order.
+    pub added: Vec<String>,
+    pub base: Ensemble,
+    /// The final model's calibration (the base one when nothing was added).
+    pub final_ensemble: Ensemble,
+    /// ln Bayes factor of the final model over the base (0 when nothing was added).
+    pub ln_bayes_factor: f64,
+    /// Residual energy over all unmasked cells, base and final posterior-mean predictions.
+    pub residual_energy_before: f64,
+    pub residual_energy_after: f64,
+}
+
+fn total_energy(e: &Ensemble, observed: &[Vec<f64>], noise: &FrozenNoise) -> f64 {
+    let mean = e.mean_history();
+    noise
+        .standardise(observed, &mean)
+        .iter()
+        .zip(&e.masked)
+        .filter(|(_, m)| !**m)
+        .map(|(z, _)| z[0] * z[0] + z[1] * z[1])
+        .sum()
+}
+
+/// Runs the loop on `model` (base prior `prior`) against `observed`, masked rows `masked`
+/// skipped, under the frozen `noise`. `base` is an existing base calibration (from stored
+/// trajectories); without one the base model is calibrated here.
+pub fn diagnose(
+    model: &dyn DiagnosableModel,
+    prior: &Prior,
+    observed: &[Vec<f64>],
+    masked: &[bool],
+    noise: &FrozenNoise,
+    base: Option<Ensemble>,
+    opts: &DiagnoseOptions,
+) -> Result<Diagnosis, DiagnoseError> {
+    let layout = model.layout();
+    let base_ensemble = match base {
+        Some(e) => {
+            e.validate(layout.n_rows())?;
+            e
+        }
+        None => {
+            let m = ExtendedModel::new(model, &[])?;
+            calibrate(&m, prior, observed, masked, noise, &opts.calibration, &[])?
+        }
+    };
+    let mut current = base_ensemble.clone();
+    let mut added: Vec<String> = Vec::new();
+    let mut rounds = Vec::new();
+    let mut ambiguous_between = None;
+    let verdict = loop {
+        let g = gate(&current, observed, noise, layout, &opts.gate)?;
+        let mut round = Round {
+            model_mechanisms: added.clone(),
+            gate: g.clone(),
+            map: None,
+            ranking: None,
+            tried: Vec::new(),
+            added: None,
+        };
+        if g.passed || added.len() >= opts.max_additions {
+            rounds.push(round);
+            break if added.is_empty() {
+                Verdict::NoDiscrepancy
+            } else {
+                Verdict::Extended
+            };
+        }
+        let map = locate(&current, observed, noise, layout, &opts.locate)?;
+        let names: Vec<&str> = added.iter().map(|s| s.as_str()).collect();
+        let current_model = ExtendedModel::new(model, &names)?;
+        let ranking = rank(&current_model, &current, observed, noise, &map, &opts.rank)?;
+        round.map = Some(map.clone());
+        round.ranking = Some(ranking.clone());
+        let give_up = |between: Option<(String, String)>| {
+            if added.is_empty() {
+                (Verdict::Ambiguous, between)
+            } else {
+                (Verdict::Extended, between)
+            }
+        };
+        if let Some(pair) = ranking.ambiguous.clone() {
+            rounds.push(round);
+            let (v, b) = give_up(Some(pair));
+            ambiguous_between = b;
+            break v;
+        }
+        let supported: Vec<_> = ranking
+            .candidates
+            .iter()
+            .filter(|c| c.has_support(ranking.n_cells))
+            .take(opts.max_tries_per_round)
+            .cloned()
+            .collect();
+        let mut accepted = None;
+        for cand in &supported {
+            let (ext, ens, _) = extend(
+                model,
+                prior,
+                &added,
+                &current,
+                &map,
+                cand,
+                observed,
+                noise,
+                &opts.calibration,
+                &opts.locate,
+                &opts.acceptance,
+            )?;
+            let ok = ext.accepted;
+            round.tried.push(ext);
+            if ok {
+                accepted = Some((cand.mechanism.clone(), ens));
+                break;
+            }
+        }
+        match accepted {
+            Some((name, ens)) => {
+                round.added = Some(name.clone());
+                rounds.push(round);
+                added.push(name);
+                current = ens;
+            }
+            None => {
+                let between = ranking.candidates.first().map(|lead| {
+                    let rival = lead
+                        .confounded_with
+                        .clone()
+                        .or_else(|| ranking.candidates.get(1).map(|c| c.mechanism.clone()));
+                    (lead.mechanism.clone(), rival.unwrap_or_default())
+                });
+                rounds.push(round);
+                let (v, b) = give_up(between);
+                ambiguous_between = b;
+                break v;
+            }
+        }
+    };
+    let ln_bayes_factor = if added.is_empty() {
+        0.0
+    } else {
+        current.log_evidence - base_ensemble.log_evidence
+    };
+    Ok(Diagnosis {
+        verdict,
+        ambiguous_between,
+        rounds,
+        added,
+        residual_energy_before: total_energy(&base_ensemble, observed, noise),
+        residual_energy_after: total_energy(&current, observed, noise),
+        base: base_ensemble,
+        final_ensemble: current,
+        ln_bayes_factor,
+    })
+}

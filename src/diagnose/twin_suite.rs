@@ -1,0 +1,519 @@
+//! Twin experiments on the stand-in model: for each catalogue mechanism, twins with that
+//! mechanism hidden (several noise seeds), negative controls with none, and the confounded
+//! pair (cohesion at one confining stress, then at two). Scores: the confusion matrix of the
+//! top-ranked candidate, top-1 accuracy per mechanism and overall, the overlap of the flagged
+//! region with the truly affected one, ln Bayes factor after the extension, whether the hidden
+//! value lies in its 95 % interval, the bias of the base parameters before and after, and the
+//! false-addition rate of the negative controls.
+
+use std::collections::BTreeMap;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::layout::{Segment, TestLayout};
+use super::procedure::{diagnose, DiagnoseOptions, Diagnosis, Verdict};
+use super::standin::{StandinModel, StandinParams};
+use super::synth::{make_twin, Hidden, Twin, TwinNoise};
+use super::DiagnoseError;
+
+/// Which tests a twin has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SuiteLayout {
+    /// The 0.2 MPa Toyoura test alone (100 steps of 0.085 %).
+    OneStress,
+    /// 0.2 MPa (100 x 0.085 %) and 0.5 MPa (100 x 0.1 %), as the two Toyoura recordings.
+    TwoStress,
+}
+
+impl SuiteLayout {
+    /// The layout.
+    pub fn layout(&self) -> TestLayout {
+        let mut l = TestLayout::toyoura_02();
+        if *self == SuiteLayout::TwoStress {
+            l.segments.push(Segment {
+                label: "0.50 MPa".into(),
+                confining_pa: 0.5e6,
+                axial_strain_step: 0.001,
+                n_steps: 100,
+            });
+        }
+        l
+    }
+}
+
+/// The hidden mechanisms of the suite and their sizes: each big enough to matter, small
+/// enough that the base fit still looks good by eye (RMSE under twice the noise).
+pub fn hidden_cases() -> Vec<Hidden> {
+    let h = |m: &str, v: &[f64]| Hidden {
+        mechanism: m.to_string(),
+        values: v.to_vec(),
+    };
+    vec![
+        h("compliance", &[3.0]),
+        h("membrane", &[0.25]),
+        h("localisation", &[0.4, 5.0]),
+        h("end_artefact", &[15.0]),
+        h("cohesion", &[8.0]),
+        h("crushing", &[0.04]),
+        h("start_stiffness", &[0.25]),
+    ]
+}
+
+/// Options of the suite.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteOptions {
+    pub layout: SuiteLayout,
+    /// Noise seeds per mechanism.
+    pub seeds: usize,
+    /// Negative controls (no hidden mechanism).
+    pub control_seeds: usize,
+    /// Seeds of the confounded-pair experiment (0 to skip it).
+    pub confounded_seeds: usize,
+    pub noise: TwinNoise,
+    pub diagnose: DiagnoseOptions,
+    /// Restrict to these mechanisms (empty = all of [`hidden_cases`]).
+    pub only: Vec<String>,
+}
+
+impl SuiteOptions {
+    /// The full suite: 10 seeds per mechanism, 40 negative controls, 10 confounded pairs.
+    pub fn full() -> Self {
+        SuiteOptions {
+            layout: SuiteLayout::TwoStress,
+            seeds: 10,
+            control_seeds: 40,
+            confounded_seeds: 10,
+            noise: TwinNoise::recording_gaussian(),
+            diagnose: DiagnoseOptions::default(),
+            only: Vec::new(),
+        }
+    }
+
+    /// The reduced suite of the CI test.
+    pub fn reduced() -> Self {
+        SuiteOptions {
+            seeds: 3,
+            control_seeds: 8,
+            confounded_seeds: 2,
+            diagnose: DiagnoseOptions {
+                calibration: super::calibrate::CalibrationOptions {
+                    particles: 600,
+                    ..Default::default()
+                },
+                ..DiagnoseOptions::default()
+            },
+            ..SuiteOptions::full()
+        }
+    }
+}
+
+/// One twin's result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TwinOutcome {
+    /// Hidden mechanism, or `none` for a negative control.
+    pub hidden: String,
+    pub layout: SuiteLayout,
+    pub seed: u64,
+    pub verdict: Verdict,
+    pub gate_passed: bool,
+    /// The first round's top-ranked supported candidate; `none` if the gate passed or no
+    /// candidate has support.
+    pub top_ranked: String,
+    pub added: Vec<String>,
+    /// ln BF of the extension by the hidden mechanism when it was tried (else of the final
+    /// model over the base, when something was added).
+    pub ln_bayes_factor: Option<f64>,
+    /// Share of the flagged cells that the hidden mechanism truly affects (|F & A| / |F|).
+    pub flag_overlap: Option<f64>,
+    /// Jaccard overlap |F & A| / |F | A| of flagged and truly affected cells.
+    pub flag_jaccard: Option<f64>,
+    /// Each hidden value inside its 95 % interval (when the hidden mechanism was added).
+    pub hidden_in_95: Option<bool>,
+    /// Sum over base parameters of |posterior mean - truth| / prior width.
+    pub base_bias_before: f64,
+    pub base_bias_after: f64,
+    /// RMSE of the base fit in noise units (both observables).
+    pub base_rmse: f64,
+}
+
+/// Summary of ln Bayes factors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LnBfSummary {
+    pub n: usize,
+    pub min: f64,
+    pub median: f64,
+    pub share_above_3: f64,
+}
+
+/// The suite's scores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SuiteReport {
+    pub layout: SuiteLayout,
+    pub seeds: usize,
+    /// hidden -> predicted (top-ranked) -> count.
+    pub confusion: BTreeMap<String, BTreeMap<String, usize>>,
+    /// Per mechanism and `overall`.
+    pub top1_accuracy: BTreeMap<String, f64>,
+    /// Negative controls that ended `extended`.
+    pub false_addition_rate: f64,
+    pub negative_controls: usize,
+    /// Mean share of the flagged cells truly affected, per mechanism and `overall`.
+    pub flag_overlap: BTreeMap<String, f64>,
+    /// Mean Jaccard overlap of flagged and affected cells, per mechanism and `overall`.
+    pub flag_jaccard: BTreeMap<String, f64>,
+    pub ln_bayes_factor: BTreeMap<String, LnBfSummary>,
+    /// Share of twins whose hidden values lie in the 95 % intervals (of those extended by it).
+    pub hidden_in_95: BTreeMap<String, f64>,
+    /// Share of twins whose base-parameter bias fell.
+    pub bias_reduced: BTreeMap<String, f64>,
+    /// Largest base-fit RMSE (noise units) per mechanism.
+    pub base_rmse_max: BTreeMap<String, f64>,
+    /// Confounded pair: verdict counts at one stress and at two.
+    pub confounded_one_stress: BTreeMap<String, usize>,
+    pub confounded_two_stress: BTreeMap<String, usize>,
+    pub outcomes: Vec<TwinOutcome>,
+}
+
+fn base_bias(mean: &[f64], truth: &[f64]) -> f64 {
+    StandinModel::base_prior_box()
+        .iter()
+        .zip(mean.iter().zip(truth))
+        .map(|((_, lo, hi, _), (m, t))| (m - t).abs() / (hi - lo))
+        .sum()
+}
+
+/// (|F & A| / |F|, |F & A| / |F | A|) of flagged cells F and affected cells A.
+fn overlaps(flagged: &[[bool; 2]], affected: &[[bool; 2]]) -> (f64, f64) {
+    let (mut inter, mut union, mut nf) = (0usize, 0usize, 0usize);
+    for (x, y) in flagged.iter().zip(affected) {
+        for c in 0..2 {
+            inter += usize::from(x[c] && y[c]);
+            union += usize::from(x[c] || y[c]);
+            nf += usize::from(x[c]);
+        }
+    }
+    let ratio = |a: usize, b: usize| if b == 0 { 0.0 } else { a as f64 / b as f64 };
+    (ratio(inter, nf), ratio(inter, union))
+}
+
+/// Scores one diagnosis of a twin.
+pub fn score_twin(twin: &Twin, d: &Diagnosis, layout: SuiteLayout) -> TwinOutcome {
+    let hidden = twin
+        .hidden
+        .first()
+        .map(|h| h.mechanism.clone())
+        .unwrap_or_else(|| "none".into());
+    let first = &d.rounds[0];
+    let top_ranked = first
+        .ranking
+        .as_ref()
+        .and_then(|r| r.leader())
+        .map(|c| c.mechanism.clone())
+        .unwrap_or_else(|| "none".into());
+    let tried_hidden = d
+        .rounds
+        .iter()
+        .flat_map(|r| r.tried.iter())
+        .find(|e| e.mechanism == hidden);
+    let ln_bayes_factor = tried_hidden
+        .map(|e| e.ln_bayes_factor)
+        .or((!d.added.is_empty()).then_some(d.ln_bayes_factor));
+    let n_rows = twin.layout.n_rows();
+    let ov = first
+        .map
+        .as_ref()
+        .filter(|_| hidden != "none")
+        .map(|m| overlaps(&m.focus_cells(n_rows), &twin.affected));
+    let hidden_in_95 = if d.added.contains(&hidden) {
+        let e = &d.final_ensemble;
+        let values = &twin.hidden[0].values;
+        let names = super::mechanisms::find(&hidden)
+            .map(|m| m.full_param_names())
+            .unwrap_or_default();
+        Some(names.iter().zip(values).all(|(n, v)| {
+            e.param_names
+                .iter()
+                .position(|p| p == n)
+                .is_some_and(|j| e.quantile(j, 0.025) <= *v && *v <= e.quantile(j, 0.975))
+        }))
+    } else {
+        None
+    };
+    let nb = twin.theta.len();
+    let z = twin
+        .noise
+        .frozen()
+        .standardise(&twin.observed, &d.base.mean_history());
+    let used: Vec<&[f64; 2]> = z
+        .iter()
+        .zip(&d.base.masked)
+        .filter(|(_, m)| !**m)
+        .map(|(r, _)| r)
+        .collect();
+    let base_rmse = (used.iter().map(|r| r[0] * r[0] + r[1] * r[1]).sum::<f64>()
+        / (2 * used.len()) as f64)
+        .sqrt();
+    TwinOutcome {
+        hidden,
+        layout,
+        seed: twin.seed,
+        verdict: d.verdict,
+        gate_passed: first.gate.passed,
+        top_ranked,
+        added: d.added.clone(),
+        ln_bayes_factor,
+        flag_overlap: ov.map(|o| o.0),
+        flag_jaccard: ov.map(|o| o.1),
+        hidden_in_95,
+        base_bias_before: base_bias(&d.base.mean()[..nb], &twin.theta),
+        base_bias_after: base_bias(&d.final_ensemble.mean()[..nb], &twin.theta),
+        base_rmse,
+    }
+}
+
+/// Builds and diagnoses one twin.
+pub fn run_twin(
+    layout: SuiteLayout,
+    hidden: &[Hidden],
+    seed: u64,
+    noise: &TwinNoise,
+    opts: &DiagnoseOptions,
+) -> Result<TwinOutcome, DiagnoseError> {
+    let model = StandinModel::new(layout.layout())?;
+    let truth = StandinParams::toyoura_like().to_vec();
+    let twin = make_twin(&model, &truth, hidden, noise, seed)?;
+    let masked = vec![false; twin.layout.n_rows()];
+    let d = diagnose(
+        &model,
+        &StandinModel::base_prior(),
+        &twin.observed,
+        &masked,
+        &noise.frozen(),
+        None,
+        opts,
+    )?;
+    Ok(score_twin(&twin, &d, layout))
+}
+
+fn mean(xs: &[f64]) -> f64 {
+    if xs.is_empty() {
+        f64::NAN
+    } else {
+        xs.iter().sum::<f64>() / xs.len() as f64
+    }
+}
+
+/// Runs the suite.
+pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
+    let cases: Vec<Hidden> = hidden_cases()
+        .into_iter()
+        .filter(|h| opts.only.is_empty() || opts.only.contains(&h.mechanism))
+        .collect();
+    // (layout, hidden, seed); seeds of different groups are disjoint.
+    let mut jobs: Vec<(SuiteLayout, Vec<Hidden>, u64)> = Vec::new();
+    for (k, h) in cases.iter().enumerate() {
+        for s in 0..opts.seeds as u64 {
+            jobs.push((opts.layout, vec![h.clone()], 1000 * (k as u64 + 1) + s));
+        }
+    }
+    for s in 0..opts.control_seeds as u64 {
+        jobs.push((opts.layout, Vec::new(), 100_000 + s));
+    }
+    let cohesion: Vec<Hidden> = hidden_cases()
+        .into_iter()
+        .filter(|h| h.mechanism == "cohesion")
+        .collect();
+    for s in 0..opts.confounded_seeds as u64 {
+        jobs.push((SuiteLayout::OneStress, cohesion.clone(), 200_000 + s));
+        jobs.push((SuiteLayout::TwoStress, cohesion.clone(), 200_000 + s));
+    }
+    let results: Vec<Result<TwinOutcome, DiagnoseError>> = jobs
+        .par_iter()
+        .map(|(l, h, s)| run_twin(*l, h, *s, &opts.noise, &opts.diagnose))
+        .collect();
+    let all: Vec<TwinOutcome> = results.into_iter().collect::<Result<_, _>>()?;
+    let n_main = cases.len() * opts.seeds;
+    let (main, rest) = all.split_at(n_main);
+    let (controls, confounded) = rest.split_at(opts.control_seeds);
+
+    let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
+    for o in main.iter().chain(controls) {
+        *confusion
+            .entry(o.hidden.clone())
+            .or_default()
+            .entry(o.top_ranked.clone())
+            .or_default() += 1;
+    }
+    let mut top1 = BTreeMap::new();
+    let mut overlap = BTreeMap::new();
+    let mut jacc = BTreeMap::new();
+    let mut jacc_all = Vec::new();
+    let mut lnbf = BTreeMap::new();
+    let mut in95 = BTreeMap::new();
+    let mut bias = BTreeMap::new();
+    let mut rmse = BTreeMap::new();
+    let mut overlaps_all = Vec::new();
+    for h in &cases {
+        let os: Vec<&TwinOutcome> = main.iter().filter(|o| o.hidden == h.mechanism).collect();
+        let n = os.len().max(1) as f64;
+        top1.insert(
+            h.mechanism.clone(),
+            os.iter().filter(|o| o.top_ranked == h.mechanism).count() as f64 / n,
+        );
+        let ov: Vec<f64> = os.iter().filter_map(|o| o.flag_overlap).collect();
+        overlaps_all.extend(ov.iter().copied());
+        overlap.insert(h.mechanism.clone(), mean(&ov));
+        let jv: Vec<f64> = os.iter().filter_map(|o| o.flag_jaccard).collect();
+        jacc_all.extend(jv.iter().copied());
+        jacc.insert(h.mechanism.clone(), mean(&jv));
+        let mut bfs: Vec<f64> = os.iter().filter_map(|o| o.ln_bayes_factor).collect();
+        bfs.sort_by(f64::total_cmp);
+        lnbf.insert(
+            h.mechanism.clone(),
+            LnBfSummary {
+                n: bfs.len(),
+                min: bfs.first().copied().unwrap_or(f64::NAN),
+                median: bfs.get(bfs.len() / 2).copied().unwrap_or(f64::NAN),
+                share_above_3: bfs.iter().filter(|b| **b > 3.0).count() as f64 / n,
+            },
+        );
+        let cov: Vec<f64> = os
+            .iter()
+            .filter_map(|o| o.hidden_in_95.map(|b| f64::from(u8::from(b))))
+            .collect();
+        in95.insert(h.mechanism.clone(), mean(&cov));
+        bias.insert(
+            h.mechanism.clone(),
+            os.iter()
+                .filter(|o| o.base_bias_after < o.base_bias_before)
+                .count() as f64
+                / n,
+        );
+        rmse.insert(
+            h.mechanism.clone(),
+            os.iter().map(|o| o.base_rmse).fold(0.0, f64::max),
+        );
+    }
+    top1.insert(
+        "overall".into(),
+        main.iter().filter(|o| o.top_ranked == o.hidden).count() as f64 / main.len().max(1) as f64,
+    );
+    overlap.insert("overall".into(), mean(&overlaps_all));
+    jacc.insert("overall".into(), mean(&jacc_all));
+    let false_addition_rate = controls
+        .iter()
+        .filter(|o| o.verdict == Verdict::Extended)
+        .count() as f64
+        / controls.len().max(1) as f64;
+    let count = |l: SuiteLayout| {
+        let mut m = BTreeMap::new();
+        for o in confounded.iter().filter(|o| o.layout == l) {
+            let key = if o.added.is_empty() {
+                o.verdict.as_str().to_string()
+            } else {
+                format!("{}:{}", o.verdict.as_str(), o.added.join("+"))
+            };
+            *m.entry(key).or_default() += 1;
+        }
+        m
+    };
+    Ok(SuiteReport {
+        layout: opts.layout,
+        seeds: opts.seeds,
+        confusion,
+        top1_accuracy: top1,
+        false_addition_rate,
+        negative_controls: controls.len(),
+        flag_overlap: overlap,
+        flag_jaccard: jacc,
+        ln_bayes_factor: lnbf,
+        hidden_in_95: in95,
+        bias_reduced: bias,
+        base_rmse_max: rmse,
+        confounded_one_stress: count(SuiteLayout::OneStress),
+        confounded_two_stress: count(SuiteLayout::TwoStress),
+        outcomes: all.to_vec(),
+    })
+}
+
+impl SuiteReport {
+    /// The acceptance bars of issue 6 this report misses (empty = all met).
+    pub fn missed_bars(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (m, a) in &self.top1_accuracy {
+            if *a < 0.8 {
+                out.push(format!(
+                    "top-1 accuracy of {m} is {:.0} % (< 80 %)",
+                    100.0 * a
+                ));
+            }
+        }
+        for (m, o) in &self.flag_overlap {
+            if !(*o >= 0.5) {
+                out.push(format!("flag overlap of {m} is {o:.2} (< 0.5)"));
+            }
+        }
+        for (m, b) in &self.ln_bayes_factor {
+            if b.share_above_3 < 0.8 {
+                out.push(format!(
+                    "ln BF > 3 in only {:.0} % of {m} twins",
+                    100.0 * b.share_above_3
+                ));
+            }
+        }
+        for (m, c) in &self.hidden_in_95 {
+            if !(*c >= 0.8) {
+                out.push(format!(
+                    "hidden value of {m} in its 95 % interval in {:.0} % of twins",
+                    100.0 * c
+                ));
+            }
+        }
+        for (m, b) in &self.bias_reduced {
+            if *b < 0.8 {
+                out.push(format!(
+                    "base bias reduced in only {:.0} % of {m} twins",
+                    100.0 * b
+                ));
+            }
+        }
+        for (m, r) in &self.base_rmse_max {
+            if *r >= 2.0 {
+                out.push(format!(
+                    "{m}: base fit RMSE {r:.2} is not under twice the noise"
+                ));
+            }
+        }
+        if self.false_addition_rate > 0.05 {
+            out.push(format!(
+                "false additions {:.1} % (> 5 %)",
+                100.0 * self.false_addition_rate
+            ));
+        }
+        let one = self
+            .confounded_one_stress
+            .get("ambiguous")
+            .copied()
+            .unwrap_or(0);
+        let n_one: usize = self.confounded_one_stress.values().sum();
+        if n_one > 0 && one * 5 < n_one * 4 {
+            out.push(format!(
+                "confounded pair at one stress: ambiguous in {one} of {n_one}"
+            ));
+        }
+        let two = self
+            .confounded_two_stress
+            .get("extended:cohesion")
+            .copied()
+            .unwrap_or(0);
+        let n_two: usize = self.confounded_two_stress.values().sum();
+        if n_two > 0 && two * 5 < n_two * 4 {
+            out.push(format!(
+                "confounded pair at two stresses: extended by cohesion in {two} of {n_two}"
+            ));
+        }
+        out
+    }
+}
