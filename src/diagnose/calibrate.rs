@@ -364,6 +364,106 @@ mod tests {
     use crate::diagnose::standin::{StandinModel, StandinParams};
     use crate::diagnose::synth::{make_twin, TwinNoise};
 
+    /// y = [a + b x, c x] on the Toyoura layout: a linear-Gaussian model whose evidence under
+    /// a flat prior box is known in closed form.
+    struct Linear(TestLayout);
+
+    impl crate::diagnose::model::DiagnosableModel for Linear {
+        fn base_param_names(&self) -> Vec<String> {
+            vec!["a".into(), "b".into(), "c".into()]
+        }
+        fn layout(&self) -> &TestLayout {
+            &self.0
+        }
+        fn supports(&self, _: &str) -> bool {
+            false
+        }
+        fn simulate_model(
+            &self,
+            t: &[f64],
+            _: &[(&str, &[f64])],
+        ) -> Result<Vec<Vec<f64>>, DiagnoseError> {
+            Ok((1..=100)
+                .map(|k| {
+                    let x = k as f64 / 100.0;
+                    vec![t[0] + t[1] * x, t[2] * x]
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn evidence_matches_the_closed_form_of_a_linear_gaussian_model() {
+        use crate::filter::{ParamPrior, PriorKind};
+        let model = Linear(TestLayout::toyoura_02());
+        let noise = FrozenNoise::recording_resolution();
+        let mut rng = Rng::seed_from(4);
+        let truth = [1.2, 0.8, -0.01];
+        let observed: Vec<Vec<f64>> = (1..=100)
+            .map(|k| {
+                let x = k as f64 / 100.0;
+                vec![
+                    truth[0] + truth[1] * x + noise.ratio_sd * rng.normal(),
+                    truth[2] * x + noise.eps_v_sd * rng.normal(),
+                ]
+            })
+            .collect();
+        let bounds = [(0.0, 3.0), (-1.0, 2.0), (-0.05, 0.05)];
+        let prior = Prior::new(
+            ["a", "b", "c"]
+                .iter()
+                .zip(bounds)
+                .map(|(n, (lo, hi))| ParamPrior {
+                    name: n.to_string(),
+                    kind: PriorKind::Uniform,
+                    lower: lo,
+                    upper: hi,
+                })
+                .collect(),
+        )
+        .unwrap();
+        let ext = ExtendedModel::new(&model, &[]).unwrap();
+        let e = calibrate(
+            &ext,
+            &prior,
+            &observed,
+            &vec![false; 100],
+            &noise,
+            &CalibrationOptions::default(),
+            &[],
+        )
+        .unwrap();
+        // Closed form: least squares per observable, Z = L(theta_hat) (2 pi)^(p/2)
+        // det(F)^(-1/2) / V.
+        let xs: Vec<f64> = (1..=100).map(|k| k as f64 / 100.0).collect();
+        let (sx, sxx) = (
+            xs.iter().sum::<f64>(),
+            xs.iter().map(|x| x * x).sum::<f64>(),
+        );
+        let sy: f64 = observed.iter().map(|o| o[0]).sum();
+        let sxy: f64 = observed.iter().zip(&xs).map(|(o, x)| o[0] * x).sum();
+        let det = 100.0 * sxx - sx * sx;
+        let b = (100.0 * sxy - sx * sy) / det;
+        let a = (sy - b * sx) / 100.0;
+        let c = observed.iter().zip(&xs).map(|(o, x)| o[1] * x).sum::<f64>() / sxx;
+        let ln_l_max: f64 = observed
+            .iter()
+            .zip(&xs)
+            .map(|(o, x)| noise.ln_likelihood_row(o, &[a + b * x, c * x]))
+            .sum();
+        let (vr, vv) = (noise.ratio_sd.powi(2), noise.eps_v_sd.powi(2));
+        let ln_det_f = (det / (vr * vr)).ln() + (sxx / vv).ln();
+        let ln_v: f64 = bounds.iter().map(|(lo, hi)| (hi - lo).ln()).sum();
+        let exact = ln_l_max + 1.5 * (2.0 * std::f64::consts::PI).ln() - 0.5 * ln_det_f - ln_v;
+        assert!(
+            (e.log_evidence - exact).abs() < 0.1,
+            "ln Z {} vs closed form {exact}",
+            e.log_evidence
+        );
+        let m = e.mean();
+        assert!((m[0] - a).abs() < 3.0 * e.sd()[0] && (m[2] - c).abs() < 3.0 * e.sd()[2]);
+    }
+
     #[test]
     fn calibration_recovers_the_truth_of_a_base_twin() {
         let m = StandinModel::new(TestLayout::toyoura_02()).unwrap();

@@ -22,6 +22,7 @@ pub mod optimise;
 pub mod procedure;
 pub mod proposal;
 pub mod rank;
+pub mod report;
 pub mod sensitivity;
 pub mod standin;
 pub mod stats;
@@ -41,3 +42,6 @@ pub enum DiagnoseError {
     #[error("model run failed: {0}")]
     Model(String),
 }
+
+#[cfg(test)]
+mod tests;

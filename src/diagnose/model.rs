@@ -42,7 +42,10 @@ impl DiagnosableModel for StandinModel {
     }
 
     fn supports(&self, name: &str) -> bool {
-        matches!(name, "cohesion" | "crushing" | "start_stiffness")
+        matches!(
+            name,
+            "cohesion" | "crushing" | "start_stiffness" | "rolling_resistance"
+        )
     }
 
     fn simulate_model(
@@ -58,6 +61,7 @@ impl DiagnosableModel for StandinModel {
                 "cohesion" => t.cohesion_kpa = phi[0],
                 "crushing" => t.crushing_rate = phi[0],
                 "start_stiffness" => t.start_log10 = phi[0],
+                "rolling_resistance" => t.rolling_dphi_deg = phi[0],
                 other => {
                     return Err(DiagnoseError::InvalidInput(format!(
                         "the stand-in does not implement mechanism '{other}'"
@@ -66,6 +70,91 @@ impl DiagnosableModel for StandinModel {
             }
         }
         self.run(theta, &t)
+    }
+}
+
+/// A base model with some of its parameters held at known values (e.g. a quantity measured
+/// by another test, or a contact law without the freedom the full model has); the remaining
+/// parameters, in order, are this model's.
+pub struct FixedParams<'a> {
+    inner: &'a dyn DiagnosableModel,
+    /// (index in the inner model's parameters, value), sorted by index.
+    fixed: Vec<(usize, f64)>,
+}
+
+impl<'a> FixedParams<'a> {
+    /// `inner` with the parameters called `fixed` (name, value) held.
+    pub fn new(
+        inner: &'a dyn DiagnosableModel,
+        fixed: &[(&str, f64)],
+    ) -> Result<Self, DiagnoseError> {
+        let names = inner.base_param_names();
+        let mut idx = Vec::new();
+        for (name, v) in fixed {
+            let i = names.iter().position(|n| n == name).ok_or_else(|| {
+                DiagnoseError::InvalidInput(format!(
+                    "cannot fix '{name}': the model's parameters are {names:?}"
+                ))
+            })?;
+            if !v.is_finite() || idx.iter().any(|(j, _)| *j == i) {
+                return Err(DiagnoseError::InvalidInput(format!(
+                    "parameter '{name}' fixed twice or to a non-finite value"
+                )));
+            }
+            idx.push((i, *v));
+        }
+        idx.sort_by_key(|(i, _)| *i);
+        Ok(FixedParams { inner, fixed: idx })
+    }
+
+    fn full(&self, theta: &[f64]) -> Result<Vec<f64>, DiagnoseError> {
+        let n = self.inner.base_param_names().len();
+        if theta.len() + self.fixed.len() != n {
+            return Err(DiagnoseError::InvalidInput(format!(
+                "expected {} free parameters, got {}",
+                n - self.fixed.len(),
+                theta.len()
+            )));
+        }
+        let mut free = theta.iter();
+        Ok((0..n)
+            .map(|i| match self.fixed.iter().find(|(j, _)| *j == i) {
+                Some((_, v)) => *v,
+                None => free.next().copied().unwrap_or(f64::NAN),
+            })
+            .collect())
+    }
+}
+
+impl DiagnosableModel for FixedParams<'_> {
+    fn base_param_names(&self) -> Vec<String> {
+        self.inner
+            .base_param_names()
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| !self.fixed.iter().any(|(j, _)| j == i))
+            .map(|(_, n)| n)
+            .collect()
+    }
+
+    fn layout(&self) -> &TestLayout {
+        self.inner.layout()
+    }
+
+    fn supports(&self, name: &str) -> bool {
+        self.inner.supports(name)
+    }
+
+    fn mechanisms_included(&self) -> Vec<String> {
+        self.inner.mechanisms_included()
+    }
+
+    fn simulate_model(
+        &self,
+        theta: &[f64],
+        terms: &[(&str, &[f64])],
+    ) -> Result<Vec<Vec<f64>>, DiagnoseError> {
+        self.inner.simulate_model(&self.full(theta)?, terms)
     }
 }
 
@@ -266,6 +355,16 @@ mod tests {
         bad.push(7.0); // outside [0, 0.5]
         assert!(ext.simulate(&bad).is_err());
         // Forward selection: the extended model can be extended again, not twice the same.
+        let fixed = FixedParams::new(&base, &[("dphi_peak_deg", 12.0)]).unwrap();
+        assert_eq!(fixed.base_param_names().len(), 4);
+        let mut four = theta.clone();
+        four.remove(1);
+        assert_eq!(
+            fixed.simulate_model(&four, &[]).unwrap(),
+            base.simulate_model(&theta, &[]).unwrap()
+        );
+        assert!(fixed.simulate_model(&theta, &[]).is_err());
+        assert!(FixedParams::new(&base, &[("nope", 1.0)]).is_err());
         let twice = ExtendedModel::new(&ext, &["compliance"]).unwrap();
         assert_eq!(twice.param_names().len(), 7);
         assert!(ExtendedModel::new(&ext, &["membrane"]).is_err());

@@ -16,7 +16,7 @@ use super::gate::{gate, GateOptions, GateResult};
 use super::locate::{locate, LocateOptions, MismatchMap};
 use super::model::{DiagnosableModel, ExtendedModel};
 use super::noise::FrozenNoise;
-use super::rank::{rank, RankOptions, Ranking};
+use super::rank::{confounds, rank, Confound, RankOptions, Ranking};
 use super::DiagnoseError;
 use crate::filter::Prior;
 
@@ -30,6 +30,9 @@ pub struct DiagnoseOptions {
     pub acceptance: AcceptanceRule,
     /// Most mechanisms added by forward selection.
     pub max_additions: usize,
+    /// A candidate whose signature the base absorbs by this share is listed as confounded
+    /// (neither detectable nor excludable with these tests).
+    pub confound_threshold: f64,
     /// Candidates tried per round when the leader fails verification.
     pub max_tries_per_round: usize,
 }
@@ -44,6 +47,7 @@ impl Default for DiagnoseOptions {
             acceptance: AcceptanceRule::default(),
             max_additions: 2,
             max_tries_per_round: 2,
+            confound_threshold: 0.98,
         }
     }
 }
@@ -90,6 +94,8 @@ pub struct Diagnosis {
     pub rounds: Vec<Round>,
     /// Mechanisms added, in order.
     pub added: Vec<String>,
+    /// Candidates the base model absorbs with these tests (what they cannot exclude).
+    pub confounded: Vec<Confound>,
     pub base: Ensemble,
     /// The final model's calibration (the base one when nothing was added).
     pub final_ensemble: Ensemble,
@@ -134,6 +140,7 @@ pub fn diagnose(
             calibrate(&m, prior, observed, masked, noise, &opts.calibration, &[])?
         }
     };
+    let confounded = confounds(model, &base_ensemble, noise, opts.confound_threshold)?;
     let mut current = base_ensemble.clone();
     let mut added: Vec<String> = Vec::new();
     let mut rounds = Vec::new();
@@ -236,6 +243,7 @@ pub fn diagnose(
         ambiguous_between,
         rounds,
         added,
+        confounded,
         residual_energy_before: total_energy(&base_ensemble, observed, noise),
         residual_energy_after: total_energy(&current, observed, noise),
         base: base_ensemble,

@@ -353,3 +353,72 @@ pub fn rank(
         chi2_unabsorbed: dot(&r_perp, &r_perp),
     })
 }
+
+/// A candidate the base parameters absorb at this layout: its signature lies (almost) in the
+/// span of the base sensitivities, so the test cannot detect it or exclude it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Confound {
+    pub mechanism: String,
+    /// The base parameter whose sensitivity is most aligned with the signature.
+    pub absorbed_by: String,
+    /// 1 - |P_perp J|^2 / |J|^2.
+    pub absorbed_fraction: f64,
+}
+
+/// The candidates whose signature the base absorbs by at least `threshold` (e.g. 0.98) at the
+/// best point of `ensemble`: what this set of tests can neither detect nor exclude.
+pub fn confounds(
+    model: &dyn DiagnosableModel,
+    ensemble: &Ensemble,
+    noise: &FrozenNoise,
+    threshold: f64,
+) -> Result<Vec<Confound>, DiagnoseError> {
+    let layout = model.layout();
+    ensemble.validate(layout.n_rows())?;
+    let cells_used = cells(&ensemble.masked);
+    let sens = BaseSensitivity::regress(ensemble, &cells_used, noise)?;
+    let ib = ensemble.best_index();
+    let best = ensemble.histories[ib]
+        .as_ref()
+        .ok_or_else(|| DiagnoseError::InvalidInput("the best particle has no history".into()))?;
+    let y_best = standardised_vector(best, &cells_used, noise);
+    let zero = vec![0.0; cells_used.len()];
+    let included = model.mechanisms_included();
+    let mut out = Vec::new();
+    for mech in catalogue() {
+        if included.iter().any(|n| n == mech.name())
+            || (mech.level() == Level::Model && !model.supports(mech.name()))
+        {
+            continue;
+        }
+        let shape = mech
+            .params()
+            .iter()
+            .enumerate()
+            .find_map(|(k, p)| match &p.role {
+                ParamRole::Shape { grid } => grid.get(grid.len() / 2).map(|v| (k, *v)),
+                ParamRole::Amplitude { .. } => None,
+            });
+        let sc = score_at(
+            model,
+            mech,
+            &ensemble.params[ib],
+            best,
+            &y_best,
+            &zero,
+            &sens,
+            &cells_used,
+            noise,
+            shape,
+        )?;
+        if sc.absorbed >= threshold {
+            let (j, _) = sens.most_aligned(&sc.signature);
+            out.push(Confound {
+                mechanism: mech.name().to_string(),
+                absorbed_by: ensemble.param_names[j].clone(),
+                absorbed_fraction: sc.absorbed,
+            });
+        }
+    }
+    Ok(out)
+}

@@ -15,8 +15,8 @@
 //!   ~ p^0.5).
 //!
 //! Five base parameters (`phi_cs_deg`, `dphi_peak_deg`, `eps_half_pct`, `dilatancy_scale`,
-//! `eps_soft_pct`) and three switchable DEM-like terms from the catalogue (cohesion, crushing,
-//! start stiffness), each off at its null value. Observables: stress ratio sigma_a/sigma_r and
+//! `eps_soft_pct`) and four switchable DEM-like terms from the catalogue (cohesion, crushing,
+//! start stiffness, rolling resistance), each off at its null value. Observables: stress ratio sigma_a/sigma_r and
 //! eps_v (fraction, compression positive) at each loading step of the layout.
 
 use serde::{Deserialize, Serialize};
@@ -127,6 +127,8 @@ pub struct StandinTerms {
     pub crushing_rate: f64,
     /// log10 of the small-strain stiffness factor (catalogue `start_stiffness`).
     pub start_log10: f64,
+    /// Extra peak friction excess, degrees (catalogue `rolling_resistance`).
+    pub rolling_dphi_deg: f64,
 }
 
 /// The stand-in model on a test layout. **Test/demo model.**
@@ -191,11 +193,17 @@ impl StandinModel {
     /// History (rows x [stress ratio, eps_v]) for base parameters `theta` and `terms`.
     pub fn run(&self, theta: &[f64], terms: &StandinTerms) -> Result<Vec<Vec<f64>>, DiagnoseError> {
         let p = StandinParams::from_slice(theta)?;
-        if ![terms.cohesion_kpa, terms.crushing_rate, terms.start_log10]
-            .iter()
-            .all(|v| v.is_finite())
+        if ![
+            terms.cohesion_kpa,
+            terms.crushing_rate,
+            terms.start_log10,
+            terms.rolling_dphi_deg,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
             || terms.cohesion_kpa < 0.0
             || terms.crushing_rate < 0.0
+            || terms.rolling_dphi_deg < 0.0
         {
             return Err(DiagnoseError::InvalidInput(format!(
                 "stand-in terms must be finite, cohesion and crushing >= 0: {terms:?}"
@@ -217,7 +225,8 @@ impl StandinModel {
     ) -> Result<(), DiagnoseError> {
         let level = seg.confining_pa / REFERENCE_PA;
         let eps_half = 0.01 * p.eps_half_pct * level.sqrt();
-        let dphi0 = (p.dphi_peak_deg - BOLTON_SLOPE_DEG * level.ln()).max(0.0);
+        let dphi0 =
+            (p.dphi_peak_deg - BOLTON_SLOPE_DEG * level.ln()).max(0.0) + terms.rolling_dphi_deg;
         let eps_soft = 0.01 * p.eps_soft_pct;
         let k_cs = critical_state_ratio(p.phi_cs_deg);
         let cohesion_pa = terms.cohesion_kpa * 1e3;

@@ -122,13 +122,21 @@ pub struct TwinOutcome {
     /// candidate has support.
     pub top_ranked: String,
     pub added: Vec<String>,
+    /// Candidates listed as confounded with the base parameters (absorbed).
+    pub confounded: Vec<String>,
     /// ln BF of the extension by the hidden mechanism when it was tried (else of the final
     /// model over the base, when something was added).
     pub ln_bayes_factor: Option<f64>,
-    /// Share of the flagged cells that the hidden mechanism truly affects (|F & A| / |F|).
+    /// Overlap of the flagged region F with the truly affected one M: the share of the
+    /// flagged cells inside the true mismatch ([`true_mismatch`]), |F & M| / |F|.
     pub flag_overlap: Option<f64>,
-    /// Jaccard overlap |F & A| / |F | A| of flagged and truly affected cells.
+    /// Jaccard overlap |F & M| / |F | M| (also penalises true mismatch left unflagged).
     pub flag_jaccard: Option<f64>,
+    /// |F & A| / |F| for the cells A the mechanism changes directly by more than one noise
+    /// standard deviation (before any absorption by the base parameters).
+    pub direct_overlap: Option<f64>,
+    /// Jaccard overlap with those directly changed cells.
+    pub direct_jaccard: Option<f64>,
     /// Each hidden value inside its 95 % interval (when the hidden mechanism was added).
     pub hidden_in_95: Option<bool>,
     /// Sum over base parameters of |posterior mean - truth| / prior width.
@@ -159,10 +167,15 @@ pub struct SuiteReport {
     /// Negative controls that ended `extended`.
     pub false_addition_rate: f64,
     pub negative_controls: usize,
-    /// Mean share of the flagged cells truly affected, per mechanism and `overall`.
+    /// Mean share of the flagged cells inside the true mismatch, per mechanism and `overall`
+    /// (the acceptance metric).
     pub flag_overlap: BTreeMap<String, f64>,
-    /// Mean Jaccard overlap of flagged and affected cells, per mechanism and `overall`.
+    /// Mean Jaccard overlap of flagged cells and true mismatch.
     pub flag_jaccard: BTreeMap<String, f64>,
+    /// Mean share of the flagged cells among the directly changed ones.
+    pub direct_overlap: BTreeMap<String, f64>,
+    /// Mean Jaccard overlap with the directly changed cells.
+    pub direct_jaccard: BTreeMap<String, f64>,
     pub ln_bayes_factor: BTreeMap<String, LnBfSummary>,
     /// Share of twins whose hidden values lie in the 95 % intervals (of those extended by it).
     pub hidden_in_95: BTreeMap<String, f64>,
@@ -198,8 +211,49 @@ fn overlaps(flagged: &[[bool; 2]], affected: &[[bool; 2]]) -> (f64, f64) {
     (ratio(inter, nf), ratio(inter, union))
 }
 
-/// Scores one diagnosis of a twin.
-pub fn score_twin(twin: &Twin, d: &Diagnosis, layout: SuiteLayout) -> TwinOutcome {
+/// Threshold (noise standard deviations) of the true mismatch.
+pub const MISMATCH_SD: f64 = 0.5;
+
+/// The true mismatch of a twin: cells where the base model at its best fit to the noise-free
+/// truth (Levenberg-Marquardt from the true parameters) still misses it by more than
+/// [`MISMATCH_SD`] noise standard deviations. This is the part of a hidden mechanism that no choice of base
+/// parameters absorbs, so the part a residual-based locator can find.
+pub fn true_mismatch(model: &StandinModel, twin: &Twin) -> Result<Vec<[bool; 2]>, DiagnoseError> {
+    use super::model::DiagnosableModel;
+    use super::optimise::{levenberg_marquardt, logit, sigmoid};
+    let prior = StandinModel::base_prior();
+    let sd = twin.noise.frozen();
+    let residual = |z: &[f64]| -> Option<Vec<f64>> {
+        let u: Vec<f64> = z.iter().map(|&v| sigmoid(v)).collect();
+        let theta = prior.from_unit(&u).ok()?;
+        let h = model.simulate_model(&theta, &[]).ok()?;
+        Some(
+            sd.standardise(&twin.noise_free, &h)
+                .iter()
+                .flat_map(|r| [r[0], r[1]])
+                .collect(),
+        )
+    };
+    let u0 = prior
+        .to_unit(&twin.theta)
+        .map_err(|e| DiagnoseError::Filter(e.to_string()))?;
+    let z0: Vec<f64> = u0.iter().map(|&u| logit(u)).collect();
+    let best = levenberg_marquardt(&residual, &z0, 100)
+        .ok_or_else(|| DiagnoseError::Model("base fit to the noise-free twin failed".into()))?;
+    let r = residual(&best.z)
+        .ok_or_else(|| DiagnoseError::Model("base fit to the noise-free twin failed".into()))?;
+    Ok(r.chunks(2)
+        .map(|c| [c[0].abs() > MISMATCH_SD, c[1].abs() > MISMATCH_SD])
+        .collect())
+}
+
+/// Scores one diagnosis of a twin; `mismatch` is [`true_mismatch`].
+pub fn score_twin(
+    twin: &Twin,
+    d: &Diagnosis,
+    layout: SuiteLayout,
+    mismatch: &[[bool; 2]],
+) -> TwinOutcome {
     let hidden = twin
         .hidden
         .first()
@@ -221,11 +275,13 @@ pub fn score_twin(twin: &Twin, d: &Diagnosis, layout: SuiteLayout) -> TwinOutcom
         .map(|e| e.ln_bayes_factor)
         .or((!d.added.is_empty()).then_some(d.ln_bayes_factor));
     let n_rows = twin.layout.n_rows();
-    let ov = first
+    let focus = first
         .map
         .as_ref()
         .filter(|_| hidden != "none")
-        .map(|m| overlaps(&m.focus_cells(n_rows), &twin.affected));
+        .map(|m| m.focus_cells(n_rows));
+    let ov = focus.as_ref().map(|f| overlaps(f, mismatch));
+    let ov_direct = focus.as_ref().map(|f| overlaps(f, &twin.affected));
     let hidden_in_95 = if d.added.contains(&hidden) {
         let e = &d.final_ensemble;
         let values = &twin.hidden[0].values;
@@ -263,9 +319,12 @@ pub fn score_twin(twin: &Twin, d: &Diagnosis, layout: SuiteLayout) -> TwinOutcom
         gate_passed: first.gate.passed,
         top_ranked,
         added: d.added.clone(),
+        confounded: d.confounded.iter().map(|c| c.mechanism.clone()).collect(),
         ln_bayes_factor,
         flag_overlap: ov.map(|o| o.0),
         flag_jaccard: ov.map(|o| o.1),
+        direct_overlap: ov_direct.map(|o| o.0),
+        direct_jaccard: ov_direct.map(|o| o.1),
         hidden_in_95,
         base_bias_before: base_bias(&d.base.mean()[..nb], &twin.theta),
         base_bias_after: base_bias(&d.final_ensemble.mean()[..nb], &twin.theta),
@@ -284,6 +343,7 @@ pub fn run_twin(
     let model = StandinModel::new(layout.layout())?;
     let truth = StandinParams::toyoura_like().to_vec();
     let twin = make_twin(&model, &truth, hidden, noise, seed)?;
+    let mismatch = true_mismatch(&model, &twin)?;
     let masked = vec![false; twin.layout.n_rows()];
     let d = diagnose(
         &model,
@@ -294,7 +354,7 @@ pub fn run_twin(
         None,
         opts,
     )?;
-    Ok(score_twin(&twin, &d, layout))
+    Ok(score_twin(&twin, &d, layout, &mismatch))
 }
 
 fn mean(xs: &[f64]) -> f64 {
@@ -321,6 +381,7 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
     for s in 0..opts.control_seeds as u64 {
         jobs.push((opts.layout, Vec::new(), 100_000 + s));
     }
+    // The confounded pair: cohesion against the base friction, at one stress and at two.
     let cohesion: Vec<Hidden> = hidden_cases()
         .into_iter()
         .filter(|h| h.mechanism == "cohesion")
@@ -347,14 +408,25 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
             .or_default() += 1;
     }
     let mut top1 = BTreeMap::new();
-    let mut overlap = BTreeMap::new();
-    let mut jacc = BTreeMap::new();
-    let mut jacc_all = Vec::new();
+    let overlap_metric = |f: fn(&TwinOutcome) -> Option<f64>| {
+        let mut out = BTreeMap::new();
+        let mut every = Vec::new();
+        for h in &cases {
+            let v: Vec<f64> = main
+                .iter()
+                .filter(|o| o.hidden == h.mechanism)
+                .filter_map(f)
+                .collect();
+            every.extend(v.iter().copied());
+            out.insert(h.mechanism.clone(), mean(&v));
+        }
+        out.insert("overall".to_string(), mean(&every));
+        out
+    };
     let mut lnbf = BTreeMap::new();
     let mut in95 = BTreeMap::new();
     let mut bias = BTreeMap::new();
     let mut rmse = BTreeMap::new();
-    let mut overlaps_all = Vec::new();
     for h in &cases {
         let os: Vec<&TwinOutcome> = main.iter().filter(|o| o.hidden == h.mechanism).collect();
         let n = os.len().max(1) as f64;
@@ -362,12 +434,6 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
             h.mechanism.clone(),
             os.iter().filter(|o| o.top_ranked == h.mechanism).count() as f64 / n,
         );
-        let ov: Vec<f64> = os.iter().filter_map(|o| o.flag_overlap).collect();
-        overlaps_all.extend(ov.iter().copied());
-        overlap.insert(h.mechanism.clone(), mean(&ov));
-        let jv: Vec<f64> = os.iter().filter_map(|o| o.flag_jaccard).collect();
-        jacc_all.extend(jv.iter().copied());
-        jacc.insert(h.mechanism.clone(), mean(&jv));
         let mut bfs: Vec<f64> = os.iter().filter_map(|o| o.ln_bayes_factor).collect();
         bfs.sort_by(f64::total_cmp);
         lnbf.insert(
@@ -400,8 +466,6 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
         "overall".into(),
         main.iter().filter(|o| o.top_ranked == o.hidden).count() as f64 / main.len().max(1) as f64,
     );
-    overlap.insert("overall".into(), mean(&overlaps_all));
-    jacc.insert("overall".into(), mean(&jacc_all));
     let false_addition_rate = controls
         .iter()
         .filter(|o| o.verdict == Verdict::Extended)
@@ -410,10 +474,12 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
     let count = |l: SuiteLayout| {
         let mut m = BTreeMap::new();
         for o in confounded.iter().filter(|o| o.layout == l) {
-            let key = if o.added.is_empty() {
-                o.verdict.as_str().to_string()
-            } else {
+            let key = if !o.added.is_empty() {
                 format!("{}:{}", o.verdict.as_str(), o.added.join("+"))
+            } else if o.confounded.iter().any(|c| c == "cohesion") {
+                format!("{}:cohesion_confounded", o.verdict.as_str())
+            } else {
+                o.verdict.as_str().to_string()
             };
             *m.entry(key).or_default() += 1;
         }
@@ -426,8 +492,10 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
         top1_accuracy: top1,
         false_addition_rate,
         negative_controls: controls.len(),
-        flag_overlap: overlap,
-        flag_jaccard: jacc,
+        flag_overlap: overlap_metric(|o| o.flag_overlap),
+        flag_jaccard: overlap_metric(|o| o.flag_jaccard),
+        direct_overlap: overlap_metric(|o| o.direct_overlap),
+        direct_jaccard: overlap_metric(|o| o.direct_jaccard),
         ln_bayes_factor: lnbf,
         hidden_in_95: in95,
         bias_reduced: bias,
@@ -514,6 +582,95 @@ impl SuiteReport {
                 "confounded pair at two stresses: extended by cohesion in {two} of {n_two}"
             ));
         }
+        out
+    }
+}
+
+fn pct(x: f64) -> String {
+    if x.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{:.0} %", 100.0 * x)
+    }
+}
+
+fn num(x: f64) -> String {
+    if x.is_nan() {
+        "n/a".into()
+    } else {
+        format!("{x:.2}")
+    }
+}
+
+impl SuiteReport {
+    /// The report's tables in Markdown (for `docs/diagnose.md` and the CLI).
+    pub fn tables_markdown(&self) -> String {
+        let mut out = String::new();
+        out.push_str(&format!(
+            "Layout: {:?}, {} noise seeds per mechanism, {} negative controls.\n\n",
+            self.layout, self.seeds, self.negative_controls
+        ));
+        out.push_str(
+            "| hidden mechanism | top-1 | flag overlap (share of F in M) | Jaccard F/M | \
+             share of F directly changed | ln BF min / median | ln BF > 3 | hidden in 95 % | \
+             base bias reduced | max base RMSE |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for (m, a) in &self.top1_accuracy {
+            if m == "overall" {
+                continue;
+            }
+            let bf = &self.ln_bayes_factor[m];
+            out.push_str(&format!(
+                "| {m} | {} | {} | {} | {} | {} / {} | {} | {} | {} | {} |\n",
+                pct(*a),
+                num(self.flag_overlap[m]),
+                num(self.flag_jaccard[m]),
+                num(self.direct_overlap[m]),
+                num(bf.min),
+                num(bf.median),
+                pct(bf.share_above_3),
+                pct(self.hidden_in_95[m]),
+                pct(self.bias_reduced[m]),
+                num(self.base_rmse_max[m]),
+            ));
+        }
+        out.push_str(&format!(
+            "| **overall** | {} | {} | {} | {} | | | | | |\n\n",
+            pct(self.top1_accuracy["overall"]),
+            num(self.flag_overlap["overall"]),
+            num(self.flag_jaccard["overall"]),
+            num(self.direct_overlap["overall"]),
+        ));
+        out.push_str(&format!(
+            "Negative controls: false additions {} of {} ({}).\n\n",
+            (self.false_addition_rate * self.negative_controls as f64).round(),
+            self.negative_controls,
+            pct(self.false_addition_rate)
+        ));
+        let predicted: std::collections::BTreeSet<&String> =
+            self.confusion.values().flat_map(|m| m.keys()).collect();
+        out.push_str(
+            "Confusion matrix (rows: hidden; columns: top-ranked candidate):\n\n| hidden |",
+        );
+        for p in &predicted {
+            out.push_str(&format!(" {p} |"));
+        }
+        out.push_str("\n|---|");
+        for _ in &predicted {
+            out.push_str("---|");
+        }
+        out.push('\n');
+        for (h, row) in &self.confusion {
+            out.push_str(&format!("| {h} |"));
+            for p in &predicted {
+                out.push_str(&format!(" {} |", row.get(*p).copied().unwrap_or(0)));
+            }
+            out.push('\n');
+        }
+        out.push_str(&format!(
+            "\nConfounded pair (cohesion vs the base friction): one stress {:?}; two stresses {:?}.\n",
+            self.confounded_one_stress, self.confounded_two_stress
+        ));
         out
     }
 }

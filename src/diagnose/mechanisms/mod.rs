@@ -5,7 +5,8 @@
 //!
 //! Measurement-level mechanisms (compliance, membrane penetration, localisation, end artefact)
 //! map the base model's history to the measured one, so any model's stored trajectories can be
-//! extended without rerunning it. Model-level ones (cohesion, crushing, start stiffness) change
+//! extended without rerunning it. Model-level ones (cohesion, crushing, rolling resistance,
+//! start stiffness) change
 //! the constitutive response: the model itself implements them
 //! ([`crate::diagnose::model::DiagnosableModel::supports`]); the stand-in model calls the
 //! formulas kept in their files.
@@ -19,6 +20,7 @@ pub mod crushing;
 pub mod end_artefact;
 pub mod localisation;
 pub mod membrane;
+pub mod rolling_resistance;
 pub mod start_stiffness;
 
 use serde::{Deserialize, Serialize};
@@ -119,6 +121,7 @@ pub fn catalogue() -> Vec<&'static dyn Mechanism> {
         &end_artefact::EndArtefact,
         &cohesion::Cohesion,
         &crushing::Crushing,
+        &rolling_resistance::RollingResistance,
         &start_stiffness::StartStiffness,
     ]
 }

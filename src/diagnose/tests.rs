@@ -1,0 +1,286 @@
+//! The loop on stand-in twins: the gate passes a base twin and flags a mechanism twin, the map
+//! flags the right regime, the ranking picks the hidden mechanism, the report carries the
+//! documented keys, and the whole diagnosis is deterministic.
+
+use super::calibrate::{calibrate, CalibrationOptions};
+use super::ensemble::Ensemble;
+use super::gate::{gate, GateOptions};
+use super::locate::{locate, LocateOptions, MismatchMap, Regime};
+use super::mechanisms::{EPS_V, RATIO};
+use super::model::ExtendedModel;
+use super::procedure::{diagnose, DiagnoseOptions, Verdict};
+use super::rank::{rank, RankOptions};
+use super::report;
+use super::standin::{StandinModel, StandinParams};
+use super::synth::{make_twin, Hidden, Twin, TwinNoise};
+use super::twin_suite::SuiteLayout;
+
+fn twin(layout: SuiteLayout, hidden: &[(&str, &[f64])], seed: u64) -> (StandinModel, Twin) {
+    let m = StandinModel::new(layout.layout()).unwrap();
+    let h: Vec<Hidden> = hidden
+        .iter()
+        .map(|(n, v)| Hidden {
+            mechanism: n.to_string(),
+            values: v.to_vec(),
+        })
+        .collect();
+    let t = make_twin(
+        &m,
+        &StandinParams::toyoura_like().to_vec(),
+        &h,
+        &TwinNoise::recording_gaussian(),
+        seed,
+    )
+    .unwrap();
+    (m, t)
+}
+
+fn calibrated(m: &StandinModel, t: &Twin) -> Ensemble {
+    let base = ExtendedModel::new(m, &[]).unwrap();
+    calibrate(
+        &base,
+        &StandinModel::base_prior(),
+        &t.observed,
+        &vec![false; t.layout.n_rows()],
+        &t.noise.frozen(),
+        &CalibrationOptions::default(),
+        &[],
+    )
+    .unwrap()
+}
+
+fn map_of(m: &StandinModel, t: &Twin, e: &Ensemble) -> MismatchMap {
+    locate(
+        e,
+        &t.observed,
+        &t.noise.frozen(),
+        m.layout(),
+        &LocateOptions::default(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn gate_passes_base_twins_and_flags_a_mechanism_twin() {
+    for seed in [21, 22] {
+        let (m, t) = twin(SuiteLayout::OneStress, &[], seed);
+        let e = calibrated(&m, &t);
+        let g = gate(
+            &e,
+            &t.observed,
+            &t.noise.frozen(),
+            m.layout(),
+            &GateOptions::default(),
+        )
+        .unwrap();
+        assert!(
+            g.passed,
+            "seed {seed}: {:?}",
+            g.checks.iter().filter(|c| c.flagged).collect::<Vec<_>>()
+        );
+        assert!(g.rmse_noise_units.iter().all(|r| (0.8..1.2).contains(r)));
+    }
+    let (m, t) = twin(SuiteLayout::OneStress, &[("localisation", &[0.4, 5.0])], 21);
+    let e = calibrated(&m, &t);
+    let g = gate(
+        &e,
+        &t.observed,
+        &t.noise.frozen(),
+        m.layout(),
+        &GateOptions::default(),
+    )
+    .unwrap();
+    assert!(!g.passed);
+    // The base fit still looks good by eye: under twice the noise.
+    assert!(
+        g.rmse_noise_units.iter().all(|r| *r < 2.0),
+        "{:?}",
+        g.rmse_noise_units
+    );
+}
+
+#[test]
+fn map_flags_the_regime_the_mechanism_acts_in() {
+    // Localisation: eps_v after the peak.
+    let (m, t) = twin(SuiteLayout::OneStress, &[("localisation", &[0.4, 5.0])], 31);
+    let e = calibrated(&m, &t);
+    let map = map_of(&m, &t, &e);
+    let flagged: Vec<_> = map.flagged().collect();
+    assert!(!flagged.is_empty());
+    let post_peak_v = flagged
+        .iter()
+        .filter(|b| b.regime == Regime::PostPeak && b.observable == EPS_V)
+        .count();
+    assert!(post_peak_v >= 1, "{:?}", map.flagged_keys());
+    assert!(
+        flagged.iter().all(|b| b.regime >= Regime::DilationToPeak),
+        "{:?}",
+        map.flagged_keys()
+    );
+    // A stiffer start: the stress ratio of the small-strain regime, recording above model.
+    let (m, t) = twin(SuiteLayout::OneStress, &[("start_stiffness", &[0.3])], 31);
+    let e = calibrated(&m, &t);
+    let map = map_of(&m, &t, &e);
+    let small = map
+        .flagged()
+        .find(|b| b.regime == Regime::SmallStrain && b.observable == RATIO)
+        .unwrap_or_else(|| panic!("{:?}", map.flagged_keys()));
+    assert!(small.bias > 0.0 && small.bias_sd > 1.0);
+    // Edges in loading order inside the segment.
+    let e0 = map.edges[0];
+    assert!(e0[0] <= e0[1] && e0[1] <= e0[2] && e0[2] <= 100);
+}
+
+#[test]
+fn ranking_picks_the_hidden_mechanism_on_clear_twins() {
+    let cases: [(&str, &[f64]); 4] = [
+        ("localisation", &[0.4, 5.0]),
+        ("start_stiffness", &[0.25]),
+        ("membrane", &[0.25]),
+        ("cohesion", &[8.0]),
+    ];
+    for (name, values) in cases {
+        let (m, t) = twin(SuiteLayout::TwoStress, &[(name, values)], 41);
+        let e = calibrated(&m, &t);
+        let map = map_of(&m, &t, &e);
+        let r = rank(
+            &m,
+            &e,
+            &t.observed,
+            &t.noise.frozen(),
+            &map,
+            &RankOptions::default(),
+        )
+        .unwrap();
+        let lead = r.leader().unwrap_or_else(|| panic!("{name}: no leader"));
+        assert_eq!(lead.mechanism, name, "{:?}", r.candidates);
+        assert!(lead.sign_ok && lead.score > lead.dim as f64 * (r.n_cells as f64).ln());
+        // The estimate is near the hidden amplitude (within a factor 2).
+        assert!(
+            lead.estimate[0] > 0.5 * values[0] && lead.estimate[0] < 2.0 * values[0],
+            "{name}: estimate {:?} vs {values:?}",
+            lead.estimate
+        );
+        assert!(r.ambiguous.is_none());
+    }
+}
+
+#[test]
+fn loop_extends_a_mechanism_twin_and_stops_on_a_base_twin() {
+    let opts = DiagnoseOptions::default();
+    let (m, t) = twin(SuiteLayout::TwoStress, &[("membrane", &[0.25])], 51);
+    let masked = vec![false; t.layout.n_rows()];
+    let run = || {
+        diagnose(
+            &m,
+            &StandinModel::base_prior(),
+            &t.observed,
+            &masked,
+            &t.noise.frozen(),
+            None,
+            &opts,
+        )
+        .unwrap()
+    };
+    let d = run();
+    assert_eq!(d.verdict, Verdict::Extended);
+    assert_eq!(d.added, vec!["membrane".to_string()]);
+    assert!(d.ln_bayes_factor > 3.0);
+    assert!(d.residual_energy_after < d.residual_energy_before);
+    let ext = &d.rounds[0].tried[0];
+    assert!(ext.accepted && ext.excess_energy_drop >= 0.5);
+    let p = &ext.added_params[0];
+    assert!(p.q025 <= 0.25 && 0.25 <= p.q975, "{p:?}");
+    // Deterministic: the same inputs give the same bits.
+    assert_eq!(run(), d);
+
+    let r = report::build(&d, &t.layout);
+    let json: serde_json::Value = serde_json::from_str(&r.to_json().unwrap()).unwrap();
+    for key in [
+        "verdict",
+        "candidates",
+        "mechanism_added",
+        "ln_bayes_factor",
+        "residual_energy_before",
+        "residual_energy_after",
+    ] {
+        assert!(json.get(key).is_some(), "missing key {key}");
+    }
+    assert_eq!(json["verdict"], "extended");
+    assert_eq!(json["mechanism_added"], "membrane");
+    assert!(json["candidates"]
+        .as_array()
+        .is_some_and(|c| !c.is_empty() && c.len() <= 3));
+    assert!(r.text().contains("membrane"));
+
+    let (m, t) = twin(SuiteLayout::TwoStress, &[], 52);
+    let d = diagnose(
+        &m,
+        &StandinModel::base_prior(),
+        &t.observed,
+        &masked,
+        &t.noise.frozen(),
+        None,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(d.verdict, Verdict::NoDiscrepancy);
+    assert!(d.added.is_empty() && d.rounds.len() == 1);
+    let r = report::build(&d, &t.layout);
+    assert!(r
+        .summary
+        .contains("No detectable discrepancy at this noise level"));
+    assert_eq!(r.ln_bayes_factor, None);
+}
+
+#[test]
+fn bad_inputs_are_refused_with_errors() {
+    let (m, t) = twin(SuiteLayout::OneStress, &[], 61);
+    let base = ExtendedModel::new(&m, &[]).unwrap();
+    let noise = t.noise.frozen();
+    let prior = StandinModel::base_prior();
+    let opts = CalibrationOptions::default();
+    let short = &t.observed[..50];
+    assert!(calibrate(&base, &prior, short, &vec![false; 100], &noise, &opts, &[]).is_err());
+    assert!(calibrate(
+        &base,
+        &prior,
+        &t.observed,
+        &vec![true; 100],
+        &noise,
+        &opts,
+        &[]
+    )
+    .is_err());
+    let mut nan = t.observed.clone();
+    nan[3][0] = f64::NAN;
+    assert!(calibrate(&base, &prior, &nan, &vec![false; 100], &noise, &opts, &[]).is_err());
+    let bad_noise = super::noise::FrozenNoise {
+        ratio_sd: 0.0,
+        eps_v_sd: 0.001,
+    };
+    assert!(calibrate(
+        &base,
+        &prior,
+        &t.observed,
+        &vec![false; 100],
+        &bad_noise,
+        &opts,
+        &[]
+    )
+    .is_err());
+    let few = CalibrationOptions {
+        particles: 10,
+        ..CalibrationOptions::default()
+    };
+    assert!(calibrate(
+        &base,
+        &prior,
+        &t.observed,
+        &vec![false; 100],
+        &noise,
+        &few,
+        &[]
+    )
+    .is_err());
+}
