@@ -427,7 +427,7 @@ mod tests {
             &ext,
             &prior,
             &observed,
-            &vec![false; 100],
+            &[false; 100],
             &noise,
             &CalibrationOptions::default(),
             &[],

@@ -197,7 +197,7 @@ pub fn extend(
         .collect();
 
     let mut reasons = Vec::new();
-    if !(ln_bayes_factor > rule.min_ln_bayes_factor) {
+    if ln_bayes_factor.is_nan() || ln_bayes_factor <= rule.min_ln_bayes_factor {
         reasons.push(format!(
             "ln Bayes factor {ln_bayes_factor:.1} not above {}",
             rule.min_ln_bayes_factor

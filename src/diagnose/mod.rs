@@ -26,6 +26,7 @@ pub mod report;
 pub mod sensitivity;
 pub mod standin;
 pub mod stats;
+pub mod suite_report;
 pub mod synth;
 pub mod twin_suite;
 

@@ -158,7 +158,7 @@ impl Twin {
         })?;
         let mut out = String::new();
         for (j, row) in self.observed[self.layout.rows_of(i)].iter().enumerate() {
-            let eps_a = seg.axial_strain((j + 1) as usize);
+            let eps_a = seg.axial_strain(j + 1);
             let eps_r = 0.5 * (row[EPS_V] - eps_a);
             out.push_str(&format!(
                 "{:15.5E} {:14.5E} {:14.5E}\n",

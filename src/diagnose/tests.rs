@@ -241,20 +241,11 @@ fn bad_inputs_are_refused_with_errors() {
     let prior = StandinModel::base_prior();
     let opts = CalibrationOptions::default();
     let short = &t.observed[..50];
-    assert!(calibrate(&base, &prior, short, &vec![false; 100], &noise, &opts, &[]).is_err());
-    assert!(calibrate(
-        &base,
-        &prior,
-        &t.observed,
-        &vec![true; 100],
-        &noise,
-        &opts,
-        &[]
-    )
-    .is_err());
+    assert!(calibrate(&base, &prior, short, &[false; 100], &noise, &opts, &[]).is_err());
+    assert!(calibrate(&base, &prior, &t.observed, &[true; 100], &noise, &opts, &[]).is_err());
     let mut nan = t.observed.clone();
     nan[3][0] = f64::NAN;
-    assert!(calibrate(&base, &prior, &nan, &vec![false; 100], &noise, &opts, &[]).is_err());
+    assert!(calibrate(&base, &prior, &nan, &[false; 100], &noise, &opts, &[]).is_err());
     let bad_noise = super::noise::FrozenNoise {
         ratio_sd: 0.0,
         eps_v_sd: 0.001,
@@ -263,7 +254,7 @@ fn bad_inputs_are_refused_with_errors() {
         &base,
         &prior,
         &t.observed,
-        &vec![false; 100],
+        &[false; 100],
         &bad_noise,
         &opts,
         &[]
@@ -273,14 +264,5 @@ fn bad_inputs_are_refused_with_errors() {
         particles: 10,
         ..CalibrationOptions::default()
     };
-    assert!(calibrate(
-        &base,
-        &prior,
-        &t.observed,
-        &vec![false; 100],
-        &noise,
-        &few,
-        &[]
-    )
-    .is_err());
+    assert!(calibrate(&base, &prior, &t.observed, &[false; 100], &noise, &few, &[]).is_err());
 }
