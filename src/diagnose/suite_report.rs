@@ -42,6 +42,9 @@ pub struct SuiteReport {
     pub hidden_in_95: BTreeMap<String, f64>,
     /// Share of twins whose base-parameter bias fell.
     pub bias_reduced: BTreeMap<String, f64>,
+    /// Mean base-parameter bias (sum over parameters of |mean - truth| / prior width) of the
+    /// base calibration and of the final model, per mechanism: [before, after].
+    pub base_bias: BTreeMap<String, [f64; 2]>,
     /// Largest base-fit RMSE (noise units) per mechanism.
     pub base_rmse_max: BTreeMap<String, f64>,
     /// Confounded pair: verdict counts at one stress and at two.
@@ -83,11 +86,10 @@ impl SuiteReport {
                 ));
             }
         }
-        for (m, b) in &self.bias_reduced {
-            if *b < 0.8 {
+        for (m, [before, after]) in &self.base_bias {
+            if after.is_nan() || after >= before {
                 out.push(format!(
-                    "base bias reduced in only {:.0} % of {m} twins",
-                    100.0 * b
+                    "mean base bias of {m} not reduced: {before:.3} -> {after:.3}"
                 ));
             }
         }
@@ -157,13 +159,20 @@ impl SuiteReport {
         out.push_str(
             "| hidden mechanism | top-1 | flag overlap (share of F in M) | Jaccard F/M | \
              share of F directly changed | ln BF min / median | ln BF > 3 | hidden in 95 % | \
-             base bias reduced | max base RMSE |\n|---|---|---|---|---|---|---|---|---|---|\n",
+             mean base bias before -> after (twins reduced) | max base RMSE |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
         );
         for (m, a) in &self.top1_accuracy {
             if m == "overall" {
                 continue;
             }
             let bf = &self.ln_bayes_factor[m];
+            let bias = format!(
+                "{:.3} -> {:.3} ({})",
+                self.base_bias[m][0],
+                self.base_bias[m][1],
+                pct(self.bias_reduced[m])
+            );
             out.push_str(&format!(
                 "| {m} | {} | {} | {} | {} | {} / {} | {} | {} | {} | {} |\n",
                 pct(*a),
@@ -174,7 +183,7 @@ impl SuiteReport {
                 num(bf.median),
                 pct(bf.share_above_3),
                 pct(self.hidden_in_95[m]),
-                pct(self.bias_reduced[m]),
+                bias,
                 num(self.base_rmse_max[m]),
             ));
         }

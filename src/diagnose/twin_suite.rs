@@ -384,6 +384,7 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
     let mut lnbf = BTreeMap::new();
     let mut in95 = BTreeMap::new();
     let mut bias = BTreeMap::new();
+    let mut bias_means = BTreeMap::new();
     let mut rmse = BTreeMap::new();
     for h in &cases {
         let os: Vec<&TwinOutcome> = main.iter().filter(|o| o.hidden == h.mechanism).collect();
@@ -408,6 +409,9 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
             .filter_map(|o| o.hidden_in_95.map(|b| f64::from(u8::from(b))))
             .collect();
         in95.insert(h.mechanism.clone(), mean(&cov));
+        let before: Vec<f64> = os.iter().map(|o| o.base_bias_before).collect();
+        let after: Vec<f64> = os.iter().map(|o| o.base_bias_after).collect();
+        bias_means.insert(h.mechanism.clone(), [mean(&before), mean(&after)]);
         bias.insert(
             h.mechanism.clone(),
             os.iter()
@@ -457,6 +461,7 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
         ln_bayes_factor: lnbf,
         hidden_in_95: in95,
         bias_reduced: bias,
+        base_bias: bias_means,
         base_rmse_max: rmse,
         confounded_one_stress: count(SuiteLayout::OneStress),
         confounded_two_stress: count(SuiteLayout::TwoStress),
