@@ -106,11 +106,12 @@ impl SuiteReport {
                 100.0 * self.false_addition_rate
             ));
         }
-        let one = self
+        let one: usize = self
             .confounded_one_stress
-            .get("ambiguous")
-            .copied()
-            .unwrap_or(0);
+            .iter()
+            .filter(|(k, _)| k.starts_with("ambiguous"))
+            .map(|(_, v)| *v)
+            .sum();
         let n_one: usize = self.confounded_one_stress.values().sum();
         if n_one > 0 && one * 5 < n_one * 4 {
             out.push(format!(

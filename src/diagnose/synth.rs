@@ -71,6 +71,33 @@ pub struct Hidden {
     pub values: Vec<f64>,
 }
 
+impl Hidden {
+    /// Parses `NAME=V1[,V2]` (the CLI's `--mechanism`), checked against the catalogue.
+    pub fn parse(spec: &str) -> Result<Hidden, DiagnoseError> {
+        let (name, values) = spec.split_once('=').ok_or_else(|| {
+            DiagnoseError::InvalidInput(format!(
+                "mechanism '{spec}': expected NAME=VALUE[,VALUE], e.g. localisation=0.4,5"
+            ))
+        })?;
+        let mech = super::mechanisms::find(name.trim())?;
+        let values = values
+            .split(',')
+            .map(|v| {
+                v.trim().parse::<f64>().map_err(|_| {
+                    DiagnoseError::InvalidInput(format!(
+                        "mechanism '{spec}': '{v}' is not a number"
+                    ))
+                })
+            })
+            .collect::<Result<Vec<f64>, _>>()?;
+        super::mechanisms::check_values(mech, &values)?;
+        Ok(Hidden {
+            mechanism: mech.name().to_string(),
+            values,
+        })
+    }
+}
+
 /// A twin recording and its truth.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Twin {
@@ -194,6 +221,23 @@ mod tests {
         assert_eq!(t, again);
         let other = make_twin(&m, &theta, &[], &TwinNoise::recording_gaussian(), 4).unwrap();
         assert_ne!(t.observed, other.observed);
+    }
+
+    #[test]
+    fn mechanism_specs_parse_or_are_refused() {
+        let h = Hidden::parse("localisation=0.4,5").unwrap();
+        assert_eq!(h.mechanism, "localisation");
+        assert_eq!(h.values, vec![0.4, 5.0]);
+        assert_eq!(Hidden::parse(" membrane = 0.2").unwrap().values, vec![0.2]);
+        for bad in [
+            "localisation",
+            "nope=1",
+            "membrane=x",
+            "membrane=9",
+            "localisation=0.4",
+        ] {
+            assert!(Hidden::parse(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

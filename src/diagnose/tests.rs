@@ -266,3 +266,39 @@ fn bad_inputs_are_refused_with_errors() {
     };
     assert!(calibrate(&base, &prior, &t.observed, &[false; 100], &noise, &few, &[]).is_err());
 }
+
+#[test]
+fn extension_calibrated_at_one_stress_predicts_the_other_better() {
+    use super::calibrate::extended_prior;
+    use super::extend::prediction_check;
+    use super::layout::TestLayout;
+    let hidden: [(&str, &[f64]); 1] = [("localisation", &[0.4, 5.0])];
+    let (m02, t02) = twin(SuiteLayout::OneStress, &hidden, 71);
+    let m05 = StandinModel::new(TestLayout::single(0.5e6, 0.001, 100)).unwrap();
+    let h = [Hidden {
+        mechanism: "localisation".into(),
+        values: vec![0.4, 5.0],
+    }];
+    let truth = StandinParams::toyoura_like().to_vec();
+    let t05 = make_twin(&m05, &truth, &h, &TwinNoise::recording_gaussian(), 72).unwrap();
+    let noise = t02.noise.frozen();
+    let base = calibrated(&m02, &t02);
+    let ext02 = ExtendedModel::new(&m02, &["localisation"]).unwrap();
+    let prior = extended_prior(&StandinModel::base_prior(), &ext02).unwrap();
+    let ext = calibrate(
+        &ext02,
+        &prior,
+        &t02.observed,
+        &[false; 100],
+        &noise,
+        &CalibrationOptions::default(),
+        &[],
+    )
+    .unwrap();
+    assert!(ext.log_evidence - base.log_evidence > 3.0);
+    let base05 = ExtendedModel::new(&m05, &[]).unwrap();
+    let ext05 = ExtendedModel::new(&m05, &["localisation"]).unwrap();
+    let check = prediction_check(&base05, &base, &ext05, &ext, &t05.observed, &noise).unwrap();
+    assert!(check.improved, "{check:?}");
+    assert!(check.energy_extended < 0.8 * check.energy_base, "{check:?}");
+}

@@ -523,4 +523,31 @@ mod tests {
         println!("missed bars: {:#?}", r.missed_bars());
         assert_bars(&r);
     }
+
+    /// The same mechanisms at one confining stress only (docs/diagnose.md, second table):
+    /// several are absorbed by the base parameters there. Checks what must still hold: no
+    /// false additions, and every mechanism that is never found is listed as confounded.
+    #[test]
+    #[ignore]
+    fn full_twin_suite_one_stress() {
+        let opts = SuiteOptions {
+            layout: SuiteLayout::OneStress,
+            control_seeds: 20,
+            confounded_seeds: 0,
+            ..SuiteOptions::full()
+        };
+        let r = run_suite(&opts).unwrap();
+        println!("{}", r.tables_markdown());
+        assert!(r.false_addition_rate <= 0.05);
+        for (m, a) in &r.top1_accuracy {
+            if *a == 0.0 && m != "overall" {
+                let listed = r
+                    .outcomes
+                    .iter()
+                    .filter(|o| &o.hidden == m)
+                    .all(|o| o.confounded.contains(m) || !o.gate_passed);
+                assert!(listed, "{m} never found and not listed as confounded");
+            }
+        }
+    }
 }
