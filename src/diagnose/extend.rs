@@ -15,6 +15,7 @@ use super::locate::{locate, LocateOptions, MismatchMap};
 use super::model::{DiagnosableModel, ExtendedModel};
 use super::noise::FrozenNoise;
 use super::rank::Candidate;
+use super::stored::{calibrate_stored, StoredOptions};
 use super::DiagnoseError;
 use crate::filter::Prior;
 
@@ -123,6 +124,19 @@ fn warm_starts(
     Ok(out)
 }
 
+/// How an extended model is recalibrated.
+#[derive(Debug, Clone, Copy)]
+pub enum Recalibration<'a> {
+    /// Rerun the model for every particle ([`calibrate`]): the stand-in, cheap models.
+    Rerun(&'a CalibrationOptions),
+    /// Reuse the base calibration's stored trajectories (measurement-level mechanisms only, no
+    /// model rerun: the DEM path).
+    Stored {
+        base: &'a Ensemble,
+        opts: &'a StoredOptions,
+    },
+}
+
 /// Adds `candidate` to `base` + `added` and verifies it.
 #[allow(clippy::too_many_arguments)]
 pub fn extend(
@@ -134,27 +148,34 @@ pub fn extend(
     candidate: &Candidate,
     observed: &[Vec<f64>],
     noise: &FrozenNoise,
-    calibration: &CalibrationOptions,
+    recalibration: Recalibration,
     locate_opts: &LocateOptions,
     rule: &AcceptanceRule,
 ) -> Result<(Extension, Ensemble, MismatchMap), DiagnoseError> {
     let mut names: Vec<&str> = added.iter().map(|s| s.as_str()).collect();
     names.push(candidate.mechanism.as_str());
     let ext = ExtendedModel::new(base, &names)?;
-    let prior = extended_prior(base_prior, &ext)?;
     let mech = super::mechanisms::find(&candidate.mechanism)?;
     let mech_names = mech.full_param_names();
-    let starts = warm_starts(current, &ext.param_names(), &prior, candidate, &mech_names)?;
     let layout = base.layout();
-    let ensemble = calibrate(
-        &ext,
-        &prior,
-        observed,
-        &current.masked,
-        noise,
-        calibration,
-        &starts,
-    )?;
+    let ensemble = match recalibration {
+        Recalibration::Rerun(calibration) => {
+            let prior = extended_prior(base_prior, &ext)?;
+            let starts = warm_starts(current, &ext.param_names(), &prior, candidate, &mech_names)?;
+            calibrate(
+                &ext,
+                &prior,
+                observed,
+                &current.masked,
+                noise,
+                calibration,
+                &starts,
+            )?
+        }
+        Recalibration::Stored { base: stored, opts } => {
+            calibrate_stored(stored, layout, &names, observed, noise, opts)?
+        }
+    };
     let map_after = locate(&ensemble, observed, noise, layout, locate_opts)?;
 
     let n_rows = layout.n_rows();

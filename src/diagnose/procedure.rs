@@ -11,12 +11,14 @@ use serde::{Deserialize, Serialize};
 
 use super::calibrate::{calibrate, CalibrationOptions};
 use super::ensemble::Ensemble;
-use super::extend::{extend, AcceptanceRule, Extension};
+use super::extend::{extend, AcceptanceRule, Extension, Recalibration};
 use super::gate::{gate, GateOptions, GateResult};
 use super::locate::{locate, LocateOptions, MismatchMap};
+use super::mechanisms::{self, Level};
 use super::model::{DiagnosableModel, ExtendedModel};
 use super::noise::FrozenNoise;
 use super::rank::{confounds, rank, Confound, RankOptions, Ranking};
+use super::stored::StoredOptions;
 use super::DiagnoseError;
 use crate::filter::Prior;
 
@@ -35,6 +37,11 @@ pub struct DiagnoseOptions {
     pub confound_threshold: f64,
     /// Candidates tried per round when the leader fails verification.
     pub max_tries_per_round: usize,
+    /// Rerun the model to recalibrate an extension (cheap models). When false (the DEM), only
+    /// measurement-level candidates are tried, on the stored base trajectories.
+    pub rerun_base: bool,
+    /// Options of the stored-trajectory recalibration.
+    pub stored: StoredOptions,
 }
 
 impl Default for DiagnoseOptions {
@@ -47,6 +54,8 @@ impl Default for DiagnoseOptions {
             acceptance: AcceptanceRule::default(),
             max_additions: 2,
             max_tries_per_round: 2,
+            rerun_base: true,
+            stored: StoredOptions::default(),
             confound_threshold: 0.98,
         }
     }
@@ -186,6 +195,10 @@ pub fn diagnose(
             .candidates
             .iter()
             .filter(|c| c.has_support(ranking.n_cells))
+            .filter(|c| {
+                opts.rerun_base
+                    || mechanisms::find(&c.mechanism).is_ok_and(|m| m.level() == Level::Measurement)
+            })
             .take(opts.max_tries_per_round)
             .cloned()
             .collect();
@@ -200,7 +213,14 @@ pub fn diagnose(
                 cand,
                 observed,
                 noise,
-                &opts.calibration,
+                if opts.rerun_base {
+                    Recalibration::Rerun(&opts.calibration)
+                } else {
+                    Recalibration::Stored {
+                        base: &base_ensemble,
+                        opts: &opts.stored,
+                    }
+                },
                 &opts.locate,
                 &opts.acceptance,
             )?;

@@ -302,3 +302,92 @@ fn extension_calibrated_at_one_stress_predicts_the_other_better() {
     assert!(check.improved, "{check:?}");
     assert!(check.energy_extended < 0.8 * check.energy_base, "{check:?}");
 }
+
+#[test]
+fn stored_trajectories_extend_without_rerun_and_agree_with_a_rerun() {
+    use super::calibrate::extended_prior;
+    use super::stored::{calibrate_stored, StoredOptions};
+    let (m, t) = twin(SuiteLayout::TwoStress, &[("membrane", &[0.25])], 81);
+    let noise = t.noise.frozen();
+    let n = t.layout.n_rows();
+    let base = calibrated(&m, &t);
+    let stored = calibrate_stored(
+        &base,
+        &t.layout,
+        &["membrane"],
+        &t.observed,
+        &noise,
+        &StoredOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(stored.n_model_runs, 0);
+    let ext = ExtendedModel::new(&m, &["membrane"]).unwrap();
+    let prior = extended_prior(&StandinModel::base_prior(), &ext).unwrap();
+    let rerun = calibrate(
+        &ext,
+        &prior,
+        &t.observed,
+        &vec![false; n],
+        &noise,
+        &CalibrationOptions::default(),
+        &[],
+    )
+    .unwrap();
+    let (bf_stored, bf_rerun) = (
+        stored.log_evidence - base.log_evidence,
+        rerun.log_evidence - base.log_evidence,
+    );
+    assert!(bf_stored > 3.0, "stored ln BF {bf_stored}");
+    // The stored path holds the base parameters at their base-posterior draws, so it can
+    // only fall short of a full recalibration, by a bounded amount here.
+    assert!(bf_stored <= bf_rerun + 2.0, "{bf_stored} vs {bf_rerun}");
+    // Reweighting cannot move the base parameters off their (biased) base posterior, so the
+    // stored estimate points the right way but falls short of the hidden 0.25 % when the base
+    // had absorbed part of it: a screening step, the rerun gives the final numbers.
+    let pos = |e: &Ensemble| {
+        e.param_names
+            .iter()
+            .position(|p| p == "membrane.pct")
+            .unwrap()
+    };
+    let (est, est_rerun) = (stored.mean()[pos(&stored)], rerun.mean()[pos(&rerun)]);
+    println!(
+        "membrane: stored ln BF {bf_stored:.1} est {est:.3}; rerun ln BF {bf_rerun:.1} est {est_rerun:.3}"
+    );
+    assert!(
+        est > 0.02 && est <= est_rerun + 0.02,
+        "{est} vs {est_rerun}"
+    );
+    // Model-level mechanisms cannot ride on stored trajectories.
+    assert!(calibrate_stored(
+        &base,
+        &t.layout,
+        &["cohesion"],
+        &t.observed,
+        &noise,
+        &StoredOptions::default()
+    )
+    .is_err());
+
+    // The loop in DEM mode: an end artefact found and handled without a rerun.
+    let (m, t) = twin(SuiteLayout::TwoStress, &[("end_artefact", &[15.0])], 82);
+    let opts = DiagnoseOptions {
+        rerun_base: false,
+        ..DiagnoseOptions::default()
+    };
+    let d = diagnose(
+        &m,
+        &StandinModel::base_prior(),
+        &t.observed,
+        &vec![false; n],
+        &t.noise.frozen(),
+        None,
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(d.verdict, Verdict::Extended, "{:?}", d.rounds[0].tried);
+    assert_eq!(d.added, vec!["end_artefact".to_string()]);
+    assert!(report::build(&d, &t.layout)
+        .summary
+        .contains("mask those last"));
+}
