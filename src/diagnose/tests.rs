@@ -391,3 +391,35 @@ fn stored_trajectories_extend_without_rerun_and_agree_with_a_rerun() {
         .summary
         .contains("mask those last"));
 }
+
+#[test]
+fn unexplained_flag_at_one_stress_ends_ambiguous_and_asks_for_another_stress() {
+    // Cohesion at one stress is absorbed by the friction; in this twin the gate still flags
+    // (noise), no candidate has support, and the loop must not add anything.
+    let (m, t) = twin(SuiteLayout::OneStress, &[("cohesion", &[8.0])], 200_003);
+    let d = diagnose(
+        &m,
+        &StandinModel::base_prior(),
+        &t.observed,
+        &[false; 100],
+        &t.noise.frozen(),
+        None,
+        &super::twin_suite::SuiteOptions::reduced().diagnose,
+    )
+    .unwrap();
+    assert!(!d.rounds[0].gate.passed);
+    assert_eq!(d.verdict, Verdict::Ambiguous);
+    assert!(d.added.is_empty());
+    let c = d
+        .confounded
+        .iter()
+        .find(|c| c.mechanism == "cohesion")
+        .unwrap();
+    assert!(c.absorbed_fraction > 0.99, "{c:?}");
+    let r = report::build(&d, &t.layout);
+    assert!(
+        r.summary.contains("add a test at another confining stress"),
+        "{}",
+        r.summary
+    );
+}
