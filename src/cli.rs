@@ -122,6 +122,36 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Find where a calibration disagrees with the recording and which physics is missing.
+    /// Today: the twin-experiment suite on the fast stand-in model (`--twin-suite`).
+    Diagnose {
+        /// Rerun the stand-in twin experiments and print the confusion matrix and metrics.
+        #[arg(long)]
+        twin_suite: bool,
+        /// Noise seeds per mechanism (default 10, the full suite; fewer: the reduced suite).
+        #[arg(long)]
+        seeds: Option<usize>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// A twin recording with hidden mechanisms, in the format of the real recordings.
+    Synth {
+        /// The model that makes the twin (the stand-in; the DEM is not available here yet).
+        #[arg(long, value_parser = ["standin"], default_value = "standin")]
+        model: String,
+        /// A hidden mechanism, NAME=VALUE[,VALUE] (repeatable), e.g. localisation=0.4,5.
+        #[arg(long = "mechanism", value_name = "NAME=VALUE")]
+        mechanisms: Vec<String>,
+        /// Noise at the recording's resolution: gaussian or quantised.
+        #[arg(long, default_value = "gaussian")]
+        noise: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output file (whitespace columns: e_r %, stress ratio, e_v %).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Summarise any demcal HDF5 file.
     Inspect {
         file: PathBuf,

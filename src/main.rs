@@ -178,6 +178,47 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", report::bench(&r));
             }
         }
+        Command::Diagnose {
+            twin_suite,
+            seeds,
+            json,
+        } => {
+            if !*twin_suite {
+                return Err(Error::input(
+                    "demcal diagnose: only --twin-suite (the stand-in twin experiments) is available yet; \
+                     diagnosing a DEM calibration's stage files is not wired in",
+                ));
+            }
+            let (tables, js, missed) = stages::diagnose_cli::twin_suite(*seeds)?;
+            if *json {
+                println!("{js}");
+            } else {
+                println!("{tables}");
+                for m in &missed {
+                    println!("below the bar: {m}");
+                }
+            }
+        }
+        Command::Synth {
+            model: _,
+            mechanisms,
+            noise,
+            seed,
+            out,
+        } => {
+            let cfg = load()?;
+            let e = &cfg.config.experiment;
+            let msg = stages::diagnose_cli::synth(
+                mechanisms,
+                noise,
+                *seed,
+                e.confining_stress_pa,
+                e.axial_strain_per_step,
+                e.steps,
+                out,
+            )?;
+            println!("{msg}");
+        }
         Command::Inspect { file, json } => {
             let s = stages::inspect::summarize(file)?;
             if *json {

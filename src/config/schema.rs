@@ -219,6 +219,9 @@ pub struct Dem {
     pub stress_tolerance: f64,
     /// Axial strain rate cap during shear, 1/s (lateral cap: 10x).
     pub strain_rate_per_s: f64,
+    /// Mass of the servo-controlled cell over the grains' mass (YADE PeriTriaxController: 1;
+    /// 0.1 relaxes each loading step in about a quarter fewer DEM steps).
+    pub servo_cell_mass_factor: f64,
     /// DEM steps after which a loading step without equilibrium is declared failed.
     pub step_budget: u64,
     /// Mean overlap / mean pair radius above which a particle is marked physically invalid
@@ -258,6 +261,7 @@ impl Default for Dem {
             unbalanced_tolerance: 1e-3,
             stress_tolerance: 1e-3,
             strain_rate_per_s: 0.1,
+            servo_cell_mass_factor: 1.0,
             step_budget: 200_000,
             mean_overlap_bound: 0.05,
             preparation_friction_factor: 0.75,

@@ -176,8 +176,18 @@ pub fn check(c: &Config) -> Problems {
     positive(&mut p, "dem.density_kg_m3", d.density_kg_m3, "density");
     positive(&mut p, "dem.density_scaling", d.density_scaling, "factor");
     if let Some(a) = &d.adaptive_density {
-        positive(&mut p, "dem.adaptive_density.target_time_step_s", a.target_time_step_s, "time step in s");
-        positive(&mut p, "dem.adaptive_density.max_inertial_number", a.max_inertial_number, "inertial number");
+        positive(
+            &mut p,
+            "dem.adaptive_density.target_time_step_s",
+            a.target_time_step_s,
+            "time step in s",
+        );
+        positive(
+            &mut p,
+            "dem.adaptive_density.max_inertial_number",
+            a.max_inertial_number,
+            "inertial number",
+        );
     }
     in_range(&mut p, "dem.timestep_safety", d.timestep_safety, 1e-3, 1.0);
     positive(
@@ -193,6 +203,12 @@ pub fn check(c: &Config) -> Problems {
         "relative tolerance",
     );
     positive(&mut p, "dem.strain_rate_per_s", d.strain_rate_per_s, "rate");
+    positive(
+        &mut p,
+        "dem.servo_cell_mass_factor",
+        d.servo_cell_mass_factor,
+        "mass ratio",
+    );
     if d.step_budget == 0 {
         p.push((
             "dem.step_budget".into(),

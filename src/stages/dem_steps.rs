@@ -273,7 +273,13 @@ fn compact(
         }
     };
     if let Err(reason) = setup::apply_density_band(cfg, &mut sim) {
-        return (Outcome::Failed { reason: format!("density scaling: {reason}"), loading_step: 0 }, None);
+        return (
+            Outcome::Failed {
+                reason: format!("density scaling: {reason}"),
+                loading_step: 0,
+            },
+            None,
+        );
     }
     let sigma = cfg.config.experiment.confining_stress_pa;
     match triaxial::compact_isotropic(&mut sim, sigma, &setup::rates(cfg), &setup::tolerances(cfg))

@@ -4,6 +4,7 @@ pub mod assimilate;
 pub mod bench;
 pub mod dem_steps;
 pub mod densify;
+pub mod diagnose_cli;
 pub mod export;
 pub mod figures;
 pub mod filter_step;

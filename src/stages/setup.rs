@@ -66,6 +66,7 @@ pub fn rates(cfg: &Resolved) -> LoadingRates {
     LoadingRates {
         axial_per_s: r,
         lateral_per_s: 10.0 * r,
+        cell_mass_factor: cfg.config.dem.servo_cell_mass_factor,
     }
 }
 
@@ -198,7 +199,10 @@ pub fn simulation(
 
 /// Apply `dem.adaptive_density` to a fresh simulation: one DEM step to know the time step,
 /// then the density scaling of the band. Returns the factor used.
-pub fn apply_density_band(cfg: &Resolved, sim: &mut Simulation) -> std::result::Result<f64, String> {
+pub fn apply_density_band(
+    cfg: &Resolved,
+    sim: &mut Simulation,
+) -> std::result::Result<f64, String> {
     let Some(a) = &cfg.config.dem.adaptive_density else {
         return Ok(sim.settings().density_scaling);
     };

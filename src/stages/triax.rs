@@ -84,7 +84,8 @@ pub fn run(
 ) -> Result<TriaxRun> {
     let mut sim = setup::simulation(cfg, packing, law, mode, params)
         .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
-    let density_scaling = setup::apply_density_band(cfg, &mut sim).map_err(|e| Error::failed(format!("density scaling: {e}")))?;
+    let density_scaling = setup::apply_density_band(cfg, &mut sim)
+        .map_err(|e| Error::failed(format!("density scaling: {e}")))?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
     let sigma = cfg.config.experiment.confining_stress_pa;
     let t0 = Instant::now();

@@ -1,0 +1,81 @@
+//! `demcal diagnose --twin-suite` and `demcal synth --model standin`: the diagnosis loop on
+//! the fast stand-in model (`diagnose::standin`, a test and demo model).
+
+use crate::diagnose::layout::TestLayout;
+use crate::diagnose::standin::{StandinModel, StandinParams};
+use crate::diagnose::synth::{make_twin, Hidden, NoiseShape, TwinNoise};
+use crate::diagnose::twin_suite::{run_suite, SuiteOptions};
+use crate::error::{Error, Result};
+use crate::store::write_atomically;
+use std::path::Path;
+
+fn derr(e: impl std::fmt::Display) -> Error {
+    Error::input(e.to_string())
+}
+
+/// Run the twin suite (full with `seeds` >= 10, reduced otherwise) and return
+/// (text tables, JSON, missed bars).
+pub fn twin_suite(seeds: Option<usize>) -> Result<(String, String, Vec<String>)> {
+    let mut opts = match seeds {
+        Some(s) if s < 10 => SuiteOptions {
+            seeds: s,
+            ..SuiteOptions::reduced()
+        },
+        Some(s) => SuiteOptions {
+            seeds: s,
+            ..SuiteOptions::full()
+        },
+        None => SuiteOptions::full(),
+    };
+    if opts.seeds == 0 {
+        return Err(Error::input(
+            "--seeds 0: expected at least one noise seed per mechanism",
+        ));
+    }
+    opts.control_seeds = opts.control_seeds.max(opts.seeds);
+    let report = run_suite(&opts).map_err(derr)?;
+    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::failed(e.to_string()))?;
+    Ok((report.tables_markdown(), json, report.missed_bars()))
+}
+
+/// A twin recording of the stand-in with hidden mechanisms, in the obs100 format of the real
+/// Toyoura files (e_r %, stress ratio, e_v %; row t at t x strain per step).
+pub fn synth(
+    mechanisms: &[String],
+    noise: &str,
+    seed: u64,
+    confining_pa: f64,
+    strain_per_step: f64,
+    steps: usize,
+    out: &Path,
+) -> Result<String> {
+    let layout = TestLayout::single(confining_pa, strain_per_step, steps);
+    let model = StandinModel::new(layout).map_err(derr)?;
+    let hidden: Vec<Hidden> = mechanisms
+        .iter()
+        .map(|m| Hidden::parse(m))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(derr)?;
+    let shape = match noise {
+        "gaussian" => NoiseShape::Gaussian,
+        "quantised" | "quantized" => NoiseShape::Quantised,
+        other => {
+            return Err(Error::input(format!(
+                "--noise {other}: expected gaussian or quantised"
+            )))
+        }
+    };
+    let noise = TwinNoise {
+        shape,
+        ..TwinNoise::recording_gaussian()
+    };
+    let theta = StandinParams::toyoura_like().to_vec();
+    let twin = make_twin(&model, &theta, &hidden, &noise, seed).map_err(derr)?;
+    let text = twin.to_recording_text(0).map_err(derr)?;
+    write_atomically(out, text.as_bytes())?;
+    Ok(format!(
+        "wrote {}: stand-in twin, {steps} steps of {strain_per_step} at {confining_pa} Pa, hidden {:?}, noise {noise:?}, seed {seed}",
+        out.display(),
+        mechanisms
+    ))
+}
