@@ -72,6 +72,24 @@ fn plot_and_report_of_a_small_real_run() {
         html.contains(&format!("{lz:.2}")),
         "report lacks ln evidence {lz:.2}"
     );
+    // h5dump reads every file of the run (stage files are plain HDF5).
+    if std::process::Command::new("h5dump").arg("--version").output().is_ok() {
+        let mut stack = vec![dir.path().join("stages")];
+        let mut n = 0;
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else if p.extension().is_some_and(|x| x == "h5") {
+                    let o = std::process::Command::new("h5dump").arg("-H").arg(&p).output().unwrap();
+                    assert!(o.status.success(), "h5dump -H {}", p.display());
+                    n += 1;
+                }
+            }
+        }
+        assert!(n >= 12, "only {n} files checked");
+    }
     // A stored state exports to VTK: 200 grains with radii, and one line per contact.
     let out = demcal(
         dir.path(),
