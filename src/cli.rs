@@ -1,6 +1,8 @@
 //! Command-line arguments (clap derive). Parsing only; the work is in `stages`.
 
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
+use demcal::config::Executor;
+use std::ops::Range;
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
@@ -36,16 +38,40 @@ pub enum Command {
     /// Draw the ensemble of parameter vectors from the prior.
     Sample,
     /// Isotropic compaction of every particle to the confining stress (loading step 0).
-    Compact,
+    Compact {
+        /// Only particles a..b (b excluded; a..=b includes b), into part files for `merge`.
+        #[arg(long, value_name = "a..b", value_parser = parse_particles)]
+        particles: Option<Range<usize>>,
+        /// Only this grain count's packing (one of packings.grains).
+        #[arg(long)]
+        grains: Option<usize>,
+    },
     /// One axial strain increment of every particle, from the states of the step before.
     Shear {
         #[arg(long)]
         step: usize,
+        /// Only particles a..b (b excluded; a..=b includes b), into part files for `merge`.
+        #[arg(long, value_name = "a..b", value_parser = parse_particles)]
+        particles: Option<Range<usize>>,
+        /// Only this grain count's packing (one of packings.grains).
+        #[arg(long)]
+        grains: Option<usize>,
+    },
+    /// Join the part files of a loading step (0: compaction) into the step files.
+    Merge {
+        #[arg(long)]
+        step: usize,
+        /// Only this grain count's packing (one of packings.grains).
+        #[arg(long)]
+        grains: Option<usize>,
     },
     /// Weights after a loading step, from its observations and the weights before.
     Filter {
         #[arg(long)]
         step: usize,
+        /// Only this grain count's packing (one of packings.grains).
+        #[arg(long)]
+        grains: Option<usize>,
     },
     /// Compaction, then shear and filter step after step; resumes from the files.
     Assimilate {
@@ -55,6 +81,16 @@ pub enum Command {
         /// Stop after this loading step (default: experiment.steps).
         #[arg(long)]
         to_step: Option<usize>,
+        /// Where the particles run (default: run.executor).
+        #[arg(long, value_enum)]
+        executor: Option<ExecutorArg>,
+    },
+    /// Steps done per grain count, and the Slurm jobs queued, running and failed.
+    Status,
+    /// Slurm helpers.
+    Slurm {
+        #[command(subcommand)]
+        command: SlurmCommand,
     },
     /// Summarise any demcal HDF5 file.
     Inspect {
@@ -72,4 +108,76 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum SlurmCommand {
+    /// Write the sbatch scripts the slurm executor would submit (and a submit script that
+    /// chains them), for submitting through other tooling.
+    Script {
+        /// Only this loading step (0: compaction); default: every step, with the submit script.
+        #[arg(long)]
+        step: Option<usize>,
+        /// Only this grain count's packing (one of packings.grains).
+        #[arg(long)]
+        grains: Option<usize>,
+        /// Folder for the scripts (default: <run dir>/slurm/scripts).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ExecutorArg {
+    /// This machine's cores.
+    Local,
+    /// Slurm job arrays (options under run.slurm).
+    Slurm,
+}
+
+impl From<ExecutorArg> for Executor {
+    fn from(e: ExecutorArg) -> Executor {
+        match e {
+            ExecutorArg::Local => Executor::Local,
+            ExecutorArg::Slurm => Executor::Slurm,
+        }
+    }
+}
+
+/// `a..b` (b excluded) or `a..=b` (b included), as in Rust.
+fn parse_particles(s: &str) -> Result<Range<usize>, String> {
+    let bad = || format!("expected a..b (b excluded) or a..=b, e.g. 0..4; got {s:?}");
+    let (a, b, inclusive) = if let Some((a, b)) = s.split_once("..=") {
+        (a, b, true)
+    } else if let Some((a, b)) = s.split_once("..") {
+        (a, b, false)
+    } else {
+        return Err(bad());
+    };
+    let a: usize = a.trim().parse().map_err(|_| bad())?;
+    let b: usize = b.trim().parse().map_err(|_| bad())?;
+    let end = if inclusive {
+        b.checked_add(1).ok_or_else(bad)?
+    } else {
+        b
+    };
+    if end <= a {
+        return Err(format!("{s:?}: an empty range of particles"));
+    }
+    Ok(a..end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_particles;
+
+    #[test]
+    fn particle_ranges() {
+        assert_eq!(parse_particles("0..4"), Ok(0..4));
+        assert_eq!(parse_particles("4..=7"), Ok(4..8));
+        assert!(parse_particles("4..4").is_err());
+        assert!(parse_particles("5..2").is_err());
+        assert!(parse_particles("3").is_err());
+        assert!(parse_particles("a..b").is_err());
+    }
 }

@@ -15,5 +15,6 @@ pub mod filter;
 pub mod packing;
 pub mod plot;
 pub mod rng;
+pub mod slurm;
 pub mod stages;
 pub mod store;

@@ -4,7 +4,7 @@ mod cli;
 mod report;
 
 use clap::Parser;
-use cli::{Cli, Command};
+use cli::{Cli, Command, SlurmCommand};
 use demcal::error::{Error, Result};
 use demcal::{config, stages};
 
@@ -35,14 +35,21 @@ fn run(cli: Cli) -> Result<()> {
                 e.names.len()
             );
         }
-        Command::Compact => {
+        Command::Compact { particles, grains } => {
             let cfg = load()?;
-            for &g in &cfg.config.packings.grains {
-                let s = stages::dem_steps::run_step(&cfg, g, 0)?;
+            for g in stages::select_grains(&cfg, *grains)? {
+                let s = match particles {
+                    Some(r) => stages::dem_steps::run_part(&cfg, g, 0, r.clone())?,
+                    None => stages::dem_steps::run_step(&cfg, g, 0)?,
+                };
                 println!("{}", report::step(&s));
             }
         }
-        Command::Shear { step } => {
+        Command::Shear {
+            step,
+            particles,
+            grains,
+        } => {
             let cfg = load()?;
             if *step == 0 || *step > cfg.config.experiment.steps {
                 return Err(Error::input(format!(
@@ -50,14 +57,30 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
-            for &g in &cfg.config.packings.grains {
-                let s = stages::dem_steps::run_step(&cfg, g, *step)?;
+            for g in stages::select_grains(&cfg, *grains)? {
+                let s = match particles {
+                    Some(r) => stages::dem_steps::run_part(&cfg, g, *step, r.clone())?,
+                    None => stages::dem_steps::run_step(&cfg, g, *step)?,
+                };
                 println!("{}", report::step(&s));
             }
         }
-        Command::Filter { step } => {
+        Command::Merge { step, grains } => {
             let cfg = load()?;
-            for &g in &cfg.config.packings.grains {
+            if *step > cfg.config.experiment.steps {
+                return Err(Error::input(format!(
+                    "--step {step}: expected 0..={} (0: compaction)",
+                    cfg.config.experiment.steps
+                )));
+            }
+            for g in stages::select_grains(&cfg, *grains)? {
+                let m = stages::parts::merge(&cfg, g, *step)?;
+                println!("{}", report::merged(&m));
+            }
+        }
+        Command::Filter { step, grains } => {
+            let cfg = load()?;
+            for g in stages::select_grains(&cfg, *grains)? {
                 let f = stages::filter_step::run(&cfg, g, *step)?;
                 println!(
                     "wrote {}: ESS {:.2}, ln evidence {:.3}, failed {}",
@@ -68,11 +91,51 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
-        Command::Assimilate { from_step, to_step } => {
-            let cfg = load()?;
+        Command::Assimilate {
+            from_step,
+            to_step,
+            executor,
+        } => {
+            let mut cfg = load()?;
+            if let Some(e) = executor {
+                cfg.config.run.executor = (*e).into();
+            }
             for c in stages::assimilate::run(&cfg, *from_step, *to_step)? {
                 print!("{}", report::calibration(&c));
             }
+        }
+        Command::Status => {
+            let cfg = load()?;
+            print!(
+                "{}",
+                report::status(&stages::cluster::status::status(&cfg)?)
+            );
+        }
+        Command::Slurm {
+            command: SlurmCommand::Script { step, grains, out },
+        } => {
+            let cfg = load()?;
+            let steps = cfg.config.experiment.steps;
+            let list: Vec<usize> = match step {
+                Some(s) if *s > steps => {
+                    return Err(Error::input(format!(
+                        "--step {s}: expected 0..={steps} (0: compaction)"
+                    )))
+                }
+                Some(s) => vec![*s],
+                None => (0..=steps).collect(),
+            };
+            let dir = out
+                .clone()
+                .unwrap_or_else(|| stages::cluster::scripts::default_dir(&cfg));
+            let files = stages::cluster::scripts::write_scripts(
+                &cfg,
+                &dir,
+                &stages::select_grains(&cfg, *grains)?,
+                &list,
+                step.is_none(),
+            )?;
+            print!("{}", report::scripts(&dir, &files));
         }
         Command::Prepare { from_yade } => {
             let cfg = load()?;

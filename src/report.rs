@@ -1,7 +1,10 @@
 //! The text the binary prints at the end of a stage (formatting only).
 
 use demcal::stages::assimilate::Calibration;
+use demcal::stages::cluster::status::{JobLine, Status};
 use demcal::stages::dem_steps::StepSummary;
+use demcal::stages::parts::Merged;
+use std::path::{Path, PathBuf};
 
 pub fn step(s: &StepSummary) -> String {
     let failed = s.outcomes.iter().filter(|o| o.record().is_none()).count();
@@ -47,6 +50,100 @@ pub fn calibration(c: &Calibration) -> String {
             best.weight,
             vals.join(", ")
         );
+    }
+    t
+}
+
+pub fn merged(m: &Merged) -> String {
+    if m.parts == 0 {
+        format!(
+            "{}: already merged (no part files left)",
+            m.summary.path.display()
+        )
+    } else {
+        format!("{} (from {} parts)", step(&m.summary), m.parts)
+    }
+}
+
+pub fn scripts(dir: &Path, files: &[PathBuf]) -> String {
+    let mut t = format!("wrote {} files in {}:\n", files.len(), dir.display());
+    for f in files.iter().take(6) {
+        t += &format!(
+            "  {}\n",
+            f.file_name().unwrap_or_default().to_string_lossy()
+        );
+    }
+    if files.len() > 6 {
+        t += &format!("  ... and {} more\n", files.len() - 6);
+    }
+    if let Some(s) = files
+        .iter()
+        .find(|f| f.extension().is_some_and(|e| e == "sh"))
+    {
+        t += &format!("submit them all, chained: bash {}\n", s.display());
+    }
+    t
+}
+
+fn job_lines(t: &mut String, title: &str, lines: &[JobLine]) {
+    for l in lines {
+        let step = if l.step == 0 {
+            "compaction".to_string()
+        } else {
+            format!("step {}", l.step)
+        };
+        let job = if l.job.is_empty() {
+            String::new()
+        } else {
+            format!(" job {}", l.job)
+        };
+        *t += &format!(
+            "    {title} N{} {step} {}{job}: {}\n",
+            l.grains, l.what, l.detail
+        );
+    }
+}
+
+pub fn status(s: &Status) -> String {
+    let mut t = format!(
+        "run directory {} (executor: {:?})\n",
+        s.run_dir.display(),
+        s.executor
+    )
+    .replace("executor: Local", "executor: local")
+    .replace("executor: Slurm", "executor: slurm");
+    for c in &s.chains {
+        let done = match c.done_through {
+            None => "compaction not done".to_string(),
+            Some(0) => format!("compaction done, loading steps done: none of {}", c.steps),
+            Some(k) => format!(
+                "compaction done, loading steps done: 1..={k} of {} (shear and weights)",
+                c.steps
+            ),
+        };
+        t += &format!(
+            "N{}: {done}; {} of {} particles failed\n",
+            c.grains, c.failed, c.particles
+        );
+    }
+    if let Some(j) = &s.slurm {
+        t += &format!(
+            "Slurm jobs ({}{}): {} queued, {} running, {} failed, {} chunk(s) recorded as failed\n",
+            j.ledger.display(),
+            if j.reachable {
+                ""
+            } else {
+                "; Slurm not reachable, states as last recorded"
+            },
+            j.queued.len(),
+            j.running.len(),
+            j.failed.len(),
+            j.recorded.len()
+        );
+        job_lines(&mut t, "queued", &j.queued);
+        job_lines(&mut t, "running", &j.running);
+        job_lines(&mut t, "failed", &j.failed);
+        job_lines(&mut t, "recorded as failed", &j.recorded);
     }
     t
 }

@@ -43,6 +43,12 @@ impl Resolved {
         ))
     }
 
+    /// The `--set` overrides this configuration was resolved with, in order (jobs handed to a
+    /// scheduler are started with the same ones).
+    pub fn sets(&self) -> &[String] {
+        &self.sets
+    }
+
     /// SHA-256 (hex) of the sections a stage depends on, in canonical JSON.
     ///
     /// Stages hash only what shapes their output, so changing the filter's noise does not

@@ -407,6 +407,11 @@ pub struct Run {
     pub threads: usize,
     /// Keep every particle's full DEM state every `keep_state_every` steps (the latest is always kept).
     pub keep_state_every: usize,
+    /// How `assimilate` (and `run`) runs the particles: `local` (this machine's cores) or
+    /// `slurm` (job arrays on a Slurm cluster). Never changes the files' bytes.
+    pub executor: Executor,
+    /// Options of the `slurm` executor.
+    pub slurm: SlurmOptions,
 }
 
 impl Default for Run {
@@ -415,6 +420,63 @@ impl Default for Run {
             dir: "stages".into(),
             threads: 0,
             keep_state_every: 10,
+            executor: Executor::Local,
+            slurm: SlurmOptions::default(),
+        }
+    }
+}
+
+/// Where the particles of a loading step run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Executor {
+    /// This machine: a thread pool across the ensemble.
+    Local,
+    /// A Slurm cluster: one job array per loading step, then a dependent merge-and-filter job.
+    Slurm,
+}
+
+/// The `slurm` executor: what every job asks of the scheduler, and how the driver follows them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlurmOptions {
+    /// Partition (`sbatch --partition`); absent: the cluster's default partition.
+    pub partition: Option<String>,
+    /// Wall-time limit of each job (`sbatch --time`): `minutes`, `MM:SS`, `HH:MM:SS`,
+    /// `D-HH`, `D-HH:MM` or `D-HH:MM:SS`.
+    pub time_limit: String,
+    /// CPUs of each array task (`sbatch --cpus-per-task`); the task's particles share them.
+    pub cpus_per_task: usize,
+    /// Particles of one array task: a loading step of N particles is ceil(N / this) tasks.
+    pub particles_per_task: usize,
+    /// More sbatch options, one per entry, put in every job script as `#SBATCH` lines
+    /// (e.g. `--account=geo`, `--qos=normal`, `--mem-per-cpu=2G`).
+    pub extra_sbatch_flags: Vec<String>,
+    /// Times a failed or cancelled array task is resubmitted before its particles are recorded
+    /// as failed (with Slurm's reason) and the run goes on.
+    pub max_retries: usize,
+    /// Loading steps queued beyond the first unfinished one, each waiting for the one before
+    /// (`afterok`), so Slurm starts the next step without waiting for the driver.
+    pub steps_ahead: usize,
+    /// Seconds between two looks of the driver at the queue (`squeue`).
+    pub poll_seconds: f64,
+    /// Shell command the jobs run demcal with, inserted verbatim in the job scripts (e.g.
+    /// `apptainer exec demcal.sif demcal`); absent: the demcal binary that submits them.
+    pub demcal: Option<String>,
+}
+
+impl Default for SlurmOptions {
+    fn default() -> Self {
+        SlurmOptions {
+            partition: None,
+            time_limit: "01:00:00".into(),
+            cpus_per_task: 1,
+            particles_per_task: 4,
+            extra_sbatch_flags: Vec::new(),
+            max_retries: 2,
+            steps_ahead: 2,
+            poll_seconds: 10.0,
+            demcal: None,
         }
     }
 }

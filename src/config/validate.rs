@@ -297,5 +297,98 @@ pub fn check(c: &Config) -> Problems {
             "expected a positive step interval".into(),
         ));
     }
+    slurm(&mut p, &c.run.slurm);
     p
+}
+
+/// The `run.slurm` options: what sbatch would refuse, or what would break a job script.
+fn slurm(p: &mut Problems, s: &SlurmOptions) {
+    if let Some(part) = &s.partition {
+        if part.is_empty()
+            || part
+                .chars()
+                .any(|c| c.is_whitespace() || c == '\'' || c == '"')
+        {
+            p.push((
+                "run.slurm.partition".into(),
+                format!("expected a partition name (no spaces or quotes), got {part:?}"),
+            ));
+        }
+    }
+    if !valid_time_limit(&s.time_limit) {
+        p.push((
+            "run.slurm.time_limit".into(),
+            format!(
+                "expected a Slurm time limit (minutes, MM:SS, HH:MM:SS, D-HH, D-HH:MM or D-HH:MM:SS), got {:?}",
+                s.time_limit
+            ),
+        ));
+    }
+    if s.cpus_per_task == 0 {
+        p.push((
+            "run.slurm.cpus_per_task".into(),
+            "expected at least one CPU per task".into(),
+        ));
+    }
+    if s.particles_per_task == 0 {
+        p.push((
+            "run.slurm.particles_per_task".into(),
+            "expected at least one particle per task".into(),
+        ));
+    }
+    for f in &s.extra_sbatch_flags {
+        if !f.starts_with('-') || f.contains('\n') || f.contains('\r') {
+            p.push((
+                "run.slurm.extra_sbatch_flags".into(),
+                format!("expected sbatch options such as \"--account=geo\" (one line each, starting with -), got {f:?}"),
+            ));
+            break;
+        }
+    }
+    if !(s.poll_seconds.is_finite() && (0.1..=3600.0).contains(&s.poll_seconds)) {
+        p.push((
+            "run.slurm.poll_seconds".into(),
+            format!("expected seconds in [0.1, 3600], got {}", s.poll_seconds),
+        ));
+    }
+    if let Some(d) = &s.demcal {
+        if d.trim().is_empty() || d.contains('\n') {
+            p.push((
+                "run.slurm.demcal".into(),
+                "expected a one-line shell command that runs demcal".into(),
+            ));
+        }
+    }
+}
+
+/// Slurm's time formats: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S` (whole numbers).
+fn valid_time_limit(t: &str) -> bool {
+    let num = |x: &str| !x.is_empty() && x.len() <= 6 && x.bytes().all(|b| b.is_ascii_digit());
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, t),
+    };
+    if days.is_some_and(|d| !num(d)) {
+        return false;
+    }
+    let parts: Vec<&str> = rest.split(':').collect();
+    if !parts.iter().all(|x| num(x)) {
+        return false;
+    }
+    (1..=3).contains(&parts.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::valid_time_limit;
+
+    #[test]
+    fn slurm_time_limits() {
+        for ok in ["30", "30:00", "01:00:00", "2-0", "2-12:30", "1-00:00:00"] {
+            assert!(valid_time_limit(ok), "{ok}");
+        }
+        for bad in ["", "1h", "1:2:3:4", "-1", "1-", "a-1", "1:xx", "1 hour"] {
+            assert!(!valid_time_limit(bad), "{bad}");
+        }
+    }
 }

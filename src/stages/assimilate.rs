@@ -8,7 +8,7 @@
 use super::dem_steps;
 use super::filter_step;
 use super::sample;
-use crate::config::Resolved;
+use crate::config::{Executor, Resolved};
 use crate::error::{Error, Result};
 use crate::filter::PosteriorSummary;
 use std::time::Instant;
@@ -24,12 +24,12 @@ pub struct Calibration {
     pub wall_s: f64,
 }
 
-/// Run (or resume) the calibration of every grain count.
-pub fn run(
+/// Check `--from-step`/`--to-step`; returns the last loading step.
+pub fn check_steps(
     cfg: &Resolved,
     from_step: Option<usize>,
     to_step: Option<usize>,
-) -> Result<Vec<Calibration>> {
+) -> Result<usize> {
     let steps = cfg.config.experiment.steps;
     let last = to_step.unwrap_or(steps);
     if last == 0 || last > steps {
@@ -44,6 +44,20 @@ pub fn run(
             )));
         }
     }
+    Ok(last)
+}
+
+/// Run (or resume) the calibration of every grain count, with the executor of
+/// `run.executor` (`local`: this machine; `slurm`: job arrays, see `stages::cluster`).
+pub fn run(
+    cfg: &Resolved,
+    from_step: Option<usize>,
+    to_step: Option<usize>,
+) -> Result<Vec<Calibration>> {
+    if cfg.config.run.executor == Executor::Slurm {
+        return super::cluster::run(cfg, from_step, to_step);
+    }
+    let last = check_steps(cfg, from_step, to_step)?;
     sample::load_or_run(cfg)?;
     let mut out = Vec::new();
     for &grains in &cfg.config.packings.grains {
@@ -99,10 +113,25 @@ fn one(
         }
         done = Some(f);
     }
+    calibration(cfg, grains, last, done.map(|f| f.state), started)
+}
+
+/// The closing summary of a calibration that reached step `last` (its filter state, when
+/// at hand; otherwise read from the files).
+pub fn calibration(
+    cfg: &Resolved,
+    grains: usize,
+    last: usize,
+    state: Option<crate::filter::FilterState>,
+    started: Instant,
+) -> Result<Calibration> {
     let ensemble = sample::load(cfg)?;
-    let state = match done {
-        Some(f) => f.state,
-        None => filter_step::read_state(cfg, grains, &ckey, last, ensemble.parameters.len())?,
+    let state = match state {
+        Some(s) => s,
+        None => {
+            let ckey = dem_steps::compact_key(cfg, grains)?;
+            filter_step::read_state(cfg, grains, &ckey, last, ensemble.parameters.len())?
+        }
     };
     let prior = super::setup::prior(cfg)?;
     let summary = crate::filter::summarize(
@@ -123,7 +152,8 @@ fn one(
     })
 }
 
-fn report_failures(outcomes: &[super::records::Outcome], step: usize) {
+/// Print the particles that failed at `step`.
+pub(crate) fn report_failures(outcomes: &[super::records::Outcome], step: usize) {
     for (i, o) in outcomes.iter().enumerate() {
         if let super::records::Outcome::Failed {
             reason,

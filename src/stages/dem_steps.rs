@@ -1,17 +1,20 @@
 //! `demcal compact` (loading step 0) and `demcal shear --step t`: every particle's DEM one
-//! loading step on, in parallel, written by one writer in particle order.
+//! loading step on, in parallel, written by one writer in particle order; with
+//! `--particles a..b`, particles a..b only, into part files (`parts::merge` joins them).
 
 use super::layout;
 use super::parallel::{map_particles, progress};
 use super::records::{self, Outcome};
 use super::sample::{self, Ensemble};
 use super::setup;
+use super::step_files::{self, Extent, StepFiles};
 use crate::config::Resolved;
 use crate::dem::math::Vec3;
 use crate::dem::simulation::Simulation;
 use crate::dem::triaxial;
 use crate::error::{Error, Result};
-use crate::store::{self, Expect, Header, Reader, Writer};
+use crate::store::{self, Expect, Reader};
+use std::ops::Range;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -24,10 +27,6 @@ pub struct StepSummary {
     pub outcomes: Vec<Outcome>,
     pub wall_s: f64,
     pub path: PathBuf,
-}
-
-fn particle_group(i: usize) -> String {
-    format!("particle_{i:05}")
 }
 
 /// The compact key of this configuration and grain count (reads the packing's header).
@@ -51,15 +50,6 @@ pub fn step_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
     } else {
         layout::shear_key(cfg, compact_key, step)
     }
-}
-
-fn header(cfg: &Resolved, stage: &str, key: &str) -> Result<Header> {
-    Ok(Header {
-        stage: stage.into(),
-        config_sha256: cfg.config_sha256(),
-        inputs_sha256: key.to_string(),
-        created_utc: store::run_started_utc(&cfg.run_dir)?,
-    })
 }
 
 /// True when step t's outcomes exist and belong to this configuration (its states are
@@ -102,9 +92,19 @@ pub fn read_outcomes(
     records::read_outcomes(&r)
 }
 
-/// Run one loading step (0: compaction from the packing) for every particle.
-pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummary> {
-    let started = Instant::now();
+/// What a loading step starts from: the ensemble, the input key and, per particle, its
+/// outcome at the step before (none at step 0) with the states file to restore it from.
+struct StepInputs {
+    ensemble: Ensemble,
+    key: String,
+    previous: Vec<Option<Outcome>>,
+    states_in: Option<Reader>,
+    packing: Option<crate::packing::Packing>,
+}
+
+/// Read what loading step `step` needs; `simulate: false` skips the states and the packing
+/// (enough to record particles as failed).
+fn load_inputs(cfg: &Resolved, grains: usize, step: usize, simulate: bool) -> Result<StepInputs> {
     let ensemble = sample::load(cfg)?;
     let ckey = compact_key(cfg, grains)?;
     let key = step_key(cfg, &ckey, step);
@@ -118,23 +118,28 @@ pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummar
                 step - 1
             ))
         })?;
-        let prev_key = step_key(cfg, &ckey, step - 1);
-        let states_path = layout::states_file(cfg, grains, step - 1);
-        let rerun = format!("demcal shear --step {}", step - 1);
-        let r = Reader::open(
-            &states_path,
-            &Expect {
-                stage: "states",
-                inputs_sha256: Some(&prev_key),
-                rerun: &rerun,
-            },
-        )
-        .map_err(|e| {
-            Error::input(format!(
-                "{e}\n  (states are kept for the latest step and every run.keep_state_every-th)"
-            ))
-        })?;
-        (prev.into_iter().map(Some).collect(), Some(r))
+        let states = if simulate {
+            let prev_key = step_key(cfg, &ckey, step - 1);
+            let states_path = layout::states_file(cfg, grains, step - 1);
+            let rerun = format!("demcal shear --step {}", step - 1);
+            let r = Reader::open(
+                &states_path,
+                &Expect {
+                    stage: "states",
+                    inputs_sha256: Some(&prev_key),
+                    rerun: &rerun,
+                },
+            )
+            .map_err(|e| {
+                Error::input(format!(
+                    "{e}\n  (states are kept for the latest step and every run.keep_state_every-th)"
+                ))
+            })?;
+            Some(r)
+        } else {
+            None
+        };
+        (prev.into_iter().map(Some).collect(), states)
     };
     if previous.len() != n {
         return Err(Error::input(format!(
@@ -143,56 +148,100 @@ pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummar
             previous.len()
         )));
     }
-    let packing = if step == 0 {
+    let packing = if step == 0 && simulate {
         Some(super::prepare::load(cfg, grains)?)
     } else {
         None
     };
-    let out_path = layout::outcomes_file(cfg, grains, step);
-    let stage = if step == 0 { "compact" } else { "shear" };
-    let out = Writer::create(&out_path, &header(cfg, stage, &key)?)?;
-    let states = Writer::create(
-        &layout::states_file(cfg, grains, step),
-        &header(cfg, "states", &key)?,
-    )?;
-    for w in [&out, &states] {
-        w.root().u64_attr("step", step as u64)?;
-        w.root().u64_attr("grains", grains as u64)?;
-        w.root().u64_attr("particles", n as u64)?;
+    Ok(StepInputs {
+        ensemble,
+        key,
+        previous,
+        states_in,
+        packing,
+    })
+}
+
+/// A particle that failed at an earlier loading step carries that failure on.
+fn carried(previous: &Option<Outcome>) -> Option<Outcome> {
+    match previous {
+        Some(o @ Outcome::Failed { .. }) => Some(o.clone()),
+        _ => None,
     }
-    let pb = progress(n as u64, &format!("N{grains} step {step:>3}"));
-    let mut outcomes = Vec::with_capacity(n);
-    let mut wall = Vec::with_capacity(n);
+}
+
+/// Run one loading step (0: compaction from the packing) for every particle.
+pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummary> {
+    run_extent(cfg, grains, step, &Extent::Whole)
+}
+
+/// Run one loading step for particles a..b only, into the part files
+/// `step_<t>.part_<a>-<b>.h5` (outcomes and states) that `merge_parts` joins.
+pub fn run_part(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    particles: Range<usize>,
+) -> Result<StepSummary> {
+    run_extent(cfg, grains, step, &Extent::Part(particles))
+}
+
+/// Check that a..b is a non-empty range of the ensemble's particles.
+pub fn check_range(particles: &Range<usize>, n: usize) -> Result<()> {
+    if particles.start >= particles.end || particles.end > n {
+        return Err(Error::input(format!(
+            "--particles {}..{}: expected a..b with a < b <= {n} (filter.particles); b is excluded",
+            particles.start, particles.end
+        )));
+    }
+    Ok(())
+}
+
+fn run_extent(cfg: &Resolved, grains: usize, step: usize, extent: &Extent) -> Result<StepSummary> {
+    let started = Instant::now();
+    let inputs = load_inputs(cfg, grains, step, true)?;
+    let n = inputs.ensemble.parameters.len();
+    let range = extent.range(n);
+    check_range(&range, n)?;
+    let stage = step_files::outcomes_stage(step, matches!(extent, Extent::Part(_)));
+    let mut files = StepFiles::create(cfg, grains, step, &inputs.key, n, extent)?;
+    let pb = progress(range.len() as u64, &format!("N{grains} step {step:>3}"));
     let threads = cfg.config.run.threads;
-    for chunk_start in (0..n).step_by(CHUNK) {
-        let idx: Vec<usize> = (chunk_start..(chunk_start + CHUNK).min(n)).collect();
+    let mut wall = Vec::with_capacity(range.len());
+    let all: Vec<usize> = range.clone().collect();
+    for idx in all.chunks(CHUNK) {
         // Read this chunk's states on this thread (HDF5 is serialised anyway).
-        let mut inputs = Vec::with_capacity(idx.len());
-        for &i in &idx {
-            let input = match (&previous[i], &states_in) {
+        let mut work = Vec::with_capacity(idx.len());
+        for &i in idx {
+            let input = match (
+                carried(&inputs.previous[i]),
+                &inputs.previous[i],
+                &inputs.states_in,
+            ) {
                 (
                     Some(Outcome::Failed {
                         reason,
                         loading_step,
                     }),
-                    _,
-                ) => Err((reason.clone(), *loading_step)),
-                (Some(Outcome::Ok(_)), Some(r)) => records::read_snapshot(r, &particle_group(i))
-                    .and_then(|s| {
-                        Simulation::restore(&s).map_err(|e| {
-                            Error::input(format!("{}: particle {i}: {e}", r.path.display()))
+                    ..,
+                ) => Err((reason, loading_step)),
+                (None, Some(Outcome::Ok(_)), Some(r)) => {
+                    records::read_snapshot(r, &step_files::particle_group(i))
+                        .and_then(|s| {
+                            Simulation::restore(&s).map_err(|e| {
+                                Error::input(format!("{}: particle {i}: {e}", r.path.display()))
+                            })
                         })
-                    })
-                    .map(Some)
-                    .map_err(|e| (e.to_string(), step)),
+                        .map(Some)
+                        .map_err(|e| (e.to_string(), step))
+                }
                 _ => Ok(None),
             };
-            inputs.push(std::sync::Mutex::new(Some(input)));
+            work.push(std::sync::Mutex::new(Some(input)));
         }
         let results = map_particles(threads, &(0..idx.len()).collect::<Vec<_>>(), &pb, |k| {
             let t0 = Instant::now();
-            let i = idx[k];
-            let input = inputs[k].lock().ok().and_then(|mut g| g.take());
+            let input = work[k].lock().ok().and_then(|mut g| g.take());
             let res = match input {
                 Some(Err((reason, at))) => (
                     Outcome::Failed {
@@ -202,8 +251,8 @@ pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummar
                     None,
                 ),
                 Some(Ok(Some(sim))) => advance(cfg, sim, step),
-                Some(Ok(None)) => match packing.as_ref() {
-                    Some(p) => compact(cfg, p, &ensemble, i),
+                Some(Ok(None)) => match inputs.packing.as_ref() {
+                    Some(p) => compact(cfg, p, &inputs.ensemble, idx[k]),
                     None => (
                         Outcome::Failed {
                             reason: "no state to continue from".into(),
@@ -222,20 +271,18 @@ pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummar
             };
             (res, t0.elapsed().as_secs_f64())
         })?;
-        for (k, ((outcome, snap), secs)) in results.into_iter().enumerate() {
-            if let Some(s) = snap {
-                records::write_snapshot(&states.root().group(&particle_group(idx[k]))?, &s)?;
-            }
-            outcomes.push(outcome);
+        for ((outcome, snap), secs) in results {
+            files.push(outcome, snap.as_ref())?;
             wall.push(secs);
         }
     }
     pb.finish_and_clear();
-    records::write_outcomes(&out.root(), &outcomes)?;
-    states.commit()?;
-    let path = out.commit()?;
+    let (path, outcomes) = files.commit()?;
     let wall_s = started.elapsed().as_secs_f64();
-    let timing = serde_json::json!({ "stage": stage, "step": step, "wall_s": wall_s, "particle_wall_s": wall, "threads": threads });
+    let mut timing = serde_json::json!({ "stage": stage, "step": step, "wall_s": wall_s, "particle_wall_s": wall, "threads": threads });
+    if let Extent::Part(r) = extent {
+        timing["particles"] = serde_json::json!([r.start, r.end]);
+    }
     store::write_atomically(
         &layout::timing_file(&path),
         format!("{timing:#}\n").as_bytes(),
@@ -246,6 +293,32 @@ pub fn run_step(cfg: &Resolved, grains: usize, step: usize) -> Result<StepSummar
         wall_s,
         path,
     })
+}
+
+/// Write the part files of particles a..b of loading step `step` without running them: each
+/// particle is recorded as failed at this step with `reason` (a particle that failed earlier
+/// keeps its first failure). The executor's record of work that could not be done, e.g. an
+/// array task Slurm failed more often than the retries allow.
+pub fn record_failed_part(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    particles: Range<usize>,
+    reason: &str,
+) -> Result<PathBuf> {
+    let inputs = load_inputs(cfg, grains, step, false)?;
+    let n = inputs.ensemble.parameters.len();
+    check_range(&particles, n)?;
+    let extent = Extent::Part(particles.clone());
+    let mut files = StepFiles::create(cfg, grains, step, &inputs.key, n, &extent)?;
+    for i in particles {
+        let o = carried(&inputs.previous[i]).unwrap_or_else(|| Outcome::Failed {
+            reason: reason.to_string(),
+            loading_step: step,
+        });
+        files.push(o, None)?;
+    }
+    Ok(files.commit()?.0)
 }
 
 /// Isotropic compaction of particle `i` from the packing.

@@ -3,7 +3,8 @@
 
 use crate::config::Resolved;
 use sha2::{Digest, Sha256};
-use std::path::PathBuf;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
 
 /// `<run>/<stage>/N<grains>/step_<t>.h5` (three digits, more when needed).
 pub fn step_file(cfg: &Resolved, stage: &str, grains: usize, step: usize) -> PathBuf {
@@ -33,8 +34,37 @@ pub fn filter_file(cfg: &Resolved, grains: usize, step: usize) -> PathBuf {
     step_file(cfg, "filter", grains, step)
 }
 
+/// Part `a..b` (particles a to b-1) of a step file: `step_<t>.part_<a>-<b>.h5` beside it.
+pub fn part_file(step_file: &Path, particles: &Range<usize>) -> PathBuf {
+    let stem = step_file
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    step_file.with_file_name(format!(
+        "{stem}.part_{:05}-{:05}.h5",
+        particles.start, particles.end
+    ))
+}
+
+/// The particles of a part file named by `part_file` for step file `step_<t>.h5`, if `name` is one.
+pub fn parse_part_name(step_file: &Path, name: &str) -> Option<Range<usize>> {
+    let stem = step_file.file_stem()?.to_str()?;
+    let rest = name.strip_prefix(stem)?.strip_prefix(".part_")?;
+    let (a, b) = rest.strip_suffix(".h5")?.split_once('-')?;
+    let digits = |x: &str| !x.is_empty() && x.bytes().all(|c| c.is_ascii_digit());
+    if !digits(a) || !digits(b) {
+        return None;
+    }
+    Some(a.parse().ok()?..b.parse().ok()?)
+}
+
+/// The Slurm executor's folder: job scripts, logs, the job ledger.
+pub fn slurm_dir(cfg: &Resolved) -> PathBuf {
+    cfg.run_dir.join("slurm")
+}
+
 /// Wall times of a stage file (kept apart: clocks would break byte identity).
-pub fn timing_file(data_file: &std::path::Path) -> PathBuf {
+pub fn timing_file(data_file: &Path) -> PathBuf {
     data_file.with_extension("timing.json")
 }
 

@@ -1,16 +1,19 @@
 //! One thin module per subcommand: read inputs, call the engine/filter, write outputs.
 
 pub mod assimilate;
+pub mod cluster;
 pub mod dem_steps;
 pub mod export;
 pub mod filter_step;
 pub mod inspect;
 pub mod layout;
 pub mod parallel;
+pub mod parts;
 pub mod prepare;
 pub mod records;
 pub mod sample;
 pub mod setup;
+pub mod step_files;
 
 use crate::config::{Resolved, Section};
 use crate::error::Result;
@@ -42,4 +45,16 @@ pub fn header(
 /// SHA-256 (hex) of a byte string, e.g. an input file's contents.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     crate::config::hex(&Sha256::digest(bytes))
+}
+
+/// The grain counts a command works on: all of `packings.grains`, or the one asked for.
+pub fn select_grains(cfg: &Resolved, only: Option<usize>) -> Result<Vec<usize>> {
+    let all = &cfg.config.packings.grains;
+    match only {
+        None => Ok(all.clone()),
+        Some(g) if all.contains(&g) => Ok(vec![g]),
+        Some(g) => Err(crate::error::Error::input(format!(
+            "--grains {g}: not one of packings.grains {all:?}"
+        ))),
+    }
 }
