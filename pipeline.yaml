@@ -72,3 +72,14 @@ run:
   dir: stages                           # run directory
   threads: 0                            # threads across the ensemble; 0 = all cores
   keep_state_every: 10                  # full DEM states kept every k steps (and the latest)
+  executor: local                       # local (this machine's cores) | slurm (job arrays); same files either way
+  slurm:                                # the slurm executor (README: Running on a cluster)
+    # partition: compute                # sbatch --partition; absent: the cluster's default
+    time_limit: "01:00:00"              # sbatch --time of every job: M, M:S, H:M:S, D-H, D-H:M, D-H:M:S
+    cpus_per_task: 1                    # sbatch --cpus-per-task; the task's particles share them
+    particles_per_task: 4               # particles of one array task: ceil(filter.particles / this) tasks a step
+    extra_sbatch_flags: []              # more #SBATCH lines, e.g. ["--account=geo", "--mem-per-cpu=2G"]
+    max_retries: 2                      # resubmissions of a failed task before its particles are recorded as failed
+    steps_ahead: 2                      # loading steps queued beyond the first unfinished one (afterok chain)
+    poll_seconds: 10                    # seconds between two looks of the driver at squeue
+    # demcal: apptainer exec demcal.sif demcal   # command the jobs run; absent: this demcal binary

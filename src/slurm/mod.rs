@@ -134,7 +134,7 @@ pub fn submit(script: &Path, options: &[String]) -> Result<String> {
             Err(e) if transient(&e) => return Err(Error::failed(e)),
             Err(e) => {
                 return Err(Error::input(format!(
-                    "{e}\n  (check the run.slurm options: partition, time_limit, cpus_per_task, extra_sbatch_flags)"
+                    "{e}\n  (check the run.slurm options: partition, time_limit, cpus_per_task, particles_per_task (an array larger than the cluster's MaxArraySize is refused), extra_sbatch_flags)"
                 )))
             }
         }
@@ -144,13 +144,27 @@ pub fn submit(script: &Path, options: &[String]) -> Result<String> {
 /// Every job of this user that Slurm still knows (pending, running, or ended less than
 /// `MinJobAge` ago), one entry per array task.
 pub fn queue() -> Result<Queue> {
-    let args: Vec<String> = ["-h", "-r", "-t", "all", "--me", "-o", "%i|%T|%r|%j"]
+    let mut args: Vec<String> = ["-h", "-r", "-t", "all", "-o", "%i|%T|%r|%j", "-u"]
         .iter()
         .map(|s| s.to_string())
         .collect();
+    args.push(user()?);
     run("squeue", &args)
         .map(|out| parse_queue(&out))
         .map_err(Error::failed)
+}
+
+/// The user whose jobs these are, as sbatch submits them (`squeue -u`; `--me` needs Slurm
+/// 20.11): the effective user, not `$USER`, which `su` may leave behind.
+fn user() -> Result<String> {
+    static USER: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    if let Some(u) = USER.get() {
+        return Ok(u.clone());
+    }
+    let u = run("id", &["-un".to_string()])
+        .map(|u| u.trim().to_string())
+        .map_err(|e| Error::failed(format!("cannot tell the user name: {e}")))?;
+    Ok(USER.get_or_init(|| u).clone())
 }
 
 /// `scancel IDS` (jobs or array tasks). Ids Slurm no longer knows are not an error.

@@ -94,6 +94,17 @@ impl Chain {
         let Some(&from) = self.forced.iter().next() else {
             return Ok(());
         };
+        // The recomputation continues from the states of the step before: check them here
+        // rather than let every task fail on them.
+        let before = from - 1;
+        dem_steps::read_outcomes(ctx.cfg, self.grains, &self.ckey, before)?;
+        let states = crate::stages::layout::states_file(ctx.cfg, self.grains, before);
+        if !states.exists() {
+            return Err(Error::input(format!(
+                "--from-step {from}: {} is missing (states are kept for the latest step and every run.keep_state_every-th); start from a step after one whose states are kept",
+                states.display()
+            )));
+        }
         if let Some(chain) = ledger.chains.get_mut(&self.grains) {
             let live: Vec<String> = chain
                 .range(from..)
@@ -122,7 +133,7 @@ impl Chain {
 
     /// One look: steps done, job states, submissions.
     pub fn advance(&mut self, ctx: &Ctx, ledger: &mut Ledger, q: &Queue) -> Result<()> {
-        self.skip_finished(ctx.cfg)?;
+        self.skip_finished(ctx.cfg, ledger, q)?;
         if self.done() {
             return Ok(());
         }
@@ -140,12 +151,15 @@ impl Chain {
             if t > self.next && pred.is_none() {
                 break;
             }
-            ledger
-                .chains
-                .entry(self.grains)
-                .or_default()
-                .entry(t)
-                .or_insert_with(|| StepJobs::new(self.n, ctx.opts.particles_per_task));
+            if ledger.step(self.grains, t).is_none() {
+                let fresh = StepJobs::new(self.n, ctx.opts.particles_per_task);
+                self.drop_other_parts(ctx.cfg, t, &fresh)?;
+                ledger
+                    .chains
+                    .entry(self.grains)
+                    .or_default()
+                    .insert(t, fresh);
+            }
             self.submit_chunks(ctx, ledger, t, pred.as_deref())?;
             self.submit_merge(ctx, ledger, t, pred.as_deref())?;
             pred = ledger
@@ -156,11 +170,41 @@ impl Chain {
         Ok(())
     }
 
+    /// Delete part files of step t left by another split of the particles (an earlier run
+    /// with another `particles_per_task`): they would overlap the parts about to be made.
+    fn drop_other_parts(&self, cfg: &Resolved, t: usize, fresh: &StepJobs) -> Result<()> {
+        for p in parts::list(cfg, self.grains, t)? {
+            if !fresh.chunks.iter().any(|c| c.range() == p.particles) {
+                log(
+                    self.grains,
+                    t,
+                    &format!(
+                        "deleting part {} of another split of the particles",
+                        p.outcomes.display()
+                    ),
+                );
+                let _ = std::fs::remove_file(&p.outcomes);
+                let _ = std::fs::remove_file(&p.states);
+            }
+        }
+        Ok(())
+    }
+
     /// Move past the steps the files show done, reporting each and applying the retention
     /// policy as the local executor does.
-    fn skip_finished(&mut self, cfg: &Resolved) -> Result<()> {
+    fn skip_finished(&mut self, cfg: &Resolved, ledger: &mut Ledger, q: &Queue) -> Result<()> {
         while self.next <= self.last && self.finished(cfg, self.next) {
             let t = self.next;
+            // The step's jobs that ended (or that Slurm forgot) are done with.
+            if let Some(entry) = ledger.step_mut(self.grains, t) {
+                for a in entry.attempts_mut().filter(|a| a.state == State::Active) {
+                    match q.get(&a.job) {
+                        Some(j) if !slurm::is_finished(&j.state) => {}
+                        Some(j) if j.state != "COMPLETED" => a.set(State::Failed, j.state.clone()),
+                        _ => a.set(State::Completed, ""),
+                    }
+                }
+            }
             let outcomes = dem_steps::read_outcomes(cfg, self.grains, &self.ckey, t)?;
             super::super::assimilate::report_failures(&outcomes, t);
             if t == 0 {

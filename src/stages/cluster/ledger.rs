@@ -238,6 +238,18 @@ pub struct DriverLock {
     path: PathBuf,
 }
 
+/// True when process `pid` runs on this host (a zombie, killed but not yet reaped, does not).
+fn process_alive(pid: u64) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the command name, which is in parentheses and may hold spaces.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X"),
+        Err(_) => false,
+    }
+}
+
 fn this_host() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .or_else(|_| std::fs::read_to_string("/etc/hostname"))
@@ -271,7 +283,7 @@ impl DriverLock {
                         .unwrap_or_default();
                     let pid = held["pid"].as_u64().unwrap_or(0);
                     let host = held["host"].as_str().unwrap_or("").to_string();
-                    let alive = pid != 0 && Path::new(&format!("/proc/{pid}")).exists();
+                    let alive = pid != 0 && process_alive(pid);
                     if host == this_host() && !alive {
                         let _ = std::fs::remove_file(&path);
                         continue;
