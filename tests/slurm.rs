@@ -253,6 +253,31 @@ fn slurm_run_matches_a_local_run_byte_for_byte_and_resumes_without_duplicates() 
     }
     let st = stdout(&run_ok(cluster.path(), &status));
     assert!(st.contains("0 queued, 0 running, 0 failed"), "{st}");
+
+    // --from-step recomputes through Slurm (one array, one merge) to the same bytes.
+    let at = args
+        .iter()
+        .position(|a| a == "--to-step")
+        .expect("--to-step");
+    let mut again = args[..at].to_vec();
+    again.extend(["--from-step", "1", "--to-step", "1", "--executor", "slurm"].map(String::from));
+    let o = run_ok(cluster.path(), &again);
+    assert!(
+        stderr(&o).contains("N200 step 1: submitted array job"),
+        "{}",
+        stderr(&o)
+    );
+    let s = &ledger(cluster.path())["chains"]["200"]["1"];
+    assert_eq!(s["merges"].as_array().map(|m| m.len()), Some(1), "{s}");
+    // (It also leaves the states of step 1, the latest it ran, as a local run would.)
+    let after = h5_files(&cluster.path().join("stages"));
+    for (k, v) in &b {
+        assert!(
+            after.get(k) == Some(v),
+            "--from-step changed {}",
+            k.display()
+        );
+    }
     let _ = writeln!(
         std::io::stderr(),
         "slurm byte-identity test: {} files identical, {:.0} s",

@@ -515,7 +515,11 @@ impl Chain {
         let Some(entry) = ledger.step(g, t) else {
             return Ok(());
         };
-        if entry.active_merge().is_some() {
+        // One merge job at a time, and none once one completed (the step's files then exist;
+        // the next look moves past the step).
+        if entry.active_merge().is_some()
+            || entry.merges.iter().any(|a| a.state == State::Completed)
+        {
             return Ok(());
         }
         if !merged && !entry.chunks.iter().all(|c| c.settled_or_active()) {
