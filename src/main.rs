@@ -157,11 +157,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             let cfg = load()?;
-            let law = match law.as_deref() {
-                Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
-                None => stages::setup::law(&cfg),
-            };
-            let p = stages::triax::parse_params(law, params)?;
+            let (law, p) = stages::triax::law_and_params(&cfg, law.as_deref(), params)?;
             let pk = match packing {
                 Some(f) => stages::triax::read_packing(f)?,
                 None => stages::prepare::load(&cfg, cfg.config.packings.grains[0])?,
@@ -225,11 +221,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             let cfg = load()?;
-            let law = match law.as_deref() {
-                Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
-                None => stages::setup::law(&cfg),
-            };
-            let p = stages::triax::parse_params(law, params)?;
+            let (law, p) = stages::triax::law_and_params(&cfg, law.as_deref(), params)?;
             let pk = match packing {
                 Some(f) => stages::triax::read_packing(f)?,
                 None => stages::bench::fresh_packing(&cfg, *grains)?,

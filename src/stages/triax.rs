@@ -25,6 +25,15 @@ pub struct TriaxRun {
     pub density_scaling: f64,
 }
 
+/// The law (`--law`, else the configuration's) and its parameters from `--param` arguments.
+pub fn law_and_params(cfg: &Resolved, law: Option<&str>, given: &[String]) -> Result<(LawKind, MicroParams)> {
+    let law = match law {
+        Some(l) => LawKind::parse(l).map_err(Error::input)?,
+        None => setup::law(cfg),
+    };
+    Ok((law, parse_params(law, given)?))
+}
+
 /// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, or the ensemble names).
 pub fn parse_params(law: LawKind, given: &[String]) -> Result<MicroParams> {
     let mut p = match law {
