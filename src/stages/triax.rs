@@ -26,7 +26,11 @@ pub struct TriaxRun {
 }
 
 /// The law (`--law`, else the configuration's) and its parameters from `--param` arguments.
-pub fn law_and_params(cfg: &Resolved, law: Option<&str>, given: &[String]) -> Result<(LawKind, MicroParams)> {
+pub fn law_and_params(
+    cfg: &Resolved,
+    law: Option<&str>,
+    given: &[String],
+) -> Result<(LawKind, MicroParams)> {
     let law = match law {
         Some(l) => LawKind::parse(l).map_err(Error::input)?,
         None => setup::law(cfg),

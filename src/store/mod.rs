@@ -117,9 +117,10 @@ impl<'a> Node<'a> {
         let arr = ndarray::ArrayView::from_shape(ndarray::IxDyn(shape), data)
             .map_err(|e| Error::failed(format!("{}: dataset {name}: {e}", self.path.display())))?;
         let builder = self.group.new_dataset_builder();
-        // Compression pays only for bulk arrays; shuffle must come before deflate.
+        // Compression pays only for bulk arrays; shuffle must come before deflate. Level 1: the
+        // states are rewritten every loading step, so speed matters more than the last bytes.
         let ds = if n >= 1024 {
-            builder.shuffle().deflate(4).with_data(&arr).create(name)
+            builder.shuffle().deflate(1).with_data(&arr).create(name)
         } else {
             builder.with_data(&arr).create(name)
         }
