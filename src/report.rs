@@ -1,5 +1,6 @@
 //! The text the binary prints at the end of a stage (formatting only).
 
+use demcal::config::Executor;
 use demcal::stages::assimilate::Calibration;
 use demcal::stages::cluster::status::{JobLine, Status};
 use demcal::stages::dem_steps::StepSummary;
@@ -105,13 +106,14 @@ fn job_lines(t: &mut String, title: &str, lines: &[JobLine]) {
 }
 
 pub fn status(s: &Status) -> String {
+    let executor = match s.executor {
+        Executor::Local => "local",
+        Executor::Slurm => "slurm",
+    };
     let mut t = format!(
-        "run directory {} (executor: {:?})\n",
-        s.run_dir.display(),
-        s.executor
-    )
-    .replace("executor: Local", "executor: local")
-    .replace("executor: Slurm", "executor: slurm");
+        "run directory {} (run.executor: {executor})\n",
+        s.run_dir.display()
+    );
     for c in &s.chains {
         let done = match c.done_through {
             None => "compaction not done".to_string(),

@@ -161,6 +161,9 @@ pub struct Ledger {
     pub in_flight: Option<InFlight>,
     /// Per grain count, per loading step.
     pub chains: BTreeMap<usize, BTreeMap<usize, StepJobs>>,
+    /// The text last written, so that an unchanged ledger is not written again.
+    #[serde(skip)]
+    saved: String,
 }
 
 impl Ledger {
@@ -172,6 +175,7 @@ impl Ledger {
             submissions: 0,
             in_flight: None,
             chains: BTreeMap::new(),
+            saved: String::new(),
         }
     }
 
@@ -207,10 +211,14 @@ impl Ledger {
         Ok(Some(l))
     }
 
-    /// Write the ledger atomically.
-    pub fn save(&self, path: &Path) -> Result<()> {
+    /// Write the ledger atomically (when it changed since the last write).
+    pub fn save(&mut self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self).map_err(|e| Error::failed(e.to_string()))?;
-        store::write_atomically(path, format!("{text}\n").as_bytes())
+        if text != self.saved || !path.exists() {
+            store::write_atomically(path, format!("{text}\n").as_bytes())?;
+            self.saved = text;
+        }
+        Ok(())
     }
 
     pub fn step(&self, grains: usize, step: usize) -> Option<&StepJobs> {
