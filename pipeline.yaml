@@ -30,6 +30,7 @@ packings:
   specimen_size_m: [0.05, 0.05, 0.10]   # specimen once at e0; the grains are scaled to fill it
   cloud_solid_fraction: 0.30            # solid fraction of the loose cloud (0.01-0.45)
   seed: 1
+  densify: true                         # densify the cloud to e0 with the DEM (false: keep the loose cloud)
 
 dem:
   contact_law: hm                       # cl (linear + moments) | hm (Hertz-Mindlin + moments)
@@ -39,12 +40,16 @@ dem:
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0
   density_scaling: 1000.0               # the authors' x1000
+  # adaptive_density: {target_time_step_s: 1.2e-4, max_inertial_number: 1.0e-3}
+                                        # per particle: density scaled so dt reaches the target
+                                        # while the inertial number stays below the bound
   timestep_safety: 0.8                  # fraction of the critical time step
   unbalanced_tolerance: 1.0e-3          # a loading step is relaxed below this unbalanced force ratio
   stress_tolerance: 1.0e-3              # ... and this relative error of the controlled stresses
   strain_rate_per_s: 0.1                # axial strain rate cap (lateral: 10x)
+  servo_cell_mass_factor: 1.0           # cell mass / grain mass of the servo (YADE: 1; 0.1: ~22 % fewer DEM steps)
   step_budget: 200000                   # DEM steps per loading step before it is declared failed
-  max_overlap_ratio: 0.05               # overlap/radius beyond which a particle is invalid
+  mean_overlap_bound: 0.05              # mean overlap / mean pair radius beyond which a particle is invalid
   preparation_friction_factor: 0.75     # densification: friction x this at each equilibrium
   preparation_friction_deg: 29.0        # densification starts from this friction
 
@@ -56,7 +61,7 @@ priors:                                 # uniform | log_uniform on [lower, upper
   friction_deg: {kind: uniform, lower: 0.0, upper: 60.0}     # mu
 
 filter:
-  particles: 32                         # parameter samples, each a whole DEM simulation
+  particles: 64                         # parameter samples, each a whole DEM simulation
   sampler: halton                       # halton | scrambled_halton | sobol | lhs
   observables: [stress_ratio, volumetric_strain]
   noise:                                # per observable: absolute | relative_to_measurement | relative_to_max

@@ -92,6 +92,102 @@ pub enum Command {
         #[command(subcommand)]
         command: SlurmCommand,
     },
+    /// One drained triaxial simulation of one parameter set, one row per loading step.
+    Triax {
+        /// Contact law (default: dem.contact_law).
+        #[arg(long, value_parser = ["cl", "hm"])]
+        law: Option<String>,
+        /// Parameter, e.g. --param Ec=4.12e9 --param nu=0.064 --param mu=30.387 --param beta_m=0.148
+        /// --param eta_m=0.202 (unset ones: the authors' set of the law).
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
+        /// Packing: a demcal packing (.h5) or a YADE text packing (default: the prepared one).
+        #[arg(long)]
+        packing: Option<PathBuf>,
+        /// Loading steps (default: experiment.steps).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Write the curve as CSV.
+        #[arg(long, value_name = "OUT")]
+        csv: Option<PathBuf>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The paper's figures (and more) as PNG and SVG, from a finished or partial run.
+    Plot {
+        /// Output folder (default: <run>/figures).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Draw the runs of another configuration too (repeatable), e.g. CL beside HM.
+        #[arg(long = "with", value_name = "CONFIG")]
+        with: Vec<PathBuf>,
+        /// Loading steps of the posterior densities (Figure 2).
+        #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
+        steps: Vec<u32>,
+    },
+    /// One self-contained HTML report of a finished or partial run.
+    Report {
+        /// Output file (default: <run>/report.html).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Report the runs of another configuration too (repeatable).
+        #[arg(long = "with", value_name = "CONFIG")]
+        with: Vec<PathBuf>,
+        #[arg(long, value_delimiter = ',', default_value = "20,40,60,80,100")]
+        steps: Vec<u32>,
+    },
+    /// DEM speed: grain-steps per second on a confined packing, and where the time goes.
+    Bench {
+        /// Packing: a demcal packing (.h5) or a YADE text packing (default: one made now).
+        #[arg(long)]
+        packing: Option<PathBuf>,
+        /// Contact law (default: dem.contact_law).
+        #[arg(long, value_parser = ["cl", "hm"])]
+        law: Option<String>,
+        /// Parameter, as for `triax` (unset ones: the authors' set of the law).
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
+        /// Grains of the packing made now when --packing is not given.
+        #[arg(long, default_value_t = 1000)]
+        grains: usize,
+        /// DEM steps timed after the compaction.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Find where a calibration disagrees with the recording and which physics is missing.
+    /// Today: the twin-experiment suite on the fast stand-in model (`--twin-suite`).
+    Diagnose {
+        /// Rerun the stand-in twin experiments and print the confusion matrix and metrics.
+        #[arg(long)]
+        twin_suite: bool,
+        /// Noise seeds per mechanism (default 10, the full suite; fewer: the reduced suite).
+        #[arg(long)]
+        seeds: Option<usize>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// A twin recording with hidden mechanisms, in the format of the real recordings.
+    Synth {
+        /// The model that makes the twin (the stand-in; the DEM is not available here yet).
+        #[arg(long, value_parser = ["standin"], default_value = "standin")]
+        model: String,
+        /// A hidden mechanism, NAME=VALUE[,VALUE] (repeatable), e.g. localisation=0.4,5.
+        #[arg(long = "mechanism", value_name = "NAME=VALUE")]
+        mechanisms: Vec<String>,
+        /// Noise at the recording's resolution: gaussian or quantised.
+        #[arg(long, default_value = "gaussian")]
+        noise: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output file (whitespace columns: e_r %, stress ratio, e_v %).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Summarise any demcal HDF5 file.
     Inspect {
         file: PathBuf,
@@ -99,12 +195,23 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Export a packing to another code's format.
+    /// Export a packing to YADE's text format, or a DEM state to VTK (ParaView).
     Export {
-        /// The packing file (stages/prepare/packing_N*.h5), written in YADE's text format.
-        #[arg(long, value_name = "PACKING.h5")]
-        yade: PathBuf,
-        /// Output file (default: the packing's name with .txt).
+        /// A packing file (stages/prepare/packing_N*.h5), written in YADE's text format.
+        #[arg(
+            long,
+            value_name = "PACKING.h5",
+            conflicts_with = "vtk",
+            required_unless_present = "vtk"
+        )]
+        yade: Option<PathBuf>,
+        /// A states file (stages/states/N*/step_*.h5): grains and contact network as VTK.
+        #[arg(long, value_name = "STATE.h5")]
+        vtk: Option<PathBuf>,
+        /// The particle (ensemble index) whose state is exported with --vtk.
+        #[arg(long, default_value_t = 0)]
+        particle: usize,
+        /// Output file (--yade; default: the packing's name with .txt) or folder (--vtk).
         #[arg(long)]
         out: Option<PathBuf>,
     },

@@ -148,6 +148,140 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
+        Command::Triax {
+            law,
+            params,
+            packing,
+            steps,
+            csv,
+            json,
+        } => {
+            let cfg = load()?;
+            let law = match law.as_deref() {
+                Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
+                None => stages::setup::law(&cfg),
+            };
+            let p = stages::triax::parse_params(law, params)?;
+            let pk = match packing {
+                Some(f) => stages::triax::read_packing(f)?,
+                None => stages::prepare::load(&cfg, cfg.config.packings.grains[0])?,
+            };
+            let n = steps.unwrap_or(cfg.config.experiment.steps);
+            let r = stages::triax::run(&cfg, &pk, law, stages::setup::moment_mode(&cfg), &p, n)?;
+            if let Some(f) = csv {
+                stages::triax::write_csv(f, &r)?;
+            }
+            let s = stages::triax::summary(&r);
+            if *json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?
+                );
+            } else {
+                print!("{}", report::triax(&s));
+            }
+            if let Some((t, why)) = &r.failure {
+                return Err(Error::failed(format!(
+                    "the simulation failed at loading step {t}: {why}"
+                )));
+            }
+        }
+        Command::Plot { out, steps, with } => {
+            let cfg = load()?;
+            let mut runs = stages::figures::read_runs(&cfg, steps)?;
+            for other in with {
+                runs.extend(stages::figures::read_runs(
+                    &config::load(other, &[], None)?,
+                    steps,
+                )?);
+            }
+            let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
+            for p in stages::figures::plot(&runs, steps, &dir)? {
+                println!("wrote {}", p.display());
+            }
+        }
+        Command::Report { out, steps, with } => {
+            let cfg = load()?;
+            let mut runs = stages::figures::read_runs(&cfg, steps)?;
+            for other in with {
+                runs.extend(stages::figures::read_runs(
+                    &config::load(other, &[], None)?,
+                    steps,
+                )?);
+            }
+            let html = stages::figures::report(&cfg, runs, steps);
+            let dest = out
+                .clone()
+                .unwrap_or_else(|| cfg.run_dir.join("report.html"));
+            demcal::store::write_atomically(&dest, html.as_bytes())?;
+            println!("wrote {}", dest.display());
+        }
+        Command::Bench {
+            packing,
+            law,
+            params,
+            grains,
+            steps,
+            json,
+        } => {
+            let cfg = load()?;
+            let law = match law.as_deref() {
+                Some(l) => demcal::dem::params::LawKind::parse(l).map_err(Error::input)?,
+                None => stages::setup::law(&cfg),
+            };
+            let p = stages::triax::parse_params(law, params)?;
+            let pk = match packing {
+                Some(f) => stages::triax::read_packing(f)?,
+                None => stages::bench::fresh_packing(&cfg, *grains)?,
+            };
+            let r = stages::bench::run(&cfg, &pk, law, p, *steps)?;
+            if *json {
+                println!("{}", r.to_json());
+            } else {
+                print!("{}", report::bench(&r));
+            }
+        }
+        Command::Diagnose {
+            twin_suite,
+            seeds,
+            json,
+        } => {
+            if !*twin_suite {
+                return Err(Error::input(
+                    "demcal diagnose: only --twin-suite (the stand-in twin experiments) is available yet; \
+                     diagnosing a DEM calibration's stage files is not wired in",
+                ));
+            }
+            let (tables, js, missed) = stages::diagnose_cli::twin_suite(*seeds)?;
+            if *json {
+                println!("{js}");
+            } else {
+                println!("{tables}");
+                for m in &missed {
+                    println!("below the bar: {m}");
+                }
+            }
+        }
+        Command::Synth {
+            model: _,
+            mechanisms,
+            noise,
+            seed,
+            out,
+        } => {
+            let cfg = load()?;
+            let e = &cfg.config.experiment;
+            let msg = stages::diagnose_cli::synth(
+                mechanisms,
+                noise,
+                *seed,
+                e.confining_stress_pa,
+                e.axial_strain_per_step,
+                e.steps,
+                out,
+            )?;
+            println!("{msg}");
+        }
         Command::Inspect { file, json } => {
             let s = stages::inspect::summarize(file)?;
             if *json {
@@ -159,9 +293,21 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", stages::inspect::render_text(&s));
             }
         }
-        Command::Export { yade, out } => {
-            let dest = stages::export::yade(yade, out.as_deref())?;
-            println!("wrote {}", dest.display());
+        Command::Export {
+            yade,
+            vtk,
+            particle,
+            out,
+        } => {
+            if let Some(y) = yade {
+                let dest = stages::export::yade(y, out.as_deref())?;
+                println!("wrote {}", dest.display());
+            }
+            if let Some(v) = vtk {
+                for p in stages::vtk::export(v, *particle, out.as_deref())? {
+                    println!("wrote {}", p.display());
+                }
+            }
         }
     }
     Ok(())

@@ -149,3 +149,44 @@ pub fn status(s: &Status) -> String {
     }
     t
 }
+
+pub fn triax(s: &serde_json::Value) -> String {
+    let f = |k: &str| s[k].as_f64().unwrap_or(f64::NAN);
+    format!(
+        "compaction: e = {:.4} in {} DEM steps ({:.1} s)\nshear: {} loading steps, {} DEM steps, {:.1} s\npeak stress ratio {:.3} at axial strain {:.2} %; max contraction {:.3} %; eps_v {:.3} % at {:.2} %\n",
+        f("void_ratio_after_compaction"),
+        s["compaction_dem_steps"],
+        f("compaction_wall_s"),
+        s["loading_steps"],
+        s["shear_dem_steps"],
+        f("shear_wall_s"),
+        f("peak_stress_ratio"),
+        100.0 * f("axial_strain_at_peak"),
+        100.0 * f("max_contraction"),
+        100.0 * f("final_volumetric_strain"),
+        100.0 * f("final_axial_strain"),
+    )
+}
+
+pub fn bench(r: &demcal::dem::bench::BenchReport) -> String {
+    let total = (r.broad_phase_s + r.laws_s + r.integration_s).max(1e-12);
+    format!(
+        "{} grains, {} law, {} DEM steps in {:.2} s (dt {:.3e} s; e = {:.3} after {} compaction steps)\n  {:.3} M grain-steps/s{}\n  contacts per grain {:.2}, neighbour pairs per grain {:.2}, memory {:.0} bytes per grain, {} neighbour-list rebuilds\n  time split: broad phase {:.0} %, contact laws {:.0} %, integration {:.0} %\n",
+        r.grains,
+        r.law,
+        r.steps,
+        r.wall_s,
+        r.dt_s,
+        r.void_ratio,
+        r.compaction_steps,
+        r.grain_steps_per_s / 1e6,
+        r.grain_steps_per_cpu_s.map(|c| format!(" ({:.3} M per CPU second)", c / 1e6)).unwrap_or_default(),
+        r.contacts_per_grain,
+        r.pairs_per_grain,
+        r.bytes_per_grain,
+        r.rebuilds,
+        100.0 * r.broad_phase_s / total,
+        100.0 * r.laws_s / total,
+        100.0 * r.integration_s / total,
+    )
+}

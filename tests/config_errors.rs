@@ -16,13 +16,13 @@ fn cases() -> Vec<Case> {
     vec![
         (
             "unknown key",
-            Box::new(|y: String| y.replace("  particles: 32", "  particels: 32")),
+            Box::new(|y: String| y.replace("  particles: 64", "  particels: 64")),
             vec![],
             "demcal: error: pipeline.yaml:{L:particels:}:3: unknown field `particels`, expected one of particles, sampler, observables, noise, iterations, ess_target, seed",
         ),
         (
             "wrong type",
-            Box::new(|y: String| y.replace("  particles: 32", "  particles: many")),
+            Box::new(|y: String| y.replace("  particles: 64", "  particles: many")),
             vec![],
             "demcal: error: pipeline.yaml:{L:particles: many}:14: expected a whole number >= 0",
         ),
@@ -106,4 +106,19 @@ fn each_bad_input_exits_2_with_a_located_message() {
         );
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn the_shipped_configurations_are_valid() {
+    for f in ["pipeline.yaml", "paper.yaml"] {
+        let cfg = demcal::config::load(&root().join(f), &[], None);
+        assert!(
+            cfg.is_ok(),
+            "{f}: {}",
+            cfg.err().map(|e| e.to_string()).unwrap_or_default()
+        );
+    }
+    let paper = demcal::config::load(&root().join("paper.yaml"), &[], None).unwrap();
+    assert_eq!(paper.config.filter.particles, 2000);
+    assert_eq!(paper.config.packings.grains, vec![1000, 2000, 5000]);
 }

@@ -130,6 +130,9 @@ pub struct Packings {
     pub cloud_solid_fraction: f64,
     /// Seed of the cloud generator.
     pub seed: u64,
+    /// Densify the cloud with the DEM to `target_void_ratio` (the authors' protocol); false
+    /// keeps the loose cloud (for quick tests).
+    pub densify: bool,
 }
 
 /// A sieve curve: diameters (mm, increasing) and the cumulative mass fraction passing each.
@@ -159,6 +162,7 @@ impl Default for Packings {
             specimen_size_m: [0.05, 0.05, 0.10],
             cloud_solid_fraction: 0.30,
             seed: 1,
+            densify: true,
         }
     }
 }
@@ -204,6 +208,9 @@ pub struct Dem {
     pub density_kg_m3: f64,
     /// Density scaling factor (the authors: 1000).
     pub density_scaling: f64,
+    /// Per parameter set, rescale the density so the time step reaches a target while the
+    /// inertial number stays small (absent: the fixed `density_scaling` for every particle).
+    pub adaptive_density: Option<AdaptiveDensity>,
     /// Time step as a fraction of the critical one from the global stiffness.
     pub timestep_safety: f64,
     /// Unbalanced force ratio below which a loading step is relaxed.
@@ -212,14 +219,32 @@ pub struct Dem {
     pub stress_tolerance: f64,
     /// Axial strain rate cap during shear, 1/s (lateral cap: 10x).
     pub strain_rate_per_s: f64,
+    /// Mass of the servo-controlled cell over the grains' mass (YADE PeriTriaxController: 1;
+    /// 0.1 relaxes each loading step in about a quarter fewer DEM steps).
+    pub servo_cell_mass_factor: f64,
     /// DEM steps after which a loading step without equilibrium is declared failed.
     pub step_budget: u64,
-    /// Overlap / radius above which a particle is marked physically invalid.
-    pub max_overlap_ratio: f64,
+    /// Mean overlap / mean pair radius above which a particle is marked physically invalid
+    /// (the largest overlap belongs to one force chain: 5 % at peak with the authors' HM
+    /// posterior, while the mean stays near 1.5 %; the soft end of the prior gives tens of %).
+    pub mean_overlap_bound: f64,
     /// Friction-reduction factor of the densification protocol.
     pub preparation_friction_factor: f64,
     /// Friction (deg) the densification starts from.
     pub preparation_friction_deg: f64,
+}
+
+/// A band for the per-particle density scaling: the prior spans Ec over four decades and the
+/// critical time step shrinks as sqrt(1/Ec), so one fixed density makes the stiffest particles
+/// cost 100x the softest. A quasi-static test does not depend on the density while the
+/// inertial number stays small.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveDensity {
+    /// Time step to aim for, s (the authors' HM set gives about 1.2e-4 s).
+    pub target_time_step_s: f64,
+    /// Largest inertial number allowed at the loading rate and confining stress.
+    pub max_inertial_number: f64,
 }
 
 impl Default for Dem {
@@ -231,12 +256,14 @@ impl Default for Dem {
             damping: 0.2,
             density_kg_m3: 2650.0,
             density_scaling: 1000.0,
+            adaptive_density: None,
             timestep_safety: 0.8,
             unbalanced_tolerance: 1e-3,
             stress_tolerance: 1e-3,
             strain_rate_per_s: 0.1,
+            servo_cell_mass_factor: 1.0,
             step_budget: 200_000,
-            max_overlap_ratio: 0.05,
+            mean_overlap_bound: 0.05,
             preparation_friction_factor: 0.75,
             preparation_friction_deg: 29.0,
         }
@@ -386,7 +413,7 @@ pub struct Filter {
 impl Default for Filter {
     fn default() -> Self {
         Filter {
-            particles: 32,
+            particles: 64,
             sampler: SamplerChoice::Halton,
             observables: vec![Observable::StressRatio, Observable::VolumetricStrain],
             noise: Noise::default(),

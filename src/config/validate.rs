@@ -175,6 +175,20 @@ pub fn check(c: &Config) -> Problems {
     in_range(&mut p, "dem.damping", d.damping, 0.0, 0.99);
     positive(&mut p, "dem.density_kg_m3", d.density_kg_m3, "density");
     positive(&mut p, "dem.density_scaling", d.density_scaling, "factor");
+    if let Some(a) = &d.adaptive_density {
+        positive(
+            &mut p,
+            "dem.adaptive_density.target_time_step_s",
+            a.target_time_step_s,
+            "time step in s",
+        );
+        positive(
+            &mut p,
+            "dem.adaptive_density.max_inertial_number",
+            a.max_inertial_number,
+            "inertial number",
+        );
+    }
     in_range(&mut p, "dem.timestep_safety", d.timestep_safety, 1e-3, 1.0);
     positive(
         &mut p,
@@ -189,6 +203,12 @@ pub fn check(c: &Config) -> Problems {
         "relative tolerance",
     );
     positive(&mut p, "dem.strain_rate_per_s", d.strain_rate_per_s, "rate");
+    positive(
+        &mut p,
+        "dem.servo_cell_mass_factor",
+        d.servo_cell_mass_factor,
+        "mass ratio",
+    );
     if d.step_budget == 0 {
         p.push((
             "dem.step_budget".into(),
@@ -197,8 +217,8 @@ pub fn check(c: &Config) -> Problems {
     }
     positive(
         &mut p,
-        "dem.max_overlap_ratio",
-        d.max_overlap_ratio,
+        "dem.mean_overlap_bound",
+        d.mean_overlap_bound,
         "ratio",
     );
     in_range(
@@ -242,10 +262,10 @@ pub fn check(c: &Config) -> Problems {
             "expected at least one particle".into(),
         ));
     }
-    if f.iterations == 0 {
+    if f.iterations != 1 {
         p.push((
             "filter.iterations".into(),
-            "expected at least one iteration".into(),
+            format!("got {}; the pipeline runs the paper's single pass (1): iterative resampling is not wired into the stages yet", f.iterations),
         ));
     }
     if f.observables.is_empty() {

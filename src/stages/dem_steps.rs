@@ -9,7 +9,6 @@ use super::sample::{self, Ensemble};
 use super::setup;
 use super::step_files::{self, Extent, StepFiles};
 use crate::config::Resolved;
-use crate::dem::math::Vec3;
 use crate::dem::simulation::Simulation;
 use crate::dem::triaxial;
 use crate::error::{Error, Result};
@@ -271,6 +270,10 @@ fn run_extent(cfg: &Resolved, grains: usize, step: usize, extent: &Extent) -> Re
             };
             (res, t0.elapsed().as_secs_f64())
         })?;
+        if store::crash_hook("DEMCAL_TEST_DIE_IN_STEP", step) {
+            // Test hook: a crash in the middle of a loading step, some particles done.
+            std::process::abort();
+        }
         for ((outcome, snap), secs) in results {
             files.push(outcome, snap.as_ref())?;
             wall.push(secs);
@@ -328,22 +331,8 @@ fn compact(
     e: &Ensemble,
     i: usize,
 ) -> (Outcome, Option<crate::dem::snapshot::Snapshot>) {
-    let positions: Vec<Vec3> = p
-        .positions
-        .iter()
-        .map(|x| Vec3::new(x[0], x[1], x[2]))
-        .collect();
-    let cell = Vec3::new(p.cell_size_m[0], p.cell_size_m[1], p.cell_size_m[2]);
     let params = setup::micro_params(&e.parameters[i]);
-    let sim = Simulation::new(
-        &p.radii,
-        &positions,
-        cell,
-        setup::law(cfg),
-        &params,
-        setup::moment_mode(cfg),
-        setup::settings(cfg),
-    );
+    let sim = setup::simulation(cfg, p, setup::law(cfg), setup::moment_mode(cfg), &params);
     let mut sim = match sim {
         Ok(s) => s,
         Err(reason) => {
@@ -356,6 +345,15 @@ fn compact(
             )
         }
     };
+    if let Err(reason) = setup::apply_density_band(cfg, &mut sim) {
+        return (
+            Outcome::Failed {
+                reason: format!("density scaling: {reason}"),
+                loading_step: 0,
+            },
+            None,
+        );
+    }
     let sigma = cfg.config.experiment.confining_stress_pa;
     match triaxial::compact_isotropic(&mut sim, sigma, &setup::rates(cfg), &setup::tolerances(cfg))
     {

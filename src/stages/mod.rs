@@ -1,9 +1,13 @@
 //! One thin module per subcommand: read inputs, call the engine/filter, write outputs.
 
 pub mod assimilate;
+pub mod bench;
 pub mod cluster;
 pub mod dem_steps;
+pub mod densify;
+pub mod diagnose_cli;
 pub mod export;
+pub mod figures;
 pub mod filter_step;
 pub mod inspect;
 pub mod layout;
@@ -14,6 +18,8 @@ pub mod records;
 pub mod sample;
 pub mod setup;
 pub mod step_files;
+pub mod triax;
+pub mod vtk;
 
 use crate::config::{Resolved, Section};
 use crate::error::Result;

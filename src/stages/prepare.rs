@@ -49,15 +49,15 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
             )));
         }
         let (overlap, pair) = packing.max_overlap_ratio();
-        if overlap > cfg.config.dem.max_overlap_ratio {
+        if overlap > cfg.config.dem.mean_overlap_bound {
             let (i, j) = pair.unwrap_or((0, 0));
             return Err(Error::input(format!(
-                "{}: grains {} and {} overlap by {:.1} % of the smaller radius (bound: dem.max_overlap_ratio = {})",
+                "{}: grains {} and {} overlap by {:.1} % of the smaller radius (bound: dem.mean_overlap_bound = {})",
                 file.display(),
                 i + 1,
                 j + 1,
                 100.0 * overlap,
-                cfg.config.dem.max_overlap_ratio
+                cfg.config.dem.mean_overlap_bound
             )));
         }
         let hdr = packing_header(cfg, n, Some(&sha256_hex(&bytes)))?;
@@ -78,6 +78,12 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
         };
         let packing = cloud::make_cloud(&spec)
             .map_err(|e| Error::input(format!("packings (N = {n}): {e}")))?;
+        let packing = if k.densify {
+            super::densify::densify(cfg, &packing)?
+        } else {
+            packing
+        };
+        let packing = spatially_sorted(packing);
         let path = packing_file::write(
             &packing_file::path(&cfg.run_dir, n),
             &hdr,
@@ -125,4 +131,15 @@ pub fn run_missing(cfg: &Resolved) -> Result<Vec<Prepared>> {
     let mut only = cfg.clone();
     only.config.packings.grains = missing;
     run(&only, None)
+}
+
+/// The grains renumbered along a space-filling order, so that neighbours sit near each other
+/// in memory: every particle's simulation starts from this packing and runs faster for it.
+fn spatially_sorted(p: Packing) -> Packing {
+    let (sorted, _) = super::bench::engine_packing(&p).spatially_sorted();
+    Packing {
+        radii: sorted.radii,
+        positions: sorted.positions.iter().map(|v| [v.x, v.y, v.z]).collect(),
+        ..p
+    }
 }

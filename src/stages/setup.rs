@@ -4,12 +4,15 @@ use crate::config::{
     ContactLawChoice, MomentLawChoice, NoiseKind as CfgNoise, Observable, PriorShape, Resolved,
     SamplerChoice,
 };
+use crate::dem::math::Vec3;
 use crate::dem::params::{LawKind, MicroParams, MomentMode, Settings};
+use crate::dem::simulation::Simulation;
 use crate::dem::triaxial::{LoadingRates, Tolerances};
 use crate::error::{Error, Result};
 use crate::filter::{
     NoiseKind, NoiseModel, ObservableNoise, ParamPrior, Prior, PriorKind, SamplerKind,
 };
+use crate::packing::Packing;
 
 /// Names of the five micro-parameters, in ensemble order.
 pub const PARAM_NAMES: [&str; 5] = [
@@ -53,7 +56,7 @@ pub fn tolerances(cfg: &Resolved) -> Tolerances {
         unbalanced: d.unbalanced_tolerance,
         rel_stress: d.stress_tolerance,
         step_budget: d.step_budget,
-        max_overlap_ratio: d.max_overlap_ratio,
+        mean_overlap_bound: d.mean_overlap_bound,
         ..Tolerances::default()
     }
 }
@@ -63,6 +66,7 @@ pub fn rates(cfg: &Resolved) -> LoadingRates {
     LoadingRates {
         axial_per_s: r,
         lateral_per_s: 10.0 * r,
+        cell_mass_factor: cfg.config.dem.servo_cell_mass_factor,
     }
 }
 
@@ -166,4 +170,51 @@ pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
 /// An engine error about the configuration, as an input error.
 pub fn dem_config_error(what: &str, e: String) -> Error {
     Error::input(format!("{what}: {e}"))
+}
+
+/// A simulation of `packing` with the configuration's DEM settings.
+pub fn simulation(
+    cfg: &Resolved,
+    packing: &Packing,
+    law: LawKind,
+    mode: MomentMode,
+    params: &MicroParams,
+) -> std::result::Result<Simulation, String> {
+    let positions: Vec<Vec3> = packing
+        .positions
+        .iter()
+        .map(|x| Vec3::new(x[0], x[1], x[2]))
+        .collect();
+    let [x, y, z] = packing.cell_size_m;
+    Simulation::new(
+        &packing.radii,
+        &positions,
+        Vec3::new(x, y, z),
+        law,
+        params,
+        mode,
+        settings(cfg),
+    )
+}
+
+/// Apply `dem.adaptive_density` to a fresh simulation: one DEM step to know the time step,
+/// then the density scaling of the band. Returns the factor used.
+pub fn apply_density_band(
+    cfg: &Resolved,
+    sim: &mut Simulation,
+) -> std::result::Result<f64, String> {
+    let Some(a) = &cfg.config.dem.adaptive_density else {
+        return Ok(sim.settings().density_scaling);
+    };
+    sim.step().map_err(|e| e.to_string())?;
+    let band = crate::dem::triaxial::DensityBand {
+        target_dt_s: a.target_time_step_s,
+        max_inertial_number: a.max_inertial_number,
+        strain_rate_per_s: cfg.config.dem.strain_rate_per_s,
+        pressure_pa: cfg.config.experiment.confining_stress_pa,
+        min_scaling: 1.0,
+    };
+    let f = crate::dem::triaxial::density_scaling_for_band(sim, &band)?;
+    sim.set_density_scaling(f)?;
+    Ok(f)
 }

@@ -18,8 +18,12 @@
 //!   follow the CL definitions with the current Mindlin `ks`: `kr = ktw = beta_m ks R1 R2`, both
 //!   capped at `eta_m min(R1, R2) Fn`.
 
-use super::{cap_length, carry_in_plane, ContactLaw, ContactResponse, PairGeometry, PairMotion};
+use super::{
+    cap_length, carry_in_plane, spring_dissipation, ContactLaw, ContactResponse, PairGeometry,
+    PairMotion,
+};
 use crate::dem::contacts::ContactHistory;
+use crate::dem::math::Vec3;
 use crate::dem::params::{MicroParams, MomentMode};
 
 /// The HM law.
@@ -59,12 +63,6 @@ impl HertzMindlin {
         4.0 / 3.0 * self.e_star * (r1 * r2 / (r1 + r2)).sqrt()
     }
 
-    /// Contact radius sqrt(R* un) [m].
-    #[inline(always)]
-    fn contact_radius(g: &PairGeometry) -> f64 {
-        (g.r1 * g.r2 / (g.r1 + g.r2) * g.overlap).sqrt()
-    }
-
     /// (kr, ktw, bending cap, twisting cap) for the given tangential stiffness and normal force;
     /// a cap of +infinity means uncapped.
     #[inline(always)]
@@ -86,6 +84,11 @@ impl HertzMindlin {
 
 impl ContactLaw for HertzMindlin {
     #[inline(always)]
+    fn pair_scalar(&self, r1: f64, r2: f64, overlap: f64) -> f64 {
+        (r1 * r2 / (r1 + r2) * overlap).sqrt()
+    }
+
+    #[inline(always)]
     fn interact(
         &self,
         g: &PairGeometry,
@@ -93,24 +96,35 @@ impl ContactLaw for HertzMindlin {
         h: &mut ContactHistory,
     ) -> ContactResponse {
         let n = g.normal;
-        let a = Self::contact_radius(g);
+        let a = g.law_scalar;
         let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
         let kn = 2.0 * self.e_star * a;
         let ks = self.shear_coeff * a;
         let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let slip_dissipated = cap_length(&mut fs, fn_ * self.tan_friction, ks);
+        let slip_dissipated = if cap_length(&mut fs, fn_ * self.tan_friction) {
+            spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
+        } else {
+            0.0
+        };
         h.shear_force = fs;
         let (kr, ktw, bend_cap, twist_cap) = self.moment_constants(g, ks, fn_);
         let d_twist = m.rotation_increment.dot(n);
         let d_bend = m.rotation_increment - n * d_twist;
         let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
         let mut mt = h.twist_moment - ktw * d_twist;
-        let mut moment_dissipated = cap_length(&mut mb, bend_cap, kr);
+        let mut moment_dissipated = if cap_length(&mut mb, bend_cap) {
+            spring_dissipation(h.bend_moment, mb, d_bend, kr)
+        } else {
+            0.0
+        };
         if mt.abs() > twist_cap {
             let capped = twist_cap.copysign(mt);
-            if ktw > 0.0 {
-                moment_dissipated += (mt * mt - capped * capped) / (2.0 * ktw);
-            }
+            moment_dissipated += spring_dissipation(
+                Vec3::new(h.twist_moment, 0.0, 0.0),
+                Vec3::new(capped, 0.0, 0.0),
+                Vec3::new(d_twist, 0.0, 0.0),
+                ktw,
+            );
             mt = capped;
         }
         h.bend_moment = mb;
@@ -129,14 +143,14 @@ impl ContactLaw for HertzMindlin {
     }
 
     fn normal_force(&self, g: &PairGeometry) -> f64 {
-        4.0 / 3.0 * self.e_star * Self::contact_radius(g) * g.overlap
+        4.0 / 3.0 * self.e_star * g.law_scalar * g.overlap
     }
 
     fn elastic_energy(&self, g: &PairGeometry, h: &ContactHistory) -> f64 {
         // Normal: integral of kno u^1.5 = 2/5 kno un^2.5 = 2/5 Fn un (YADE normElastEnergy).
         // Tangential and moments: F^2/(2k) with the current tangent stiffnesses (YADE integrates
         // the tangential energy incrementally instead; both agree while ks changes slowly).
-        let a = Self::contact_radius(g);
+        let a = g.law_scalar;
         let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
         let ks = self.shear_coeff * a;
         let mut e = 0.4 * fn_ * g.overlap;
@@ -169,6 +183,7 @@ mod tests {
             overlap: un,
             r1,
             r2,
+            law_scalar: law.pair_scalar(r1, r2, un),
         };
         let m = PairMotion {
             shear_increment: Vec3::ZERO,
