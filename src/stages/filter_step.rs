@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::filter::{
     summarize, EssTarget, FilterState, PosteriorSummary, StepReport, SummaryOptions,
 };
-use crate::store::{self, Expect, Header, Reader, Writer};
+use crate::store::{self, Expect, Reader, Writer};
 use std::path::PathBuf;
 
 pub const STAGE: &str = "filter";
@@ -164,12 +164,7 @@ fn write(
     report: &StepReport,
     summary: &PosteriorSummary,
 ) -> Result<PathBuf> {
-    let header = Header {
-        stage: STAGE.into(),
-        config_sha256: cfg.config_sha256(),
-        inputs_sha256: key.into(),
-        created_utc: store::run_started_utc(&cfg.run_dir)?,
-    };
+    let header = super::header(cfg, STAGE, key)?;
     let w = Writer::create(&layout::filter_file(cfg, grains, step), &header)?;
     let root = w.root();
     let n = state.n_particles();

@@ -21,29 +21,18 @@ pub mod step_files;
 pub mod triax;
 pub mod vtk;
 
-use crate::config::{Resolved, Section};
+use crate::config::Resolved;
 use crate::error::Result;
 use crate::store::{self, Header};
 use sha2::{Digest, Sha256};
 
-/// The header of a file written by `stage`, whose output depends on `sections` and on
-/// `upstream` (hashes of files or data it read).
-pub fn header(
-    cfg: &Resolved,
-    stage: &str,
-    sections: &[Section],
-    upstream: &[&str],
-) -> Result<Header> {
-    let mut h = Sha256::new();
-    h.update(cfg.sections_sha256(sections).as_bytes());
-    for u in upstream {
-        h.update(b"|");
-        h.update(u.as_bytes());
-    }
+/// The header of a file written by `stage` whose content is fixed by `inputs_sha256` (the
+/// stage's key from `layout`): one place stamps the configuration hash and the run's start.
+pub fn header(cfg: &Resolved, stage: &str, inputs_sha256: &str) -> Result<Header> {
     Ok(Header {
         stage: stage.to_string(),
         config_sha256: cfg.config_sha256(),
-        inputs_sha256: crate::config::hex(&h.finalize()),
+        inputs_sha256: inputs_sha256.to_string(),
         created_utc: store::run_started_utc(&cfg.run_dir)?,
     })
 }

@@ -10,12 +10,8 @@ use crate::store::Header;
 use std::path::{Path, PathBuf};
 
 fn packing_header(cfg: &Resolved, grains: usize, imported_sha256: Option<&str>) -> Result<Header> {
-    Ok(Header {
-        stage: packing_file::STAGE.into(),
-        config_sha256: cfg.config_sha256(),
-        inputs_sha256: super::layout::packing_key(cfg, grains, imported_sha256),
-        created_utc: crate::store::run_started_utc(&cfg.run_dir)?,
-    })
+    let key = super::layout::packing_key(cfg, grains, imported_sha256);
+    super::header(cfg, packing_file::STAGE, &key)
 }
 
 /// What `prepare` made: one entry per grain count.

@@ -5,7 +5,7 @@ use super::layout;
 use super::setup::{self, PARAM_NAMES, PARAM_UNITS};
 use crate::config::Resolved;
 use crate::error::{Error, Result};
-use crate::store::{Expect, Header, Reader, Writer};
+use crate::store::{Expect, Reader, Writer};
 use std::path::PathBuf;
 
 pub const STAGE: &str = "sample";
@@ -17,15 +17,6 @@ pub struct Ensemble {
     /// Points of the unit cube the parameters were mapped from.
     pub unit: Vec<Vec<f64>>,
     pub parameters: Vec<Vec<f64>>,
-}
-
-fn header(cfg: &Resolved) -> Result<Header> {
-    Ok(Header {
-        stage: STAGE.into(),
-        config_sha256: cfg.config_sha256(),
-        inputs_sha256: layout::ensemble_key(cfg),
-        created_utc: crate::store::run_started_utc(&cfg.run_dir)?,
-    })
 }
 
 /// Draw the ensemble and write it.
@@ -43,7 +34,10 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         parameters,
     };
     let path = layout::ensemble_file(cfg);
-    let w = Writer::create(&path, &header(cfg)?)?;
+    let w = Writer::create(
+        &path,
+        &super::header(cfg, STAGE, &layout::ensemble_key(cfg))?,
+    )?;
     let root = w.root();
     let (n, d) = (e.parameters.len(), e.names.len());
     root.u64_attr("particles", n as u64)?;

@@ -9,7 +9,7 @@ use super::records::{self, Outcome};
 use crate::config::Resolved;
 use crate::dem::snapshot::Snapshot;
 use crate::error::{Error, Result};
-use crate::store::{self, Header, Writer};
+use crate::store::Writer;
 use std::ops::Range;
 use std::path::PathBuf;
 
@@ -74,15 +74,6 @@ pub fn particle_group(i: usize) -> String {
     format!("particle_{i:05}")
 }
 
-fn header(cfg: &Resolved, stage: &str, key: &str) -> Result<Header> {
-    Ok(Header {
-        stage: stage.into(),
-        config_sha256: cfg.config_sha256(),
-        inputs_sha256: key.to_string(),
-        created_utc: store::run_started_utc(&cfg.run_dir)?,
-    })
-}
-
 /// The outcomes and states files of one loading step being written, particle after particle.
 pub struct StepFiles {
     out: Writer,
@@ -107,11 +98,11 @@ impl StepFiles {
         let part = matches!(extent, Extent::Part(_));
         let out = Writer::create(
             &outcomes_path(cfg, grains, step, extent),
-            &header(cfg, outcomes_stage(step, part), key)?,
+            &super::header(cfg, outcomes_stage(step, part), key)?,
         )?;
         let states = Writer::create(
             &states_path(cfg, grains, step, extent),
-            &header(cfg, states_stage(part), key)?,
+            &super::header(cfg, states_stage(part), key)?,
         )?;
         for w in [&out, &states] {
             w.root().u64_attr("step", step as u64)?;
