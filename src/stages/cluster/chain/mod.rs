@@ -44,6 +44,8 @@ pub struct Chain {
     /// `--from-step`: steps recomputed even though files for them exist.
     forced: BTreeSet<usize>,
     scripts: BTreeMap<usize, (PathBuf, PathBuf)>,
+    /// True until the first look: steps found done then were done before this driver.
+    first_look: bool,
 }
 
 fn log(grains: usize, step: usize, msg: &str) {
@@ -54,6 +56,7 @@ fn log(grains: usize, step: usize, msg: &str) {
     };
     eprintln!("N{grains} {what}: {msg}");
 }
+
 impl Chain {
     pub fn new(
         cfg: &Resolved,
@@ -70,6 +73,7 @@ impl Chain {
             last,
             forced: from_step.map(|f| (f..=last).collect()).unwrap_or_default(),
             scripts: BTreeMap::new(),
+            first_look: true,
         })
     }
 
@@ -197,6 +201,8 @@ impl Chain {
     /// Move past the steps the files show done, reporting each and applying the retention
     /// policy as the local executor does.
     fn skip_finished(&mut self, cfg: &Resolved, ledger: &mut Ledger, q: &Queue) -> Result<()> {
+        let quiet = std::mem::replace(&mut self.first_look, false);
+        let from = self.next;
         while self.next <= self.last && self.finished(cfg, self.next) {
             let t = self.next;
             // The step's jobs that ended (or that Slurm forgot) are done with.
@@ -209,6 +215,13 @@ impl Chain {
                     }
                 }
             }
+            if t >= 1 {
+                dem_steps::prune_states(cfg, self.grains, t - 1);
+            }
+            self.next += 1;
+            if quiet {
+                continue;
+            }
             let outcomes = dem_steps::read_outcomes(cfg, self.grains, &self.ckey, t)?;
             super::super::assimilate::report_failures(&outcomes, t);
             if t == 0 {
@@ -219,7 +232,6 @@ impl Chain {
                     &format!("{} particles, {failed} failed (slurm)", outcomes.len()),
                 );
             } else {
-                dem_steps::prune_states(cfg, self.grains, t - 1);
                 let s = filter_step::read_state(cfg, self.grains, &self.ckey, t, self.n)?;
                 eprintln!(
                     "N{} step {t:>3}/{}: ESS {:.1}, ln evidence {:.2}, failed {} (slurm)",
@@ -230,7 +242,18 @@ impl Chain {
                     s.n_failed()
                 );
             }
-            self.next += 1;
+        }
+        if quiet && self.next > from {
+            let rest = if self.done() {
+                String::new()
+            } else {
+                format!("; resuming at step {}", self.next)
+            };
+            eprintln!(
+                "N{}: loading steps {from}..={} already done (files){rest}",
+                self.grains,
+                self.next - 1
+            );
         }
         Ok(())
     }
