@@ -73,7 +73,11 @@ fn plot_and_report_of_a_small_real_run() {
         "report lacks ln evidence {lz:.2}"
     );
     // h5dump reads every file of the run (stage files are plain HDF5).
-    if std::process::Command::new("h5dump").arg("--version").output().is_ok() {
+    if std::process::Command::new("h5dump")
+        .arg("--version")
+        .output()
+        .is_ok()
+    {
         let mut stack = vec![dir.path().join("stages")];
         let mut n = 0;
         while let Some(d) = stack.pop() {
@@ -82,7 +86,11 @@ fn plot_and_report_of_a_small_real_run() {
                 if p.is_dir() {
                     stack.push(p);
                 } else if p.extension().is_some_and(|x| x == "h5") {
-                    let o = std::process::Command::new("h5dump").arg("-H").arg(&p).output().unwrap();
+                    let o = std::process::Command::new("h5dump")
+                        .arg("-H")
+                        .arg(&p)
+                        .output()
+                        .unwrap();
                     assert!(o.status.success(), "h5dump -H {}", p.display());
                     n += 1;
                 }
