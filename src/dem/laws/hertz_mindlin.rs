@@ -19,11 +19,10 @@
 //!   capped at `eta_m min(R1, R2) Fn`.
 
 use super::{
-    cap_length, carry_in_plane, spring_dissipation, ContactLaw, ContactResponse, PairGeometry,
-    PairMotion,
+    cap_length, carry_in_plane, elastic_plastic_moments, spring_dissipation, ContactLaw,
+    ContactResponse, PairGeometry, PairMotion,
 };
 use crate::dem::contacts::ContactHistory;
-use crate::dem::math::Vec3;
 use crate::dem::params::{MicroParams, MomentMode};
 
 /// The HM law.
@@ -108,31 +107,11 @@ impl ContactLaw for HertzMindlin {
         };
         h.shear_force = fs;
         let (kr, ktw, bend_cap, twist_cap) = self.moment_constants(g, ks, fn_);
-        let d_twist = m.rotation_increment.dot(n);
-        let d_bend = m.rotation_increment - n * d_twist;
-        let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
-        let mut mt = h.twist_moment - ktw * d_twist;
-        let mut moment_dissipated = if cap_length(&mut mb, bend_cap) {
-            spring_dissipation(h.bend_moment, mb, d_bend, kr)
-        } else {
-            0.0
-        };
-        if mt.abs() > twist_cap {
-            let capped = twist_cap.copysign(mt);
-            moment_dissipated += spring_dissipation(
-                Vec3::new(h.twist_moment, 0.0, 0.0),
-                Vec3::new(capped, 0.0, 0.0),
-                Vec3::new(d_twist, 0.0, 0.0),
-                ktw,
-            );
-            mt = capped;
-        }
-        h.bend_moment = mb;
-        h.twist_moment = mt;
+        let moment_dissipated = elastic_plastic_moments(h, n, m, kr, ktw, bend_cap, twist_cap);
         ContactResponse {
             force: n * fn_ + fs,
             normal_force: fn_,
-            moment: mb + n * mt,
+            moment: h.bend_moment + n * h.twist_moment,
             kn,
             ks,
             kr,

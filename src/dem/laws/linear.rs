@@ -15,11 +15,10 @@
 //!   etaRoll Db)`, `maxTwistPl` likewise).
 
 use super::{
-    cap_length, carry_in_plane, spring_dissipation, ContactLaw, ContactResponse, PairGeometry,
-    PairMotion,
+    cap_length, carry_in_plane, elastic_plastic_moments, spring_dissipation, ContactLaw,
+    ContactResponse, PairGeometry, PairMotion,
 };
 use crate::dem::contacts::ContactHistory;
-use crate::dem::math::Vec3;
 use crate::dem::params::MicroParams;
 
 /// The CL law (linear normal and tangential springs, Coulomb slip, rolling/twisting springs).
@@ -84,32 +83,12 @@ impl ContactLaw for LinearMoment {
         // Moments (always on for CL: always_use_moment_law).
         let kr = self.beta_m * ks * g.r1 * g.r2;
         let ktw = kr;
-        let d_twist = m.rotation_increment.dot(n);
-        let d_bend = m.rotation_increment - n * d_twist;
-        let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
-        let mut mt = h.twist_moment - ktw * d_twist;
         let m_max = self.eta_m * g.r1.min(g.r2) * fn_;
-        let mut moment_dissipated = if cap_length(&mut mb, m_max) {
-            spring_dissipation(h.bend_moment, mb, d_bend, kr)
-        } else {
-            0.0
-        };
-        if mt.abs() > m_max {
-            let capped = m_max.copysign(mt);
-            moment_dissipated += spring_dissipation(
-                Vec3::new(h.twist_moment, 0.0, 0.0),
-                Vec3::new(capped, 0.0, 0.0),
-                Vec3::new(d_twist, 0.0, 0.0),
-                ktw,
-            );
-            mt = capped;
-        }
-        h.bend_moment = mb;
-        h.twist_moment = mt;
+        let moment_dissipated = elastic_plastic_moments(h, n, m, kr, ktw, m_max, m_max);
         ContactResponse {
             force: n * fn_ + fs,
             normal_force: fn_,
-            moment: mb + n * mt,
+            moment: h.bend_moment + n * h.twist_moment,
             kn,
             ks,
             kr,

@@ -130,6 +130,44 @@ pub fn cap_length(v: &mut Vec3, max: f64) -> bool {
 /// `-(old + new).du/2` (trapezoidal, with the forces actually applied). Zero for an elastic
 /// step; the plastic work at the Coulomb or moment limit otherwise.
 #[inline(always)]
+/// The incremental elastic-plastic rolling and twisting moments both laws share (YADE
+/// `Law2_ScGeom6D_CohFrictPhys_CohesionMoment` and `Law2_ScGeom_MindlinPhys_Mindlin` with
+/// moments): the bending moment is carried in the contact plane and grows by -kr times the
+/// relative bending rotation, the twisting moment by -ktw times the twist, each capped at its
+/// limit (`f64::INFINITY`: uncapped). Updates `h`; returns the energy the caps dissipated.
+pub fn elastic_plastic_moments(
+    h: &mut ContactHistory,
+    n: Vec3,
+    m: &PairMotion,
+    kr: f64,
+    ktw: f64,
+    bend_cap: f64,
+    twist_cap: f64,
+) -> f64 {
+    let d_twist = m.rotation_increment.dot(n);
+    let d_bend = m.rotation_increment - n * d_twist;
+    let mut mb = carry_in_plane(h.bend_moment, n, m) - d_bend * kr;
+    let mut mt = h.twist_moment - ktw * d_twist;
+    let mut dissipated = if cap_length(&mut mb, bend_cap) {
+        spring_dissipation(h.bend_moment, mb, d_bend, kr)
+    } else {
+        0.0
+    };
+    if mt.abs() > twist_cap {
+        let capped = twist_cap.copysign(mt);
+        dissipated += spring_dissipation(
+            Vec3::new(h.twist_moment, 0.0, 0.0),
+            Vec3::new(capped, 0.0, 0.0),
+            Vec3::new(d_twist, 0.0, 0.0),
+            ktw,
+        );
+        mt = capped;
+    }
+    h.bend_moment = mb;
+    h.twist_moment = mt;
+    dissipated
+}
+
 pub fn spring_dissipation(old: Vec3, new: Vec3, du: Vec3, k: f64) -> f64 {
     if k > 0.0 {
         (old.norm2() - new.norm2()) / (2.0 * k) - (old + new).dot(du) * 0.5
