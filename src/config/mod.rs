@@ -31,11 +31,6 @@ pub struct Resolved {
 }
 
 impl Resolved {
-    /// A path from the configuration, resolved against the configuration file's folder.
-    pub fn resolve_path(&self, p: &str) -> PathBuf {
-        join_base(&self.base_dir, p)
-    }
-
     /// An error about configuration key `key`, located in the file or at the `--set` that gave it.
     pub fn key_error(&self, key: &str, msg: &str) -> Error {
         Error::input(locate::describe(

@@ -8,7 +8,7 @@ use crate::dem::math::Vec3;
 use crate::dem::params::{LawKind, MicroParams, MomentMode, Settings};
 use crate::dem::simulation::Simulation;
 use crate::dem::triaxial::{LoadingRates, Tolerances};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::filter::{
     NoiseKind, NoiseModel, ObservableNoise, ParamPrior, Prior, PriorKind, SamplerKind,
 };
@@ -165,11 +165,6 @@ pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect()
-}
-
-/// An engine error about the configuration, as an input error.
-pub fn dem_config_error(what: &str, e: String) -> Error {
-    Error::input(format!("{what}: {e}"))
 }
 
 /// A simulation of `packing` with the configuration's DEM settings.
