@@ -1,5 +1,6 @@
 //! Runs against the YADE peer's packing (ignored by default: they need the packing file and a
-//! release build). The packing path comes from `DEMCAL_YADE_PACK` (YADE text format), e.g.
+//! release build). The packing path comes from `DEMCAL_YADE_PACK` (YADE text format; default: the committed
+//! seed-1 packing of `bench/yade/out/`), e.g.
 //! `DEMCAL_YADE_PACK=<pack_N1000_seed1_e0.68.txt> cargo test --release --lib dem::tests::yade_peer -- --ignored --nocapture`.
 //! Optional: `DEMCAL_BENCH_STEPS` (default 3000), `DEMCAL_BENCH_TILE` (e.g. `2,2,1`),
 //! `DEMCAL_LAW` (`hm`/`cl`), `DEMCAL_INCREMENTS` (default 100).
@@ -13,7 +14,11 @@ use crate::dem::simulation::Simulation;
 use crate::dem::triaxial::{self, LoadingRates, Tolerances};
 
 fn packing() -> Option<Packing> {
-    let path = std::env::var("DEMCAL_YADE_PACK").ok()?;
+    // Default: YADE's seed-1 packing committed under bench/yade/out, so the harness always
+    // measures when it is run rather than passing on nothing.
+    let path = std::env::var("DEMCAL_YADE_PACK").unwrap_or_else(|_| {
+        format!("{}/bench/yade/out/pack_N1000_seed1_e0.68.txt", env!("CARGO_MANIFEST_DIR"))
+    });
     let text = std::fs::read_to_string(&path).expect("readable packing");
     let p = Packing::from_yade_text(&text).expect("YADE packing");
     match std::env::var("DEMCAL_BENCH_TILE") {
