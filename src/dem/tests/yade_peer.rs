@@ -17,7 +17,10 @@ fn packing() -> Option<Packing> {
     // Default: YADE's seed-1 packing committed under bench/yade/out, so the harness always
     // measures when it is run rather than passing on nothing.
     let path = std::env::var("DEMCAL_YADE_PACK").unwrap_or_else(|_| {
-        format!("{}/bench/yade/out/pack_N1000_seed1_e0.68.txt", env!("CARGO_MANIFEST_DIR"))
+        format!(
+            "{}/bench/yade/out/pack_N1000_seed1_e0.68.txt",
+            env!("CARGO_MANIFEST_DIR")
+        )
     });
     let text = std::fs::read_to_string(&path).expect("readable packing");
     let p = Packing::from_yade_text(&text).expect("YADE packing");
