@@ -88,3 +88,12 @@ run:
     steps_ahead: 2                      # loading steps queued beyond the first unfinished one (afterok chain)
     poll_seconds: 10                    # seconds between two looks of the driver at squeue
     # demcal: apptainer exec demcal.sif demcal   # command the jobs run; absent: this demcal binary
+
+diagnose:                               # `demcal diagnose` after a calibration (docs/diagnose.md)
+  predict:                              # other recordings to predict, by label (default: none);
+    toyoura_0.5MPa:                     # each an experiment section, its keys defaulting as there
+      recording: data/toyoura_dtc_0.5MPa_obs100.dat
+      confining_stress_pa: 5.0e5
+      axial_strain_per_step: 0.001      # 100 steps of 0.1 %
+      masked_steps: []
+  prediction_particles: 4               # particles of largest weight run through the DEM per prediction

@@ -173,9 +173,17 @@ pub enum Command {
     },
     /// A twin recording with hidden mechanisms, in the format of the real recordings.
     Synth {
-        /// The model that makes the twin (the stand-in; the DEM is not available here yet).
-        #[arg(long, value_parser = ["standin"], default_value = "standin")]
+        /// The model that makes the twin: the stand-in (a test and demo model, at its
+        /// Toyoura-like point), or the DEM run with the parameters of an ensemble particle
+        /// (`--particle`) on the run's packing and the experiment's loading program.
+        #[arg(long, value_parser = ["standin", "dem"], default_value = "standin")]
         model: String,
+        /// With --model dem: the ensemble particle whose parameters make the twin.
+        #[arg(long)]
+        particle: Option<usize>,
+        /// With --model dem: the packing's grain count (default: the first of packings.grains).
+        #[arg(long)]
+        grains: Option<usize>,
         /// A hidden mechanism, NAME=VALUE[,VALUE] (repeatable), e.g. localisation=0.4,5.
         #[arg(long = "mechanism", value_name = "NAME=VALUE")]
         mechanisms: Vec<String>,

@@ -239,10 +239,25 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             if !*twin_suite {
-                return Err(Error::input(
-                    "demcal diagnose: only --twin-suite (the stand-in twin experiments) is available yet; \
-                     diagnosing a DEM calibration's stage files is not wired in",
-                ));
+                let cfg = load()?;
+                for &g in &cfg.config.packings.grains {
+                    let (dd, files) = stages::diagnose_dem::run_and_write(&cfg, g)?;
+                    eprintln!(
+                        "N{g}: wrote {} files to {}",
+                        files.len(),
+                        stages::diagnose_dem::out_dir(&cfg, g).display()
+                    );
+                    if *json {
+                        println!(
+                            "{}",
+                            serde_json::to_string_pretty(&dd)
+                                .map_err(|e| Error::failed(e.to_string()))?
+                        );
+                    } else {
+                        println!("{}", stages::diagnose_dem::text(&dd));
+                    }
+                }
+                return Ok(());
             }
             let (tables, js, missed) = stages::diagnose_cli::twin_suite(*seeds)?;
             if *json {
@@ -255,13 +270,31 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Synth {
-            model: _,
+            model,
+            particle,
+            grains,
             mechanisms,
             noise,
             seed,
             out,
         } => {
             let cfg = load()?;
+            if model == "dem" {
+                let particle = particle.ok_or_else(|| {
+                    Error::input("synth --model dem: expected --particle I (an ensemble particle)")
+                })?;
+                let g = grains.unwrap_or(cfg.config.packings.grains[0]);
+                let msg = stages::diagnose_cli::synth_dem(
+                    &cfg, g, particle, mechanisms, noise, *seed, out,
+                )?;
+                println!("{msg}");
+                return Ok(());
+            }
+            if particle.is_some() || grains.is_some() {
+                return Err(Error::input(
+                    "synth: --particle and --grains go with --model dem",
+                ));
+            }
             let e = &cfg.config.experiment;
             let msg = stages::diagnose_cli::synth(
                 mechanisms,

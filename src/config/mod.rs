@@ -68,6 +68,18 @@ impl Resolved {
         hex(&h.finalize())
     }
 
+    /// The same configuration with its experiment replaced by `e` (the entry at key `key`,
+    /// e.g. `diagnose.predict.<label>`) and that recording loaded; errors point at `key`.
+    pub fn with_experiment(&self, key: &str, e: &Experiment) -> Result<Resolved> {
+        let rec_path = join_base(&self.base_dir, &e.recording);
+        let recording = crate::experiment::load(&rec_path, e)
+            .map_err(|m| self.key_error(&format!("{key}.recording"), &m))?;
+        let mut out = self.clone();
+        out.config.experiment = e.clone();
+        out.recording = recording;
+        Ok(out)
+    }
+
     /// SHA-256 of the whole resolved configuration (all sections but `run.dir`/`run.threads`).
     pub fn config_sha256(&self) -> String {
         self.sections_sha256(&Section::ALL)

@@ -16,6 +16,7 @@ pub struct Config {
     pub priors: Priors,
     pub filter: Filter,
     pub run: Run,
+    pub diagnose: Diagnose,
 }
 
 /// Which column of the recording holds what, as a 1-based index or a header name.
@@ -504,6 +505,28 @@ impl Default for SlurmOptions {
             steps_ahead: 2,
             poll_seconds: 10.0,
             demcal: None,
+        }
+    }
+}
+
+/// `demcal diagnose` on a calibration: other recordings the calibrated model must predict.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Diagnose {
+    /// Recordings of the same soil at other confining stresses, by a short label (used in file
+    /// names and reports): each an `experiment` section (every key optional, defaults as
+    /// there). The base and the extended model are both run on them (the DEM for the
+    /// best particles, then the added measurement mechanism) and their fits compared.
+    pub predict: std::collections::BTreeMap<String, Experiment>,
+    /// Particles of largest posterior weight run on each `predict` recording.
+    pub prediction_particles: usize,
+}
+
+impl Default for Diagnose {
+    fn default() -> Self {
+        Diagnose {
+            predict: Default::default(),
+            prediction_particles: 4,
         }
     }
 }

@@ -41,65 +41,8 @@ fn prior(p: &mut Problems, key: &str, b: &PriorBounds) {
 /// All problems found, in schema order; the first one is reported.
 pub fn check(c: &Config) -> Problems {
     let mut p = Problems::new();
-    let e = &c.experiment;
-    if e.recording.trim().is_empty() {
-        p.push((
-            "experiment.recording".into(),
-            "expected a recording file name".into(),
-        ));
-    }
-    positive(
-        &mut p,
-        "experiment.confining_stress_pa",
-        e.confining_stress_pa,
-        "stress in Pa",
-    );
-    positive(
-        &mut p,
-        "experiment.axial_strain_per_step",
-        e.axial_strain_per_step,
-        "strain (fraction)",
-    );
-    if e.axial_strain_per_step > 0.05 {
-        p.push((
-            "experiment.axial_strain_per_step".into(),
-            format!(
-                "expected a fraction well below 0.05 (0.00085 is 0.085 %), got {}",
-                e.axial_strain_per_step
-            ),
-        ));
-    }
-    if e.steps == 0 {
-        p.push((
-            "experiment.steps".into(),
-            "expected at least one loading step".into(),
-        ));
-    }
-    if e.columns.stress_ratio.is_none() && e.columns.deviator_stress.is_none() {
-        p.push((
-            "experiment.columns".into(),
-            "expected a stress_ratio or a deviator_stress column".into(),
-        ));
-    }
-    if e.columns.stress_ratio.is_some() && e.columns.deviator_stress.is_some() {
-        p.push((
-            "experiment.columns".into(),
-            "give either stress_ratio or deviator_stress, not both".into(),
-        ));
-    }
-    if e.columns.volumetric_strain.is_none() {
-        p.push((
-            "experiment.columns".into(),
-            "expected a volumetric_strain column".into(),
-        ));
-    }
-    // Masked steps beyond `steps` are allowed (ignored), so a shortened run keeps the file's mask.
-    if e.masked_steps.contains(&0) {
-        p.push((
-            "experiment.masked_steps".into(),
-            "loading steps are numbered from 1".into(),
-        ));
-    }
+    experiment(&mut p, "experiment", &c.experiment);
+    diagnose(&mut p, &c.diagnose);
 
     let k = &c.packings;
     if k.grains.is_empty() {
@@ -319,6 +262,92 @@ pub fn check(c: &Config) -> Problems {
     }
     slurm(&mut p, &c.run.slurm);
     p
+}
+
+/// An experiment section (`experiment`, or one of `diagnose.predict`) at key `prefix`.
+fn experiment(p: &mut Problems, prefix: &str, e: &Experiment) {
+    if e.recording.trim().is_empty() {
+        p.push((
+            format!("{prefix}.recording"),
+            "expected a recording file name".into(),
+        ));
+    }
+    positive(
+        p,
+        &format!("{prefix}.confining_stress_pa"),
+        e.confining_stress_pa,
+        "stress in Pa",
+    );
+    positive(
+        p,
+        &format!("{prefix}.axial_strain_per_step"),
+        e.axial_strain_per_step,
+        "strain (fraction)",
+    );
+    if e.axial_strain_per_step > 0.05 {
+        p.push((
+            format!("{prefix}.axial_strain_per_step"),
+            format!(
+                "expected a fraction well below 0.05 (0.00085 is 0.085 %), got {}",
+                e.axial_strain_per_step
+            ),
+        ));
+    }
+    if e.steps == 0 {
+        p.push((
+            format!("{prefix}.steps"),
+            "expected at least one loading step".into(),
+        ));
+    }
+    if e.columns.stress_ratio.is_none() && e.columns.deviator_stress.is_none() {
+        p.push((
+            format!("{prefix}.columns"),
+            "expected a stress_ratio or a deviator_stress column".into(),
+        ));
+    }
+    if e.columns.stress_ratio.is_some() && e.columns.deviator_stress.is_some() {
+        p.push((
+            format!("{prefix}.columns"),
+            "give either stress_ratio or deviator_stress, not both".into(),
+        ));
+    }
+    if e.columns.volumetric_strain.is_none() {
+        p.push((
+            format!("{prefix}.columns"),
+            "expected a volumetric_strain column".into(),
+        ));
+    }
+    // Masked steps beyond `steps` are allowed (ignored), so a shortened run keeps the file's mask.
+    if e.masked_steps.contains(&0) {
+        p.push((
+            format!("{prefix}.masked_steps"),
+            "loading steps are numbered from 1".into(),
+        ));
+    }
+}
+
+fn diagnose(p: &mut Problems, d: &Diagnose) {
+    for (label, e) in &d.predict {
+        if label.is_empty()
+            || !label
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
+        {
+            p.push((
+                "diagnose.predict".into(),
+                format!(
+                    "label '{label}': expected letters, digits, '.', '_' or '-' (it names files)"
+                ),
+            ));
+        }
+        experiment(p, &format!("diagnose.predict.{label}"), e);
+    }
+    if d.prediction_particles == 0 {
+        p.push((
+            "diagnose.prediction_particles".into(),
+            "expected at least one particle".into(),
+        ));
+    }
 }
 
 /// The `run.slurm` options: what sbatch would refuse, or what would break a job script.

@@ -47,6 +47,97 @@ pub struct Ensemble {
 }
 
 impl Ensemble {
+    /// The weighted ensemble of a single pass of the particle filter over prior samples (the
+    /// paper's calibration, e.g. of a DEM read from its stage files): every particle weighted
+    /// by its likelihood under `noise` over the unmasked rows, the per-row evidence increments
+    /// of the sequential update, and ln Z = ln((1/N) sum L_i). Failed runs (`None`) get zero
+    /// weight and count in N.
+    pub fn from_prior_samples(
+        param_names: Vec<String>,
+        params: Vec<Vec<f64>>,
+        unit: Vec<Vec<f64>>,
+        histories: Vec<Option<Vec<Vec<f64>>>>,
+        observed: &[Vec<f64>],
+        masked: Vec<bool>,
+        noise: &FrozenNoise,
+    ) -> Result<Ensemble, DiagnoseError> {
+        noise.validate()?;
+        let n = params.len();
+        if n == 0 || histories.len() != n || unit.len() != n {
+            return Err(DiagnoseError::InvalidInput(format!(
+                "ensemble: {n} parameter sets, {} unit points, {} histories; expected equal and non-zero",
+                unit.len(),
+                histories.len()
+            )));
+        }
+        if masked.len() != observed.len() {
+            return Err(DiagnoseError::InvalidInput(format!(
+                "ensemble: mask of {} rows for {} observed rows",
+                masked.len(),
+                observed.len()
+            )));
+        }
+        let mut e = Ensemble {
+            param_names,
+            params,
+            unit,
+            histories,
+            initial_log_weights: vec![0.0; n],
+            log_weights: vec![f64::NEG_INFINITY; n],
+            log_evidence: f64::NEG_INFINITY,
+            step_log_evidence: vec![0.0; observed.len()],
+            masked,
+            iterations: Vec::new(),
+            n_model_runs: n,
+            converged: false,
+        };
+        if let Some(h) = e
+            .histories
+            .iter()
+            .flatten()
+            .find(|h| h.len() != observed.len())
+        {
+            return Err(DiagnoseError::InvalidInput(format!(
+                "ensemble: a history of {} rows for {} observed rows",
+                h.len(),
+                observed.len()
+            )));
+        }
+        let row_ll = e.row_log_likelihoods(observed, noise);
+        // The sequential update, row after row: w_t = w_(t-1) l_t / p(y_t | y_1:t-1).
+        let mut lw: Vec<f64> = e
+            .histories
+            .iter()
+            .map(|h| match h {
+                Some(_) => -(n as f64).ln(),
+                None => f64::NEG_INFINITY,
+            })
+            .collect();
+        for t in 0..observed.len() {
+            if e.masked[t] {
+                continue;
+            }
+            let joint: Vec<f64> = lw.iter().zip(&row_ll).map(|(w, ll)| w + ll[t]).collect();
+            let inc = log_sum_exp(&joint);
+            if !inc.is_finite() {
+                return Err(DiagnoseError::InvalidInput(format!(
+                    "ensemble: no particle explains row {} (every run failed?)",
+                    t + 1
+                )));
+            }
+            e.step_log_evidence[t] = inc;
+            lw = joint.iter().map(|j| j - inc).collect();
+        }
+        e.log_evidence = e.step_log_evidence.iter().sum();
+        e.log_weights = lw;
+        e.iterations.push(IterationReport {
+            iteration: 0,
+            ess_fraction: e.ess() / n as f64,
+            log_evidence: e.log_evidence,
+        });
+        Ok(e)
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.params.len()
@@ -203,5 +294,81 @@ impl Ensemble {
                 }
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Weights proportional to the likelihood of the unmasked rows, ln Z = ln mean L with the
+    /// failed run counted in N, and the per-row increments summing to ln Z.
+    #[test]
+    fn prior_sample_weights_and_evidence_match_the_direct_formulas() {
+        let noise = FrozenNoise {
+            ratio_sd: 0.1,
+            eps_v_sd: 0.01,
+        };
+        let observed = vec![vec![1.0, 0.0], vec![2.0, 0.01], vec![3.0, 0.5]];
+        let masked = vec![false, false, true];
+        let h = |a: f64, b: f64| {
+            Some(vec![
+                vec![1.0 + a, b],
+                vec![2.0 - a, 0.01 + b],
+                vec![9.0, 9.0],
+            ])
+        };
+        let histories = vec![h(0.0, 0.0), h(0.1, 0.005), None, h(-0.05, 0.02)];
+        let params = vec![vec![0.0], vec![1.0], vec![2.0], vec![3.0]];
+        let e = Ensemble::from_prior_samples(
+            vec!["x".into()],
+            params.clone(),
+            params.clone(),
+            histories.clone(),
+            &observed,
+            masked,
+            &noise,
+        )
+        .unwrap();
+        let ln_l: Vec<f64> = histories
+            .iter()
+            .map(|h| match h {
+                Some(h) => (0..2)
+                    .map(|t| noise.ln_likelihood_row(&observed[t], &h[t]))
+                    .sum(),
+                None => f64::NEG_INFINITY,
+            })
+            .collect();
+        let ln_z = log_sum_exp(&ln_l) - (4.0f64).ln();
+        assert!(
+            (e.log_evidence - ln_z).abs() < 1e-12,
+            "{} vs {ln_z}",
+            e.log_evidence
+        );
+        let sum: f64 = e.step_log_evidence.iter().sum();
+        assert!((sum - ln_z).abs() < 1e-12);
+        assert_eq!(e.step_log_evidence[2], 0.0, "a masked row adds no evidence");
+        let w = e.weights();
+        let direct = normalise_log_weights(&ln_l);
+        for (a, b) in w.iter().zip(&direct) {
+            assert!((a - b).abs() < 1e-12, "{w:?} vs {direct:?}");
+        }
+        assert_eq!(e.log_weights[2], f64::NEG_INFINITY);
+        e.validate(3).unwrap();
+    }
+
+    #[test]
+    fn prior_samples_with_a_short_history_are_refused() {
+        let noise = FrozenNoise::recording_resolution();
+        let r = Ensemble::from_prior_samples(
+            vec!["x".into()],
+            vec![vec![0.0]],
+            vec![vec![0.0]],
+            vec![Some(vec![vec![1.0, 0.0]])],
+            &[vec![1.0, 0.0], vec![1.0, 0.0]],
+            vec![false, false],
+            &noise,
+        );
+        assert!(r.is_err());
     }
 }

@@ -240,10 +240,14 @@ pub fn diagnose(
             }
             None => {
                 let between = ranking.candidates.first().map(|lead| {
-                    let rival = lead
-                        .confounded_with
-                        .clone()
-                        .or_else(|| ranking.candidates.get(1).map(|c| c.mechanism.clone()));
+                    let rival = lead.confounded_with.clone().or_else(|| {
+                        // A runner-up is a rival only when the data support it.
+                        ranking
+                            .candidates
+                            .get(1)
+                            .filter(|c| c.has_support(ranking.n_cells))
+                            .map(|c| c.mechanism.clone())
+                    });
                     (lead.mechanism.clone(), rival.unwrap_or_default())
                 });
                 rounds.push(round);

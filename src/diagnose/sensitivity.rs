@@ -32,6 +32,64 @@ pub fn standardised_vector(
         .collect()
 }
 
+/// Weights of the regression and the tempering exponent used. The posterior weights when
+/// their ESS is at least 3p (p + 2 at the least); otherwise (a small ensemble whose weights
+/// collapsed onto a few particles, e.g. a 64-particle DEM calibration) the likelihood is
+/// tempered, w_i proportional to w0_i L_i^beta, with beta found by bisection so the ESS reaches
+/// min(3p, live particles): the sensitivities are then those of a wider neighbourhood of the
+/// posterior, which is what a regression with fewer effective points than parameters cannot
+/// give at all.
+pub fn regression_weights(ensemble: &Ensemble, p: usize) -> Result<(Vec<f64>, f64), DiagnoseError> {
+    let w = ensemble.weights();
+    let ess_of = |w: &[f64]| {
+        let s: f64 = w.iter().map(|x| x * x).sum();
+        if s > 0.0 {
+            1.0 / s
+        } else {
+            0.0
+        }
+    };
+    let live = (0..ensemble.len())
+        .filter(|&i| ensemble.histories[i].is_some() && ensemble.log_weights[i].is_finite())
+        .count();
+    let need = (p + 2) as f64;
+    let target = (3 * p).max(p + 2).min(live) as f64;
+    if ess_of(&w) >= target {
+        return Ok((w, 1.0));
+    }
+    let tempered = |beta: f64| {
+        let lw: Vec<f64> = ensemble
+            .log_weights
+            .iter()
+            .zip(&ensemble.initial_log_weights)
+            .map(|(l, l0)| {
+                if l.is_finite() {
+                    l0 + beta * (l - l0)
+                } else {
+                    f64::NEG_INFINITY
+                }
+            })
+            .collect();
+        super::stats::normalise_log_weights(&lw)
+    };
+    let (mut lo, mut hi) = (0.0, 1.0);
+    if ess_of(&tempered(lo)) < need {
+        return Err(DiagnoseError::InvalidInput(format!(
+            "base sensitivities: {live} particles with a history; a regression on {p} parameters \
+             needs an ESS of {need} even with the likelihood tempered away"
+        )));
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if ess_of(&tempered(mid)) >= target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok((tempered(lo), lo))
+}
+
 /// Sensitivities of the standardised outputs to the parameters and an orthonormal basis of
 /// their span.
 pub struct BaseSensitivity {
@@ -50,19 +108,11 @@ impl BaseSensitivity {
         cells: &[(usize, usize)],
         noise: &FrozenNoise,
     ) -> Result<Self, DiagnoseError> {
-        let w = ensemble.weights();
         let p = ensemble.param_names.len();
+        let (w, _) = regression_weights(ensemble, p)?;
         let live: Vec<usize> = (0..ensemble.len())
             .filter(|&i| w[i] > 0.0 && ensemble.histories[i].is_some())
             .collect();
-        let ess = 1.0 / live.iter().map(|&i| w[i] * w[i]).sum::<f64>();
-        if ess < (p + 2) as f64 {
-            return Err(DiagnoseError::InvalidInput(format!(
-                "base sensitivities: the ensemble's ESS ({ess:.1}) is below the {} a regression \
-                 on {p} parameters needs",
-                p + 2
-            )));
-        }
         let wsum: f64 = live.iter().map(|&i| w[i]).sum();
         let xbar: Vec<f64> = (0..p)
             .map(|j| {

@@ -1,11 +1,17 @@
 //! `demcal diagnose --twin-suite` and `demcal synth --model standin`: the diagnosis loop on
-//! the fast stand-in model (`diagnose::standin`, a test and demo model).
+//! the fast stand-in model (`diagnose::standin`, a test and demo model); `demcal synth --model
+//! dem`: a DEM twin of an ensemble particle.
 
+use super::setup;
+use crate::config::Resolved;
 use crate::diagnose::layout::TestLayout;
+use crate::diagnose::model::DiagnosableModel;
 use crate::diagnose::standin::{StandinModel, StandinParams};
 use crate::diagnose::synth::{make_twin, Hidden, NoiseShape, TwinNoise};
 use crate::diagnose::twin_suite::{run_suite, SuiteOptions};
+use crate::diagnose::DiagnoseError;
 use crate::error::{Error, Result};
+use crate::packing::Packing;
 use crate::store::write_atomically;
 use std::path::Path;
 
@@ -38,6 +44,117 @@ pub fn twin_suite(seeds: Option<usize>) -> Result<(String, String, Vec<String>)>
     Ok((report.tables_markdown(), json, report.missed_bars()))
 }
 
+fn noise_shape(noise: &str) -> Result<NoiseShape> {
+    match noise {
+        "gaussian" => Ok(NoiseShape::Gaussian),
+        "quantised" | "quantized" => Ok(NoiseShape::Quantised),
+        other => Err(Error::input(format!(
+            "--noise {other}: expected gaussian or quantised"
+        ))),
+    }
+}
+
+fn parse_hidden(mechanisms: &[String]) -> Result<Vec<Hidden>> {
+    mechanisms
+        .iter()
+        .map(|m| Hidden::parse(m))
+        .collect::<std::result::Result<_, _>>()
+        .map_err(derr)
+}
+
+/// The DEM as a model the twin maker can run: one parameter set (ensemble order) through
+/// compaction and the experiment's loading steps on the run's packing.
+struct DemRun<'a> {
+    cfg: &'a Resolved,
+    packing: Packing,
+    layout: TestLayout,
+    names: Vec<String>,
+}
+
+impl DiagnosableModel for DemRun<'_> {
+    fn base_param_names(&self) -> Vec<String> {
+        self.names.clone()
+    }
+
+    fn layout(&self) -> &TestLayout {
+        &self.layout
+    }
+
+    fn supports(&self, _name: &str) -> bool {
+        false
+    }
+
+    fn simulate_model(
+        &self,
+        theta: &[f64],
+        terms: &[(&str, &[f64])],
+    ) -> std::result::Result<Vec<Vec<f64>>, DiagnoseError> {
+        if !terms.is_empty() {
+            return Err(DiagnoseError::Model(
+                "the DEM implements no model-level mechanism yet".into(),
+            ));
+        }
+        let cfg = self.cfg;
+        let steps = cfg.config.experiment.steps;
+        let run = super::triax::run(
+            cfg,
+            &self.packing,
+            setup::law(cfg),
+            setup::moment_mode(cfg),
+            &setup::micro_params(theta),
+            steps,
+        )
+        .map_err(|e| DiagnoseError::Model(e.to_string()))?;
+        if let Some((t, reason)) = run.failure {
+            return Err(DiagnoseError::Model(format!("loading step {t}: {reason}")));
+        }
+        Ok(run
+            .steps
+            .iter()
+            .map(|(r, _)| vec![r.stress_ratio, r.volumetric_strain])
+            .collect())
+    }
+}
+
+/// A DEM twin: particle `particle` of the run's ensemble on the `grains`-grain packing, the
+/// hidden measurement-level mechanisms applied, noise at the recording's resolution; in the
+/// obs100 format on the experiment's loading steps.
+pub fn synth_dem(
+    cfg: &Resolved,
+    grains: usize,
+    particle: usize,
+    mechanisms: &[String],
+    noise: &str,
+    seed: u64,
+    out: &Path,
+) -> Result<String> {
+    let samples = super::sample::load(cfg)?;
+    let theta = samples.parameters.get(particle).ok_or_else(|| {
+        Error::input(format!(
+            "--particle {particle}: the ensemble has {} particles",
+            samples.parameters.len()
+        ))
+    })?;
+    let model = DemRun {
+        cfg,
+        packing: super::prepare::load(cfg, grains)?,
+        layout: super::diagnose_dem::layout(cfg),
+        names: samples.names.clone(),
+    };
+    let noise = TwinNoise {
+        shape: noise_shape(noise)?,
+        ..TwinNoise::recording_gaussian()
+    };
+    let twin = make_twin(&model, theta, &parse_hidden(mechanisms)?, &noise, seed).map_err(derr)?;
+    let text = twin.to_recording_text(0).map_err(derr)?;
+    write_atomically(out, text.as_bytes())?;
+    Ok(format!(
+        "wrote {}: DEM twin of particle {particle} (N{grains}), hidden {:?}, noise {noise:?}, seed {seed}",
+        out.display(),
+        mechanisms
+    ))
+}
+
 /// A twin recording of the stand-in with hidden mechanisms, in the obs100 format of the real
 /// Toyoura files (e_r %, stress ratio, e_v %; row t at t x strain per step).
 pub fn synth(
@@ -51,22 +168,9 @@ pub fn synth(
 ) -> Result<String> {
     let layout = TestLayout::single(confining_pa, strain_per_step, steps);
     let model = StandinModel::new(layout).map_err(derr)?;
-    let hidden: Vec<Hidden> = mechanisms
-        .iter()
-        .map(|m| Hidden::parse(m))
-        .collect::<std::result::Result<_, _>>()
-        .map_err(derr)?;
-    let shape = match noise {
-        "gaussian" => NoiseShape::Gaussian,
-        "quantised" | "quantized" => NoiseShape::Quantised,
-        other => {
-            return Err(Error::input(format!(
-                "--noise {other}: expected gaussian or quantised"
-            )))
-        }
-    };
+    let hidden = parse_hidden(mechanisms)?;
     let noise = TwinNoise {
-        shape,
+        shape: noise_shape(noise)?,
         ..TwinNoise::recording_gaussian()
     };
     let theta = StandinParams::toyoura_like().to_vec();

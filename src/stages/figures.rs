@@ -490,7 +490,33 @@ pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> Str
         settings,
         density_steps: density_steps.to_vec(),
         sources,
-        diagnosis: None,
+        diagnosis: diagnosis_section(cfg),
     };
     crate::plot::report::render_html(&data)
+}
+
+/// The diagnosis of the first grain count that `demcal diagnose` has run on (its
+/// `diagnosis.json` exists), redone from the stage files (cheap: nothing is rerun; the
+/// predictions' DEM runs are cached) so the section matches the files.
+fn diagnosis_section(cfg: &Resolved) -> Option<crate::plot::data::DiagnosisReport> {
+    let g = cfg.config.packings.grains.iter().copied().find(|&g| {
+        super::diagnose_dem::out_dir(cfg, g)
+            .join("diagnosis.json")
+            .exists()
+    })?;
+    match super::diagnose_dem::run(cfg, g) {
+        Ok((dd, d)) => {
+            let f = super::diagnose_figures::build(
+                &dd,
+                &d,
+                &super::diagnose_dem::layout(cfg),
+                &super::diagnose_dem::observed(cfg),
+            );
+            Some(super::diagnose_figures::report_section(&dd, f))
+        }
+        Err(e) => {
+            eprintln!("report: diagnosis of N{g} left out: {e}");
+            None
+        }
+    }
 }

@@ -1,0 +1,348 @@
+//! `demcal diagnose` on a DEM calibration: the stored ensemble (parameters, every particle's
+//! history from the shear files, weights under the frozen noise) goes through the loop of
+//! `diagnose::procedure` with the measurement-level candidates, recalibrated on the stored
+//! trajectories (no DEM rerun); then the recordings of `diagnose.predict` are predicted by
+//! the base and the extended model (`diagnose_predict`), and the outputs are written to
+//! `<run>/diagnose/N<g>/` (`diagnosis.json`, `diagnosis.txt`, figures).
+
+use super::dem_steps;
+use super::diagnose_predict::{self, Prediction};
+use super::records::Outcome;
+use super::sample;
+use super::setup;
+use crate::config::{NoiseKind, Observable, Resolved};
+use crate::diagnose::ensemble::Ensemble;
+use crate::diagnose::layout::TestLayout;
+use crate::diagnose::model::DiagnosableModel;
+use crate::diagnose::noise::FrozenNoise;
+use crate::diagnose::procedure::{diagnose, DiagnoseOptions, Diagnosis};
+use crate::diagnose::report::{self, Report};
+use crate::diagnose::DiagnoseError;
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// The DEM base model as the diagnosis sees it: its trajectories are stored, so nothing is
+/// rerun; DEM-level mechanisms (cohesion, crushing, ...) are not implemented in the engine yet.
+pub struct StoredDem {
+    layout: TestLayout,
+    names: Vec<String>,
+}
+
+impl DiagnosableModel for StoredDem {
+    fn base_param_names(&self) -> Vec<String> {
+        self.names.clone()
+    }
+
+    fn layout(&self) -> &TestLayout {
+        &self.layout
+    }
+
+    fn supports(&self, _name: &str) -> bool {
+        false
+    }
+
+    fn simulate_model(
+        &self,
+        _theta: &[f64],
+        _terms: &[(&str, &[f64])],
+    ) -> std::result::Result<Vec<Vec<f64>>, DiagnoseError> {
+        Err(DiagnoseError::Model(
+            "the DEM base is diagnosed from its stored trajectories; it is not rerun".into(),
+        ))
+    }
+}
+
+/// The test of the configuration's experiment as the diagnosis lays it out.
+pub fn layout(cfg: &Resolved) -> TestLayout {
+    let e = &cfg.config.experiment;
+    TestLayout::single(e.confining_stress_pa, e.axial_strain_per_step, e.steps)
+}
+
+/// The recording as rows x [stress ratio, eps_v].
+pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
+    let r = &cfg.recording;
+    (0..cfg.config.experiment.steps)
+        .map(|t| vec![r.stress_ratio[t], r.volumetric_strain[t]])
+        .collect()
+}
+
+/// `true` for the rows of `experiment.masked_steps`.
+pub fn masked(cfg: &Resolved) -> Vec<bool> {
+    let e = &cfg.config.experiment;
+    (1..=e.steps).map(|t| e.masked_steps.contains(&t)).collect()
+}
+
+/// The filter's noise as the diagnosis freezes it: one standard deviation per observable,
+/// constant over the steps (absolute, or relative to the recording's maximum).
+pub fn frozen_noise(cfg: &Resolved) -> Result<FrozenNoise> {
+    let f = &cfg.config.filter;
+    for o in [Observable::StressRatio, Observable::VolumetricStrain] {
+        if !f.observables.contains(&o) {
+            return Err(cfg.key_error(
+                "filter.observables",
+                "diagnose compares stress_ratio and volumetric_strain: list both",
+            ));
+        }
+    }
+    if f.noise.correlation.is_some() {
+        return Err(cfg.key_error(
+            "filter.noise.correlation",
+            "diagnose freezes a diagonal noise; remove the correlation",
+        ));
+    }
+    let obs = observed(cfg);
+    let sd = |col: usize, key: &str, t: &crate::config::NoiseTerm| -> Result<f64> {
+        match t.kind {
+            NoiseKind::Absolute => Ok(t.value),
+            NoiseKind::RelativeToMax => {
+                Ok(t.value * obs.iter().map(|r| r[col].abs()).fold(0.0, f64::max))
+            }
+            NoiseKind::RelativeToMeasurement => Err(cfg.key_error(
+                key,
+                "diagnose needs a noise that does not change with the step: absolute or relative_to_max",
+            )),
+        }
+    };
+    let noise = FrozenNoise {
+        ratio_sd: sd(0, "filter.noise.stress_ratio", &f.noise.stress_ratio)?,
+        eps_v_sd: sd(
+            1,
+            "filter.noise.volumetric_strain",
+            &f.noise.volumetric_strain,
+        )?,
+    };
+    noise
+        .validate()
+        .map_err(|e| cfg.key_error("filter.noise", &e.to_string()))?;
+    Ok(noise)
+}
+
+/// Every particle's stored history (rows x [stress ratio, eps_v]), `None` for a particle
+/// that failed or was physically invalid, with the reasons of those.
+pub fn stored_histories(
+    cfg: &Resolved,
+    grains: usize,
+    n_particles: usize,
+) -> Result<(Vec<Option<Vec<Vec<f64>>>>, Vec<(usize, String)>)> {
+    let ckey = dem_steps::compact_key(cfg, grains)?;
+    let steps = cfg.config.experiment.steps;
+    let mut rows: Vec<Option<Vec<Vec<f64>>>> = vec![Some(Vec::with_capacity(steps)); n_particles];
+    let mut failed = Vec::new();
+    for t in 1..=steps {
+        let outcomes = dem_steps::read_outcomes(cfg, grains, &ckey, t).map_err(|e| {
+            Error::input(format!(
+                "{e}\n  diagnose reads a finished calibration: run `demcal assimilate` first"
+            ))
+        })?;
+        if outcomes.len() != n_particles {
+            return Err(Error::input(format!(
+                "loading step {t}: {} particles, the ensemble has {n_particles}",
+                outcomes.len()
+            )));
+        }
+        for (i, o) in outcomes.iter().enumerate() {
+            match (o, &mut rows[i]) {
+                (Outcome::Ok(r), Some(h)) => h.push(vec![r.stress_ratio, r.volumetric_strain]),
+                (Outcome::Failed { reason, .. }, slot @ Some(_)) => {
+                    *slot = None;
+                    failed.push((i, reason.clone()));
+                }
+                _ => {}
+            }
+        }
+    }
+    Ok((rows, failed))
+}
+
+/// The stored calibration of `grains` grains as a weighted ensemble under the frozen noise.
+pub fn stored_ensemble(cfg: &Resolved, grains: usize) -> Result<(Ensemble, Vec<(usize, String)>)> {
+    let samples = sample::load(cfg)?;
+    let n = samples.parameters.len();
+    let (histories, failed) = stored_histories(cfg, grains, n)?;
+    let e = Ensemble::from_prior_samples(
+        samples.names.clone(),
+        samples.parameters,
+        samples.unit,
+        histories,
+        &observed(cfg),
+        masked(cfg),
+        &frozen_noise(cfg)?,
+    )
+    .map_err(|e| Error::failed(format!("N{grains}: {e}")))?;
+    Ok((e, failed))
+}
+
+/// What `demcal diagnose` found for one grain count: the report of the loop, the
+/// predictions of the other recordings, and the particles left out.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DemDiagnosis {
+    pub grains: usize,
+    pub recording: String,
+    /// Rows left out of the likelihood (1-based loading steps).
+    pub masked_steps: Vec<usize>,
+    pub noise: FrozenNoise,
+    pub particles: usize,
+    /// (particle, reason) of the runs without a history.
+    pub failed_particles: Vec<(usize, String)>,
+    /// The base posterior's particle of largest weight.
+    pub best_particle: usize,
+    /// ESS of the base posterior under the frozen noise.
+    pub base_ess: f64,
+    /// Tempering exponent of the base sensitivities' regression (1: the posterior weights;
+    /// below 1 when the posterior rests on too few particles for a regression).
+    pub sensitivity_tempering: f64,
+    pub report: Report,
+    pub predictions: Vec<Prediction>,
+}
+
+/// Diagnose the calibration of `grains` grains (reading its stage files) and predict the
+/// recordings of `diagnose.predict`. Returns the result and the full diagnosis.
+pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
+    let (ensemble, failed) = stored_ensemble(cfg, grains)?;
+    let names = ensemble.param_names.clone();
+    let model = StoredDem {
+        layout: layout(cfg),
+        names,
+    };
+    let noise = frozen_noise(cfg)?;
+    let opts = DiagnoseOptions {
+        rerun_base: false,
+        ..Default::default()
+    };
+    let prior = setup::prior(cfg)?;
+    let particles = ensemble.len();
+    let base_ess = ensemble.ess();
+    let best_particle = ensemble.best_index();
+    let (_, sensitivity_tempering) =
+        crate::diagnose::sensitivity::regression_weights(&ensemble, ensemble.param_names.len())
+            .map_err(|e| Error::failed(format!("diagnose N{grains}: {e}")))?;
+    let d = diagnose(
+        &model,
+        &prior,
+        &observed(cfg),
+        &masked(cfg),
+        &noise,
+        Some(ensemble),
+        &opts,
+    )
+    .map_err(|e| Error::failed(format!("diagnose N{grains}: {e}")))?;
+    let rep = report::build(&d, &model.layout);
+    let mut predictions = Vec::new();
+    for (label, e) in &cfg.config.diagnose.predict {
+        let other = cfg.with_experiment(&format!("diagnose.predict.{label}"), e)?;
+        predictions.push(diagnose_predict::predict(
+            cfg, &other, label, grains, &d, &noise,
+        )?);
+    }
+    Ok((
+        DemDiagnosis {
+            grains,
+            recording: cfg.config.experiment.recording.clone(),
+            masked_steps: cfg.config.experiment.masked_steps.clone(),
+            noise,
+            particles,
+            failed_particles: failed,
+            best_particle,
+            base_ess,
+            sensitivity_tempering,
+            report: rep,
+            predictions,
+        },
+        d,
+    ))
+}
+
+/// The plain-language text: the loop's report, then the particles left out and the
+/// predictions.
+pub fn text(dd: &DemDiagnosis) -> String {
+    let mut out = format!(
+        "Diagnosis of the N{} calibration against {} ({} particles, {} without a history; masked steps {:?}; noise sd {} in stress ratio, {:.3} % in eps_v)\n\n",
+        dd.grains,
+        dd.recording,
+        dd.particles,
+        dd.failed_particles.len(),
+        dd.masked_steps,
+        dd.noise.ratio_sd,
+        100.0 * dd.noise.eps_v_sd
+    );
+    out.push_str(&format!(
+        "Base posterior: ESS {:.1} of {} particles, best particle {}{}.\n",
+        dd.base_ess,
+        dd.particles,
+        dd.best_particle,
+        if dd.sensitivity_tempering < 1.0 {
+            format!(
+                "; too few for a regression on the parameters, so the base sensitivities come from the likelihood tempered to the power {:.2e}",
+                dd.sensitivity_tempering
+            )
+        } else {
+            String::new()
+        }
+    ));
+    out.push_str(&dd.report.text());
+    out.push_str(
+        "\nOn a DEM calibration only the measurement-level candidates are tried, on the stored \
+         trajectories (no DEM rerun). DEM-level ones (initial state e0, grain shape, cohesion, \
+         crushing, rigid platens) need the engine to model them and are not in the catalogue yet.\n",
+    );
+    for p in &dd.predictions {
+        out.push_str(&format!(
+            "\nPrediction of {} ({}, {} steps of {} % at {} MPa; DEM runs of particles {:?}{}):\n  base model: residual energy {:.1} over {} cells (RMSE {:.2} sd in stress ratio, {:.2} sd in eps_v)\n",
+            p.label,
+            p.recording,
+            p.steps,
+            100.0 * p.axial_strain_per_step,
+            p.confining_stress_pa / 1e6,
+            p.particles_run,
+            if p.failed.is_empty() { String::new() } else { format!(", {} failed", p.failed.len()) },
+            p.energy_base,
+            p.cells,
+            p.rmse_sd_base[0],
+            p.rmse_sd_base[1],
+        ));
+        if let (Some(e), Some(r)) = (p.energy_extended, p.rmse_sd_extended) {
+            out.push_str(&format!(
+                "  extended model: residual energy {e:.1} (RMSE {:.2} and {:.2} sd): the prediction {}\n",
+                r[0],
+                r[1],
+                if e < p.energy_base { "improves" } else { "does not improve" }
+            ));
+        }
+    }
+    out
+}
+
+/// `<run>/diagnose/N<g>/`.
+pub fn out_dir(cfg: &Resolved, grains: usize) -> std::path::PathBuf {
+    cfg.run_dir.join("diagnose").join(format!("N{grains}"))
+}
+
+/// Diagnose, then write `diagnosis.json`, `diagnosis.txt` and the figures into
+/// [`out_dir`]. Returns the result and the files written.
+pub fn run_and_write(
+    cfg: &Resolved,
+    grains: usize,
+) -> Result<(DemDiagnosis, Vec<std::path::PathBuf>)> {
+    let (dd, d) = run(cfg, grains)?;
+    let dir = out_dir(cfg, grains);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::failed(format!("{}: {e}", dir.display())))?;
+    // Figures of an earlier diagnosis (e.g. of a prediction no longer configured) must not
+    // stay beside this one's.
+    for entry in std::fs::read_dir(&dir)
+        .map_err(|e| Error::failed(format!("{}: {e}", dir.display())))?
+        .flatten()
+    {
+        let name = entry.file_name().to_string_lossy().to_string();
+        if name.ends_with(".png") || name.ends_with(".svg") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+    let json = serde_json::to_string_pretty(&dd).map_err(|e| Error::failed(e.to_string()))?;
+    let mut files = vec![dir.join("diagnosis.json"), dir.join("diagnosis.txt")];
+    crate::store::write_atomically(&files[0], format!("{json}\n").as_bytes())?;
+    crate::store::write_atomically(&files[1], text(&dd).as_bytes())?;
+    if let Some(f) = super::diagnose_figures::build(&dd, &d, &layout(cfg), &observed(cfg)) {
+        files.extend(super::diagnose_figures::write(&dir, &f)?);
+    }
+    Ok((dd, files))
+}

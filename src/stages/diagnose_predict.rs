@@ -1,0 +1,380 @@
+//! The prediction check of `demcal diagnose`: calibrated on one recording, how well do the
+//! base and the extended model predict another (a `diagnose.predict` entry, e.g. the same sand
+//! at 0.5 MPa)? The particles of largest weight are run through the DEM on the other test
+//! (cached in `<run>/diagnose/N<g>/predict_<label>.h5`, keyed by what shapes them); the
+//! extended model applies its measurement mechanisms, at each pair's posterior values, to the
+//! same runs.
+
+use super::dem_steps;
+use super::parallel::{map_particles, progress};
+use super::setup;
+use super::triax;
+use crate::config::Resolved;
+use crate::diagnose::ensemble::Ensemble;
+use crate::diagnose::layout::TestLayout;
+use crate::diagnose::mechanisms;
+use crate::diagnose::noise::FrozenNoise;
+use crate::diagnose::procedure::Diagnosis;
+use crate::error::{Error, Result};
+use crate::store::{Expect, Reader, Writer};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+const STAGE: &str = "diagnose-predict";
+
+/// How the base and the extended model predict one other recording.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Prediction {
+    pub label: String,
+    pub recording: String,
+    pub confining_stress_pa: f64,
+    pub axial_strain_per_step: f64,
+    pub steps: usize,
+    /// Ensemble particles run through the DEM on this test.
+    pub particles_run: Vec<usize>,
+    /// (particle, reason) of those whose run failed.
+    pub failed: Vec<(usize, String)>,
+    /// Unmasked cells compared (steps x 2 observables).
+    pub cells: usize,
+    /// Sum of squared standardised residuals of the posterior-predictive mean, base model.
+    pub energy_base: f64,
+    /// The same for the extended model (absent when nothing was added).
+    pub energy_extended: Option<f64>,
+    /// RMSE in noise units per observable [stress ratio, eps_v], base and extended.
+    pub rmse_sd_base: [f64; 2],
+    pub rmse_sd_extended: Option<[f64; 2]>,
+    /// Rows x [stress ratio, eps_v]: the recording and the two predictions (for figures).
+    pub observed: Vec<[f64; 2]>,
+    pub base: Vec<[f64; 2]>,
+    pub extended: Option<Vec<[f64; 2]>>,
+}
+
+/// Particle indices of the `k` largest of `weights` that are positive.
+fn top(weights: &[f64], k: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..weights.len()).filter(|&i| weights[i] > 0.0).collect();
+    order.sort_by(|&a, &b| weights[b].total_cmp(&weights[a]).then(a.cmp(&b)));
+    order.truncate(k.max(1));
+    order
+}
+
+/// The stored particle each pair of the extended ensemble came from (its base parameters are
+/// the particle's, copied), with the pair's mechanism values.
+fn pair_sources(base: &Ensemble, ext: &Ensemble) -> Result<Vec<(usize, Vec<f64>)>> {
+    let p = base.param_names.len();
+    ext.params
+        .iter()
+        .map(|x| {
+            base.params
+                .iter()
+                .position(|b| b[..] == x[..p])
+                .map(|i| (i, x[p..].to_vec()))
+                .ok_or_else(|| {
+                    Error::failed("internal: an extended particle matches no stored particle")
+                })
+        })
+        .collect()
+}
+
+/// The cache's key: the compaction key of the calibration, the other test, the particles.
+fn key(cfg: &Resolved, other: &Resolved, grains: usize, particles: &[usize]) -> Result<String> {
+    let ckey = dem_steps::compact_key(cfg, grains)?;
+    let e = &other.config.experiment;
+    let text = serde_json::json!({
+        "compact": ckey,
+        "confining_stress_pa": e.confining_stress_pa,
+        "axial_strain_per_step": e.axial_strain_per_step,
+        "steps": e.steps,
+        "particles": particles,
+    });
+    Ok(crate::config::hex(&Sha256::digest(
+        text.to_string().as_bytes(),
+    )))
+}
+
+fn cache_path(cfg: &Resolved, grains: usize, label: &str) -> PathBuf {
+    cfg.run_dir
+        .join("diagnose")
+        .join(format!("N{grains}"))
+        .join(format!("predict_{label}.h5"))
+}
+
+type Runs = BTreeMap<usize, std::result::Result<Vec<[f64; 2]>, String>>;
+
+fn read_cache(
+    path: &std::path::Path,
+    key: &str,
+    particles: &[usize],
+    steps: usize,
+) -> Option<Runs> {
+    let r = Reader::open(
+        path,
+        &Expect {
+            stage: STAGE,
+            inputs_sha256: Some(key),
+            rerun: "",
+        },
+    )
+    .ok()?;
+    let (ratio, _) = r.f64_array("stress_ratio").ok()?;
+    let (eps_v, _) = r.f64_array("volumetric_strain").ok()?;
+    let failures = r.str_list("failure").ok()?;
+    if ratio.len() != particles.len() * steps || failures.len() != particles.len() {
+        return None;
+    }
+    Some(
+        particles
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                let h = (0..steps)
+                    .map(|t| [ratio[k * steps + t], eps_v[k * steps + t]])
+                    .collect();
+                let res = if failures[k].is_empty() {
+                    Ok(h)
+                } else {
+                    Err(failures[k].clone())
+                };
+                (i, res)
+            })
+            .collect(),
+    )
+}
+
+fn write_cache(
+    cfg: &Resolved,
+    path: &std::path::Path,
+    key: &str,
+    runs: &Runs,
+    steps: usize,
+) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::failed(format!("{}: {e}", dir.display())))?;
+    }
+    let w = Writer::create(path, &super::header(cfg, STAGE, key)?)?;
+    let root = w.root();
+    let n = runs.len();
+    let mut ratio = Vec::with_capacity(n * steps);
+    let mut eps_v = Vec::with_capacity(n * steps);
+    let mut failure = Vec::with_capacity(n);
+    for res in runs.values() {
+        match res {
+            Ok(h) => {
+                ratio.extend(h.iter().map(|r| r[0]));
+                eps_v.extend(h.iter().map(|r| r[1]));
+                failure.push(String::new());
+            }
+            Err(reason) => {
+                ratio.extend(std::iter::repeat_n(f64::NAN, steps));
+                eps_v.extend(std::iter::repeat_n(f64::NAN, steps));
+                failure.push(reason.clone());
+            }
+        }
+    }
+    let ids: Vec<i64> = runs.keys().map(|&i| i as i64).collect();
+    root.i64_array("particle", &[n], &ids, "1", "ensemble index of each row")?;
+    root.f64_array(
+        "stress_ratio",
+        &[n, steps],
+        &ratio,
+        "1",
+        "sigma_a/sigma_r at each loading step (NaN: failed)",
+    )?;
+    root.f64_array(
+        "volumetric_strain",
+        &[n, steps],
+        &eps_v,
+        "1",
+        "volumetric strain, contraction positive (NaN: failed)",
+    )?;
+    root.str_list("failure", &failure, "why a run failed (empty: it did not)")?;
+    w.commit()?;
+    Ok(())
+}
+
+/// Run (or read from the cache) the DEM of `particles` on the other test.
+fn dem_runs(
+    cfg: &Resolved,
+    other: &Resolved,
+    grains: usize,
+    label: &str,
+    particles: &[usize],
+) -> Result<Runs> {
+    let steps = other.config.experiment.steps;
+    let key = key(cfg, other, grains, particles)?;
+    let path = cache_path(cfg, grains, label);
+    if let Some(r) = read_cache(&path, &key, particles, steps) {
+        return Ok(r);
+    }
+    let samples = super::sample::load(cfg)?;
+    let packing = super::prepare::load(cfg, grains)?;
+    let (law, mode) = (setup::law(cfg), setup::moment_mode(cfg));
+    let pb = progress(
+        particles.len() as u64,
+        &format!("N{grains} predict {label}"),
+    );
+    let results = map_particles(cfg.config.run.threads, particles, &pb, |i| {
+        let params = setup::micro_params(&samples.parameters[i]);
+        match triax::run(other, &packing, law, mode, &params, steps) {
+            Ok(run) => match run.failure {
+                Some((t, reason)) => Err(format!("loading step {t}: {reason}")),
+                None => Ok(run
+                    .steps
+                    .iter()
+                    .map(|(r, _)| [r.stress_ratio, r.volumetric_strain])
+                    .collect::<Vec<_>>()),
+            },
+            Err(e) => Err(e.to_string()),
+        }
+    })?;
+    pb.finish_and_clear();
+    let runs: Runs = particles.iter().copied().zip(results).collect();
+    write_cache(cfg, &path, &key, &runs, steps)?;
+    Ok(runs)
+}
+
+/// Weighted mean of `members` (history, weight), renormalised over them.
+fn weighted_mean(members: &[(Vec<[f64; 2]>, f64)], rows: usize) -> Option<Vec<[f64; 2]>> {
+    let total: f64 = members.iter().map(|(_, w)| w).sum();
+    if !(total > 0.0) {
+        return None;
+    }
+    let mut out = vec![[0.0; 2]; rows];
+    for (h, w) in members {
+        for (o, r) in out.iter_mut().zip(h) {
+            o[0] += w / total * r[0];
+            o[1] += w / total * r[1];
+        }
+    }
+    Some(out)
+}
+
+/// Energy and RMSE (noise units) per observable over the unmasked rows.
+fn misfit(
+    observed: &[[f64; 2]],
+    pred: &[[f64; 2]],
+    masked: &[bool],
+    noise: &FrozenNoise,
+) -> (f64, [f64; 2], usize) {
+    let mut sum = [0.0; 2];
+    let mut n = 0;
+    for ((o, p), m) in observed.iter().zip(pred).zip(masked) {
+        if *m {
+            continue;
+        }
+        sum[0] += ((o[0] - p[0]) / noise.ratio_sd).powi(2);
+        sum[1] += ((o[1] - p[1]) / noise.eps_v_sd).powi(2);
+        n += 1;
+    }
+    let rmse = [
+        (sum[0] / n.max(1) as f64).sqrt(),
+        (sum[1] / n.max(1) as f64).sqrt(),
+    ];
+    (sum[0] + sum[1], rmse, 2 * n)
+}
+
+/// Predict the recording of `other` (the `diagnose.predict` entry `label`) with the base and
+/// the final model of diagnosis `d`, made on the calibration of `cfg`.
+pub fn predict(
+    cfg: &Resolved,
+    other: &Resolved,
+    label: &str,
+    grains: usize,
+    d: &Diagnosis,
+    noise: &FrozenNoise,
+) -> Result<Prediction> {
+    let k = cfg.config.diagnose.prediction_particles;
+    let base_w = d.base.weights();
+    let base_top = top(&base_w, k);
+    let sources = if d.added.is_empty() {
+        Vec::new()
+    } else {
+        pair_sources(&d.base, &d.final_ensemble)?
+    };
+    // The extended model's best stored particles: pair weights summed per particle.
+    let mut ext_w = vec![0.0; d.base.len()];
+    for ((i, _), w) in sources.iter().zip(d.final_ensemble.weights()) {
+        ext_w[*i] += w;
+    }
+    let ext_top = if d.added.is_empty() {
+        Vec::new()
+    } else {
+        top(&ext_w, k)
+    };
+    let mut run_set: Vec<usize> = base_top.iter().chain(&ext_top).copied().collect();
+    run_set.sort_unstable();
+    run_set.dedup();
+    let runs = dem_runs(cfg, other, grains, label, &run_set)?;
+    let e = &other.config.experiment;
+    let layout = TestLayout::single(e.confining_stress_pa, e.axial_strain_per_step, e.steps);
+    let observed: Vec<[f64; 2]> = (0..e.steps)
+        .map(|t| {
+            [
+                other.recording.stress_ratio[t],
+                other.recording.volumetric_strain[t],
+            ]
+        })
+        .collect();
+    let masked: Vec<bool> = (1..=e.steps).map(|t| e.masked_steps.contains(&t)).collect();
+    let ok = |i: usize| runs.get(&i).and_then(|r| r.as_ref().ok());
+    let base_members: Vec<(Vec<[f64; 2]>, f64)> = base_top
+        .iter()
+        .filter_map(|&i| ok(i).map(|h| (h.clone(), base_w[i])))
+        .collect();
+    let base = weighted_mean(&base_members, e.steps).ok_or_else(|| {
+        Error::failed(format!(
+            "predict {label}: every run of the base model's best particles failed"
+        ))
+    })?;
+    let (energy_base, rmse_sd_base, cells) = misfit(&observed, &base, &masked, noise);
+    let mut extended = None;
+    if !d.added.is_empty() {
+        let mechs: Vec<_> = d
+            .added
+            .iter()
+            .map(|n| mechanisms::find(n))
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|e| Error::failed(e.to_string()))?;
+        let mut members = Vec::new();
+        for ((i, phi), w) in sources.iter().zip(d.final_ensemble.weights()) {
+            let Some(h) = ok(*i).filter(|_| ext_top.contains(i) && w > 0.0) else {
+                continue;
+            };
+            let mut rows: Vec<Vec<f64>> = h.iter().map(|r| r.to_vec()).collect();
+            let mut at = 0;
+            for m in &mechs {
+                let n = m.params().len();
+                m.apply_measurement(&phi[at..at + n], &layout, &mut rows)
+                    .map_err(|e| Error::failed(format!("predict {label}: {e}")))?;
+                at += n;
+            }
+            members.push((rows.iter().map(|r| [r[0], r[1]]).collect(), w));
+        }
+        extended = weighted_mean(&members, e.steps);
+    }
+    let ext_fit = extended
+        .as_ref()
+        .map(|x| misfit(&observed, x, &masked, noise));
+    Ok(Prediction {
+        label: label.to_string(),
+        recording: e.recording.clone(),
+        confining_stress_pa: e.confining_stress_pa,
+        axial_strain_per_step: e.axial_strain_per_step,
+        steps: e.steps,
+        failed: runs
+            .iter()
+            .filter_map(|(i, r)| r.as_ref().err().map(|m| (*i, m.clone())))
+            .collect(),
+        particles_run: run_set,
+        cells,
+        energy_base,
+        energy_extended: ext_fit.map(|f| f.0),
+        rmse_sd_base,
+        rmse_sd_extended: ext_fit.map(|f| f.1),
+        observed,
+        base,
+        extended,
+    })
+}
