@@ -117,16 +117,21 @@ pub fn frozen_noise(cfg: &Resolved) -> Result<FrozenNoise> {
     Ok(noise)
 }
 
+/// Rows (loading steps) x [stress ratio, eps_v].
+type History = Vec<Vec<f64>>;
+/// A particle without a history, and why.
+type Failure = (usize, String);
+
 /// Every particle's stored history (rows x [stress ratio, eps_v]), `None` for a particle
 /// that failed or was physically invalid, with the reasons of those.
 pub fn stored_histories(
     cfg: &Resolved,
     grains: usize,
     n_particles: usize,
-) -> Result<(Vec<Option<Vec<Vec<f64>>>>, Vec<(usize, String)>)> {
+) -> Result<(Vec<Option<History>>, Vec<Failure>)> {
     let ckey = dem_steps::compact_key(cfg, grains)?;
     let steps = cfg.config.experiment.steps;
-    let mut rows: Vec<Option<Vec<Vec<f64>>>> = vec![Some(Vec::with_capacity(steps)); n_particles];
+    let mut rows: Vec<Option<History>> = vec![Some(Vec::with_capacity(steps)); n_particles];
     let mut failed = Vec::new();
     for t in 1..=steps {
         let outcomes = dem_steps::read_outcomes(cfg, grains, &ckey, t).map_err(|e| {

@@ -238,7 +238,7 @@ fn dem_runs(
 /// Weighted mean of `members` (history, weight), renormalised over them.
 fn weighted_mean(members: &[(Vec<[f64; 2]>, f64)], rows: usize) -> Option<Vec<[f64; 2]>> {
     let total: f64 = members.iter().map(|(_, w)| w).sum();
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return None;
     }
     let mut out = vec![[0.0; 2]; rows];
