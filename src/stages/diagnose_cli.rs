@@ -2,16 +2,12 @@
 //! the fast stand-in model (`diagnose::standin`, a test and demo model); `demcal synth --model
 //! dem`: a DEM twin of an ensemble particle.
 
-use super::setup;
 use crate::config::Resolved;
 use crate::diagnose::layout::TestLayout;
-use crate::diagnose::model::DiagnosableModel;
 use crate::diagnose::standin::{StandinModel, StandinParams};
 use crate::diagnose::synth::{make_twin, Hidden, NoiseShape, TwinNoise};
 use crate::diagnose::twin_suite::{run_suite, SuiteOptions};
-use crate::diagnose::DiagnoseError;
 use crate::error::{Error, Result};
-use crate::packing::Packing;
 use crate::store::write_atomically;
 use std::path::Path;
 
@@ -62,60 +58,6 @@ fn parse_hidden(mechanisms: &[String]) -> Result<Vec<Hidden>> {
         .map_err(derr)
 }
 
-/// The DEM as a model the twin maker can run: one parameter set (ensemble order) through
-/// compaction and the experiment's loading steps on the run's packing.
-struct DemRun<'a> {
-    cfg: &'a Resolved,
-    packing: Packing,
-    layout: TestLayout,
-    names: Vec<String>,
-}
-
-impl DiagnosableModel for DemRun<'_> {
-    fn base_param_names(&self) -> Vec<String> {
-        self.names.clone()
-    }
-
-    fn layout(&self) -> &TestLayout {
-        &self.layout
-    }
-
-    fn supports(&self, _name: &str) -> bool {
-        false
-    }
-
-    fn simulate_model(
-        &self,
-        theta: &[f64],
-        terms: &[(&str, &[f64])],
-    ) -> std::result::Result<Vec<Vec<f64>>, DiagnoseError> {
-        if !terms.is_empty() {
-            return Err(DiagnoseError::Model(
-                "the DEM implements no model-level mechanism yet".into(),
-            ));
-        }
-        let cfg = self.cfg;
-        let steps = cfg.config.experiment.steps;
-        let run = super::triax::run(
-            cfg,
-            &self.packing,
-            setup::law(cfg),
-            setup::moment_mode(cfg),
-            &setup::micro_params(theta),
-            steps,
-        )
-        .map_err(|e| DiagnoseError::Model(e.to_string()))?;
-        if let Some((t, reason)) = run.failure {
-            return Err(DiagnoseError::Model(format!("loading step {t}: {reason}")));
-        }
-        Ok(run
-            .steps
-            .iter()
-            .map(|(r, _)| vec![r.stress_ratio, r.volumetric_strain])
-            .collect())
-    }
-}
-
 /// A DEM twin: particle `particle` of the run's ensemble on the `grains`-grain packing, the
 /// hidden measurement-level mechanisms applied, noise at the recording's resolution; in the
 /// obs100 format on the experiment's loading steps.
@@ -135,11 +77,10 @@ pub fn synth_dem(
             samples.parameters.len()
         ))
     })?;
-    let model = DemRun {
-        cfg,
-        packing: super::prepare::load(cfg, grains)?,
+    let model = super::diagnose_dem::DemModel {
         layout: super::diagnose_dem::layout(cfg),
         names: samples.names.clone(),
+        run: Some((cfg, super::prepare::load(cfg, grains)?)),
     };
     let noise = TwinNoise {
         shape: noise_shape(noise)?,

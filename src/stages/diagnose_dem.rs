@@ -21,14 +21,17 @@ use crate::diagnose::DiagnoseError;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// The DEM base model as the diagnosis sees it: its trajectories are stored, so nothing is
-/// rerun; DEM-level mechanisms (cohesion, crushing, ...) are not implemented in the engine yet.
-pub struct StoredDem {
-    layout: TestLayout,
-    names: Vec<String>,
+/// The DEM as a model of the diagnosis. Stored (`run: None`): its trajectories are on disk, so
+/// nothing is rerun (the diagnosis of a calibration). Runnable: one parameter set (ensemble
+/// order) through compaction and the experiment's loading steps on a packing (DEM twins).
+/// DEM-level mechanisms (cohesion, crushing, ...) are not implemented in the engine yet.
+pub struct DemModel<'a> {
+    pub layout: TestLayout,
+    pub names: Vec<String>,
+    pub run: Option<(&'a Resolved, crate::packing::Packing)>,
 }
 
-impl DiagnosableModel for StoredDem {
+impl DiagnosableModel for DemModel<'_> {
     fn base_param_names(&self) -> Vec<String> {
         self.names.clone()
     }
@@ -43,12 +46,36 @@ impl DiagnosableModel for StoredDem {
 
     fn simulate_model(
         &self,
-        _theta: &[f64],
-        _terms: &[(&str, &[f64])],
+        theta: &[f64],
+        terms: &[(&str, &[f64])],
     ) -> std::result::Result<Vec<Vec<f64>>, DiagnoseError> {
-        Err(DiagnoseError::Model(
-            "the DEM base is diagnosed from its stored trajectories; it is not rerun".into(),
-        ))
+        let Some((cfg, packing)) = &self.run else {
+            return Err(DiagnoseError::Model(
+                "the DEM base is diagnosed from its stored trajectories; it is not rerun".into(),
+            ));
+        };
+        if !terms.is_empty() {
+            return Err(DiagnoseError::Model(
+                "the DEM implements no model-level mechanism yet".into(),
+            ));
+        }
+        let run = super::triax::run(
+            cfg,
+            packing,
+            setup::law(cfg),
+            setup::moment_mode(cfg),
+            &setup::micro_params(theta),
+            cfg.config.experiment.steps,
+        )
+        .map_err(|e| DiagnoseError::Model(e.to_string()))?;
+        if let Some((t, reason)) = run.failure {
+            return Err(DiagnoseError::Model(format!("loading step {t}: {reason}")));
+        }
+        Ok(run
+            .steps
+            .iter()
+            .map(|(r, _)| vec![r.stress_ratio, r.volumetric_strain])
+            .collect())
     }
 }
 
@@ -205,9 +232,10 @@ pub struct DemDiagnosis {
 pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let (ensemble, failed) = stored_ensemble(cfg, grains)?;
     let names = ensemble.param_names.clone();
-    let model = StoredDem {
+    let model = DemModel {
         layout: layout(cfg),
         names,
+        run: None,
     };
     let noise = frozen_noise(cfg)?;
     let opts = DiagnoseOptions {
