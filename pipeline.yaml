@@ -39,10 +39,13 @@ dem:
   boundary: periodic                    # periodic (walls: not available yet)
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0
-  density_scaling: 1000.0               # the authors' x1000
-  # adaptive_density: {target_time_step_s: 1.2e-4, max_inertial_number: 1.0e-3}
-                                        # per particle: density scaled so dt reaches the target
-                                        # while the inertial number stays below the bound
+  density_scaling: 1000.0               # the authors' x1000 (inertial number 2.3e-3 at 0.1/s, 0.2 MPa, YADE's packing)
+  # adaptive_density: {inertial_number: 1.0e-3}
+                                        # instead of density_scaling: the density that gives this inertial
+                                        # number I = rate d_mean sqrt(rho/sigma_c). Density only enters through
+                                        # I, so at equal I it saves no DEM step; I = 1e-3 is nearer the
+                                        # quasi-static limit (authors' HM peak +0.2) but not the YADE
+                                        # reference (docs/performance.md, "Density scaling")
   timestep_safety: 0.8                  # fraction of the critical time step
   unbalanced_tolerance: 1.0e-3          # a loading step is relaxed below this unbalanced force ratio
   stress_tolerance: 1.0e-3              # ... and this relative error of the controlled stresses

@@ -56,6 +56,7 @@ fn cases() -> Vec<Case> {
             "demcal: error: pipeline.yaml:{L:poisson: {kind}:3: priors.poisson.lower: a log_uniform prior needs lower > 0, got 0",
         ),
         ("unknown contact law", Box::new(|y: String| y.replace("contact_law: hm", "contact_law: hertz")), vec![], "demcal: error: pipeline.yaml:{L:contact_law:}:16: unknown variant `hertz`, expected one of cl, hm"),
+        ("old density band", Box::new(|y| y), vec!["--set", "dem.adaptive_density={target_time_step_s: 1.2e-4}"], "demcal: error: --set dem.adaptive_density={target_time_step_s: 1.2e-4}: dem.adaptive_density.target_time_step_s: no longer accepted: the density only sets the inertial number at the strain-rate cap, and a time-step target moved the authors' HM peak by +0.2 (docs/performance.md, \"Density scaling\"); expected {inertial_number: I}, e.g. 2.3e-3 for the authors' x1000 at 0.1/s"),
         ("missing configuration", Box::new(|y| y), vec!["--config", "nope.yaml"], "demcal: error: nope.yaml: cannot read the configuration (No such file or directory (os error 2)); pass --config FILE"),
     ]
 }

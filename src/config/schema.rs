@@ -208,8 +208,9 @@ pub struct Dem {
     pub density_kg_m3: f64,
     /// Density scaling factor (the authors: 1000).
     pub density_scaling: f64,
-    /// Per parameter set, rescale the density so the time step reaches a target while the
-    /// inertial number stays small (absent: the fixed `density_scaling` for every particle).
+    /// Density scaling from an inertial-number target instead of the fixed `density_scaling`
+    /// (absent: the fixed factor). The density enters the test only through the inertial number
+    /// at the strain-rate cap, so this is the one density choice that can be made per packing.
     pub adaptive_density: Option<AdaptiveDensity>,
     /// Time step as a fraction of the critical one from the global stiffness.
     pub timestep_safety: f64,
@@ -234,17 +235,25 @@ pub struct Dem {
     pub preparation_friction_deg: f64,
 }
 
-/// A band for the per-particle density scaling: the prior spans Ec over four decades and the
-/// critical time step shrinks as sqrt(1/Ec), so one fixed density makes the stiffest particles
-/// cost 100x the softest. A quasi-static test does not depend on the density while the
-/// inertial number stays small.
+/// Density scaling from an inertial-number target (issue 8, "Speed"). With every mass scaled by
+/// lambda the time step grows as sqrt(lambda) and the DEM-step trajectory is the one of the
+/// unscaled masses at strain-rate caps times sqrt(lambda): the density enters only through
+/// the inertial number `I = rate d_mean sqrt(rho_scaled / sigma_c)`. The curve therefore
+/// changes with any density that changes I (the authors' x1000 at 0.1/s is I = 2.3e-3, not yet
+/// quasi-static), and a time-step target saves nothing at equal I (docs/performance.md,
+/// "Density scaling"). The old form `{target_time_step_s, max_inertial_number}` is refused.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptiveDensity {
-    /// Time step to aim for, s (the authors' HM set gives about 1.2e-4 s).
-    pub target_time_step_s: f64,
-    /// Largest inertial number allowed at the loading rate and confining stress.
-    pub max_inertial_number: f64,
+    /// Inertial number to hold at `dem.strain_rate_per_s` and the confining stress.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertial_number: Option<f64>,
+    /// Old form, refused with an explanation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_time_step_s: Option<f64>,
+    /// Old form, refused with an explanation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_inertial_number: Option<f64>,
 }
 
 impl Default for Dem {

@@ -176,18 +176,33 @@ pub fn check(c: &Config) -> Problems {
     positive(&mut p, "dem.density_kg_m3", d.density_kg_m3, "density");
     positive(&mut p, "dem.density_scaling", d.density_scaling, "factor");
     if let Some(a) = &d.adaptive_density {
-        positive(
-            &mut p,
-            "dem.adaptive_density.target_time_step_s",
-            a.target_time_step_s,
-            "time step in s",
-        );
-        positive(
-            &mut p,
-            "dem.adaptive_density.max_inertial_number",
-            a.max_inertial_number,
-            "inertial number",
-        );
+        let old = [
+            ("target_time_step_s", a.target_time_step_s),
+            ("max_inertial_number", a.max_inertial_number),
+        ];
+        for (name, v) in old {
+            if v.is_some() {
+                p.push((
+                    format!("dem.adaptive_density.{name}"),
+                    "no longer accepted: the density only sets the inertial number at the \
+                     strain-rate cap, and a time-step target moved the authors' HM peak by +0.2 \
+                     (docs/performance.md, \"Density scaling\"); expected \
+                     {inertial_number: I}, e.g. 2.3e-3 for the authors' x1000 at 0.1/s"
+                        .into(),
+                ));
+            }
+        }
+        match a.inertial_number {
+            Some(i) => in_range(&mut p, "dem.adaptive_density.inertial_number", i, 1e-6, 0.1),
+            None => {
+                if old.iter().all(|(_, v)| v.is_none()) {
+                    p.push((
+                        "dem.adaptive_density".into(),
+                        "expected {inertial_number: I} (I in [1e-6, 0.1])".into(),
+                    ))
+                }
+            }
+        }
     }
     in_range(&mut p, "dem.timestep_safety", d.timestep_safety, 1e-3, 1.0);
     positive(

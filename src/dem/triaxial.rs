@@ -456,45 +456,40 @@ pub fn densify_by_friction_reduction(
     })
 }
 
-/// A band for density scaling per parameter set (issue 8, "Speed").
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DensityBand {
-    /// Time step to aim for [s].
-    pub target_dt_s: f64,
-    /// Largest inertial number `I = rate d sqrt(rho / p)` allowed at the loading rate.
-    pub max_inertial_number: f64,
-    /// Loading strain rate that enters I [1/s].
-    pub strain_rate_per_s: f64,
-    /// Mean stress that enters I [Pa].
-    pub pressure_pa: f64,
-    /// Smallest scaling factor allowed (1: never lighter than the real grains).
-    pub min_scaling: f64,
-}
-
-/// The density scaling factor that brings the current critical time step to the band's target
-/// while keeping the inertial number below its bound. The time step scales as the square root
-/// of the density, so `f = f_now (dt_target / dt_now)^2`, capped by
-/// `rho_grain f <= p (I_max / (rate d_mean))^2` and floored at `min_scaling`.
-/// Apply it with [`Simulation::set_density_scaling`]; call it on a state with contacts.
-pub fn density_scaling_for_band(sim: &Simulation, band: &DensityBand) -> Result<f64, String> {
-    let dt_now = sim.dt();
-    if !(dt_now > 0.0 && dt_now.is_finite()) {
-        return Err("no time step yet: run at least one step first".into());
+/// The density scaling factor that gives the inertial number `target_i` at the loading rate
+/// `strain_rate_per_s` and mean stress `pressure_pa`:
+/// `rho_grain f = p (I / (rate d_mean))^2`, d_mean the mean grain diameter.
+///
+/// Why an inertial-number target and nothing else (issue 8, "Speed"): the equations of motion,
+/// the time step (`dt ~ sqrt(m / k)`), the servo (cell mass proportional to the grain mass), the
+/// local damping and the equilibrium criteria are invariant under scaling every mass by lambda
+/// with time by sqrt(lambda), so a density change at a fixed rate cap is the rate cap scaled by
+/// sqrt(lambda) at the old density: only I changes. Any density that changes I changes the
+/// curve unless the test is quasi-static at that I, and at equal I the DEM steps are the same.
+/// The factor does not depend on the contact stiffness, so it is the same for every parameter
+/// set on one packing. Apply it with [`Simulation::set_density_scaling`].
+pub fn density_scaling_for_inertial_number(
+    sim: &Simulation,
+    target_i: f64,
+    strain_rate_per_s: f64,
+    pressure_pa: f64,
+) -> Result<f64, String> {
+    let ok = |v: f64| v > 0.0 && v.is_finite();
+    if !(ok(target_i) && ok(strain_rate_per_s) && ok(pressure_pa)) {
+        return Err(format!(
+            "inertial number, strain rate and pressure must be positive and finite, got \
+             I = {target_i}, rate = {strain_rate_per_s}/s, p = {pressure_pa} Pa"
+        ));
     }
-    if !(band.target_dt_s > 0.0
-        && band.max_inertial_number > 0.0
-        && band.strain_rate_per_s > 0.0
-        && band.pressure_pa > 0.0)
-    {
-        return Err(format!("density band values must be positive: {band:?}"));
-    }
-    let f_now = sim.settings().density_scaling;
-    let mut f = f_now * (band.target_dt_s / dt_now).powi(2);
     let d = 2.0 * sim.grains().mean_radius();
-    let rho_max =
-        band.pressure_pa * (band.max_inertial_number / (band.strain_rate_per_s * d)).powi(2);
-    f = f.min(rho_max / sim.settings().grain_density_kg_m3);
-    Ok(f.max(band.min_scaling))
+    let rho = pressure_pa * (target_i / (strain_rate_per_s * d)).powi(2);
+    let f = rho / sim.settings().grain_density_kg_m3;
+    if !ok(f) {
+        return Err(format!(
+            "density scaling {f} from I = {target_i} is not usable"
+        ));
+    }
+    Ok(f)
 }
 
 /// Inertial number of the current loading: `rate d_mean sqrt(rho_scaled / p)`.

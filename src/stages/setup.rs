@@ -192,24 +192,27 @@ pub fn simulation(
     )
 }
 
-/// Apply `dem.adaptive_density` to a fresh simulation: one DEM step to know the time step,
-/// then the density scaling of the band. Returns the factor used.
+/// Apply `dem.adaptive_density` to a fresh simulation: the density scaling that gives its
+/// inertial number at `dem.strain_rate_per_s` and the confining stress. Returns the factor used.
 pub fn apply_density_band(
     cfg: &Resolved,
     sim: &mut Simulation,
 ) -> std::result::Result<f64, String> {
-    let Some(a) = &cfg.config.dem.adaptive_density else {
+    let Some(target) = cfg
+        .config
+        .dem
+        .adaptive_density
+        .as_ref()
+        .and_then(|a| a.inertial_number)
+    else {
         return Ok(sim.settings().density_scaling);
     };
-    sim.step().map_err(|e| e.to_string())?;
-    let band = crate::dem::triaxial::DensityBand {
-        target_dt_s: a.target_time_step_s,
-        max_inertial_number: a.max_inertial_number,
-        strain_rate_per_s: cfg.config.dem.strain_rate_per_s,
-        pressure_pa: cfg.config.experiment.confining_stress_pa,
-        min_scaling: 1.0,
-    };
-    let f = crate::dem::triaxial::density_scaling_for_band(sim, &band)?;
+    let f = crate::dem::triaxial::density_scaling_for_inertial_number(
+        sim,
+        target,
+        cfg.config.dem.strain_rate_per_s,
+        cfg.config.experiment.confining_stress_pa,
+    )?;
     sim.set_density_scaling(f)?;
     Ok(f)
 }

@@ -23,6 +23,8 @@ pub struct TriaxRun {
     pub failure: Option<(usize, String)>,
     /// Density scaling factor used (fixed, or from `dem.adaptive_density`).
     pub density_scaling: f64,
+    /// Inertial number of the axial loading, `rate d_mean sqrt(rho_scaled / sigma_c)`.
+    pub inertial_number: f64,
 }
 
 /// The law (`--law`, else the configuration's) and its parameters from `--param` arguments.
@@ -101,6 +103,7 @@ pub fn run(
         .map_err(|e| Error::failed(format!("density scaling: {e}")))?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
     let sigma = cfg.config.experiment.confining_stress_pa;
+    let inertial_number = triaxial::inertial_number(&sim, rates.axial_per_s, sigma);
     let t0 = Instant::now();
     let compaction = triaxial::compact_isotropic(&mut sim, sigma, &rates, &tol)
         .map_err(|e| Error::failed(format!("isotropic compaction failed: {e}")))?;
@@ -112,6 +115,7 @@ pub fn run(
         compaction_wall_s,
         failure: None,
         density_scaling,
+        inertial_number,
     };
     let d_eps = cfg.config.experiment.axial_strain_per_step;
     for t in 1..=steps {
@@ -177,6 +181,7 @@ pub fn summary(run: &TriaxRun) -> serde_json::Value {
     json!({
         "void_ratio_after_compaction": run.compaction.void_ratio,
         "density_scaling": run.density_scaling,
+        "inertial_number": run.inertial_number,
         "compaction_dem_steps": run.compaction.dem_steps,
         "compaction_wall_s": run.compaction_wall_s,
         "loading_steps": run.steps.len(),

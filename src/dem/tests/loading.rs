@@ -230,3 +230,100 @@ fn densification_by_friction_reduction_reaches_the_target_void_ratio() {
     );
     assert_eq!(rec.dem_steps, sim.step_count());
 }
+
+/// Issue 8, "Speed": the density scaling for an inertial-number target gives exactly that
+/// inertial number, is the same for every stiffness on one packing, and refuses bad input.
+#[test]
+fn density_scaling_for_an_inertial_number_hits_it_for_every_stiffness() {
+    let pack = cloud(300, 0.7, 12);
+    let mut factors = vec![];
+    for young_pa in [1e7, 4.12e9, 1e11] {
+        let p = crate::dem::params::MicroParams {
+            young_pa,
+            ..super::support::soft_cl()
+        };
+        let mut sim = Simulation::from_packing(
+            &pack,
+            LawKind::Hm,
+            &p,
+            MomentMode::Scaled,
+            Settings::default(),
+        )
+        .unwrap();
+        let f = triaxial::density_scaling_for_inertial_number(&sim, 1e-3, 0.1, 2e5).unwrap();
+        sim.set_density_scaling(f).unwrap();
+        let i = triaxial::inertial_number(&sim, 0.1, 2e5);
+        assert!((i - 1e-3).abs() < 1e-12, "I = {i} for Ec = {young_pa}");
+        factors.push(f);
+    }
+    assert!(
+        factors.iter().all(|&f| f == factors[0]),
+        "one factor per packing: {factors:?}"
+    );
+    // Four times the inertial number needs sixteen times the density.
+    let sim = compacted_hm();
+    let f1 = triaxial::density_scaling_for_inertial_number(&sim, 1e-3, 0.1, 1e5).unwrap();
+    let f4 = triaxial::density_scaling_for_inertial_number(&sim, 4e-3, 0.1, 1e5).unwrap();
+    assert!((f4 / f1 - 16.0).abs() < 1e-12, "{f1} {f4}");
+    for (i, r, p) in [(0.0, 0.1, 1e5), (1e-3, -0.1, 1e5), (1e-3, 0.1, f64::NAN)] {
+        assert!(triaxial::density_scaling_for_inertial_number(&sim, i, r, p).is_err());
+    }
+}
+
+/// The property the density scaling rests on: masses x lambda with every strain-rate cap
+/// x 1/sqrt(lambda) (and the velocities alike) is the same DEM-step trajectory, so the curve
+/// depends on the density only through the inertial number. The same density change at the
+/// unscaled caps is a different loading (a lower inertial number) and must differ more.
+#[test]
+fn a_density_change_with_rates_scaled_by_its_root_leaves_the_loading_steps_unchanged() {
+    let lambda: f64 = 1.0 / 9.0;
+    let base = compacted_hm();
+    let run = |mut sim: Simulation, rates: LoadingRates| {
+        (0..3)
+            .map(|_| triaxial::shear_increment(&mut sim, 0.0025, 1e5, &rates, &tol()).unwrap())
+            .collect::<Vec<_>>()
+    };
+    let scaled = |rates: LoadingRates| {
+        let mut sim = base.clone();
+        let f = sim.settings().density_scaling * lambda;
+        sim.set_density_scaling(f).unwrap();
+        let s = 1.0 / lambda.sqrt();
+        for v in sim
+            .grains
+            .vel
+            .iter_mut()
+            .chain(sim.grains.angvel.iter_mut())
+        {
+            *v *= s;
+        }
+        run(sim, rates)
+    };
+    let rates = LoadingRates::default();
+    let a = run(base.clone(), rates);
+    let b = scaled(LoadingRates {
+        axial_per_s: rates.axial_per_s / lambda.sqrt(),
+        lateral_per_s: rates.lateral_per_s / lambda.sqrt(),
+        ..rates
+    });
+    let c = scaled(rates);
+    let mut gap_b: f64 = 0.0;
+    let mut gap_c: f64 = 0.0;
+    for ((a, b), c) in a.iter().zip(&b).zip(&c) {
+        gap_b = gap_b.max((a.stress_ratio - b.stress_ratio).abs());
+        gap_c = gap_c.max((a.stress_ratio - c.stress_ratio).abs());
+        let rel = (a.dem_steps as f64 - b.dem_steps as f64).abs() / a.dem_steps as f64;
+        assert!(rel < 0.02, "DEM steps {} vs {}", a.dem_steps, b.dem_steps);
+        assert!(
+            (b.dt_s / a.dt_s - lambda.sqrt()).abs() < 1e-3,
+            "dt {} vs {}",
+            a.dt_s,
+            b.dt_s
+        );
+    }
+    eprintln!("stress-ratio gap: scaled rates {gap_b:.2e}, unscaled rates {gap_c:.2e}");
+    assert!(gap_b < 1e-3, "same trajectory expected, gap {gap_b}");
+    assert!(
+        gap_c > 10.0 * gap_b,
+        "unscaled rates: gap {gap_c} vs {gap_b}"
+    );
+}

@@ -105,19 +105,13 @@ fn triaxial_on_yade_packing() {
         "COMPACTION e {:.4} steps {} wall {:.2} s dt {:.3e} coord {:.3}",
         c.void_ratio, c.dem_steps, tc, c.dt_s, c.coordination
     );
-    // Optional density scaling into a band (issue 8, "Speed"): DEMCAL_TARGET_DT [s].
-    if let Some(target) = std::env::var("DEMCAL_TARGET_DT")
+    // Optional density scaling to an inertial number (issue 8, "Speed"): DEMCAL_INERTIAL_NUMBER.
+    if let Some(target) = std::env::var("DEMCAL_INERTIAL_NUMBER")
         .ok()
         .and_then(|s| s.parse().ok())
     {
-        let band = triaxial::DensityBand {
-            target_dt_s: target,
-            max_inertial_number: 1e-2,
-            strain_rate_per_s: rates.axial_per_s,
-            pressure_pa: 2e5,
-            min_scaling: 1.0,
-        };
-        let f = triaxial::density_scaling_for_band(&sim, &band).unwrap();
+        let f = triaxial::density_scaling_for_inertial_number(&sim, target, rates.axial_per_s, 2e5)
+            .unwrap();
         sim.set_density_scaling(f).unwrap();
         let c = triaxial::compact_isotropic(&mut sim, 2e5, &rates, &tol).expect("re-equilibration");
         println!(
