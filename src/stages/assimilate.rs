@@ -2,11 +2,14 @@
 //! after step for every particle, resuming from whatever the run directory already holds.
 //!
 //! The loop is the paper's: predict (every particle's DEM one loading step on), weight
-//! (against the recording at that step), carry the weights on. Every step ends in files, so a
-//! run killed anywhere continues where it was and ends with the same bytes.
+//! (against the recording at that step), carry the weights on. Every step ends in its
+//! outcomes and weights files; the DEM states stay in memory and reach the disk at the
+//! retained steps and the last (`stages::resident`). A run killed anywhere continues from
+//! the latest states on disk and ends with the same bytes.
 
 use super::dem_steps;
 use super::filter_step;
+use super::resident::{self, Resident};
 use super::sample;
 use crate::config::{Executor, Resolved};
 use crate::error::{Error, Result};
@@ -74,33 +77,33 @@ fn one(
 ) -> Result<Calibration> {
     let started = Instant::now();
     let ckey = dem_steps::compact_key(cfg, grains)?;
-    if from_step.is_none() && !dem_steps::is_done(cfg, grains, &ckey, 0) {
-        let s = dem_steps::run_step(cfg, grains, 0)?;
-        let failed = s.outcomes.iter().filter(|o| o.record().is_none()).count();
-        eprintln!(
-            "N{grains} compaction: {} particles, {failed} failed, {:.1} s",
-            s.outcomes.len(),
-            s.wall_s
-        );
-        report_failures(&s.outcomes, 0);
-    }
+    let mut ensemble = match start(cfg, grains, &ckey, from_step, last)? {
+        Some(r) => r,
+        None => return calibration(cfg, grains, last, None, started),
+    };
     let mut done = None;
     let mut collapse_told = false;
-    for t in from_step.unwrap_or(1)..=last {
-        let rerun = from_step.is_some();
-        let shear_done = !rerun && dem_steps::is_done(cfg, grains, &ckey, t);
-        let filter_done = shear_done && filter_step::is_done(cfg, grains, &ckey, t);
-        if filter_done {
-            dem_steps::prune_states(cfg, grains, t - 1);
+    while ensemble.next() <= last {
+        let t = ensemble.next();
+        let t0 = Instant::now();
+        // States on disk only where a resume or `--from-step` may need them.
+        let with_states = resident::retained(cfg, t) || t == last;
+        let s = ensemble.advance(cfg, grains, with_states)?;
+        if with_states {
+            resident::prune_below(cfg, grains, t);
+        }
+        if t == 0 {
+            let failed = s.outcomes.iter().filter(|o| o.record().is_none()).count();
+            eprintln!(
+                "N{grains} compaction: {} particles, {failed} failed, {:.1} s",
+                s.outcomes.len(),
+                s.wall_s
+            );
+            report_failures(&s.outcomes, 0);
             continue;
         }
-        let t0 = Instant::now();
-        if !shear_done {
-            let s = dem_steps::run_step(cfg, grains, t)?;
-            report_failures(&s.outcomes, t);
-        }
+        report_failures(&s.outcomes, t);
         let f = filter_step::run(cfg, grains, t)?;
-        dem_steps::prune_states(cfg, grains, t - 1);
         eprintln!(
             "N{grains} step {t:>3}/{last}: ESS {:.1}{}, ln evidence {:.2}, failed {}, {:.1} s",
             f.report.ess,
@@ -116,6 +119,55 @@ fn one(
         done = Some(f);
     }
     calibration(cfg, grains, last, done.map(|f| f.state), started)
+}
+
+/// Where the calibration of `grains` (re)starts: the particles in memory before the first
+/// step to run, or none when every step up to `last` is done. Without `--from-step`, the
+/// first step whose outcomes or weights are missing decides, and the particles are restored
+/// from the latest states on disk before it (the steps between are recomputed: same bytes).
+fn start(
+    cfg: &Resolved,
+    grains: usize,
+    ckey: &str,
+    from_step: Option<usize>,
+    last: usize,
+) -> Result<Option<Resident>> {
+    if let Some(f) = from_step {
+        dem_steps::open_states(cfg, grains, ckey, f - 1)
+            .map_err(|e| resident::not_kept(cfg, grains, ckey, f, e))?;
+        return Resident::restore(cfg, grains, f - 1).map(Some);
+    }
+    if !dem_steps::is_done(cfg, grains, ckey, 0) {
+        return Ok(Some(Resident::before_compaction(
+            sample::load(cfg)?.parameters.len(),
+        )));
+    }
+    let todo = (1..=last).find(|&t| {
+        !(dem_steps::is_done(cfg, grains, ckey, t) && filter_step::is_done(cfg, grains, ckey, t))
+    });
+    let Some(t) = todo else {
+        return Ok(None);
+    };
+    match resident::latest_states(cfg, grains, ckey, t - 1) {
+        Some(s) => {
+            if s + 1 < t {
+                eprintln!(
+                    "N{grains}: resuming from the states of step {s}, recomputing steps {}..{}",
+                    s + 1,
+                    t - 1
+                );
+            }
+            Resident::restore(cfg, grains, s).map(Some)
+        }
+        None => {
+            eprintln!(
+                "N{grains}: no DEM states on disk before step {t}: recomputing from the compaction"
+            );
+            Ok(Some(Resident::before_compaction(
+                sample::load(cfg)?.parameters.len(),
+            )))
+        }
+    }
 }
 
 /// The closing summary of a calibration that reached step `last` (its filter state, when

@@ -3,13 +3,14 @@
 //! `--particles a..b`, particles a..b only, into part files (`parts::merge` joins them).
 
 use super::layout;
-use super::parallel::{map_particles, progress};
+use super::parallel::{map_longest_first, progress};
 use super::records::{self, Outcome};
 use super::sample::{self, Ensemble};
 use super::setup;
 use super::step_files::{self, Extent, StepFiles};
 use crate::config::Resolved;
 use crate::dem::simulation::Simulation;
+use crate::dem::snapshot::Snapshot;
 use crate::dem::triaxial;
 use crate::error::{Error, Result};
 use crate::store::{self, Expect, Reader};
@@ -17,7 +18,7 @@ use std::ops::Range;
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Particles processed together: bounds the states held in memory at once.
+/// Particles processed together from files: bounds the states held in memory at once.
 const CHUNK: usize = 64;
 
 /// What a loading step produced, for reports.
@@ -91,81 +92,318 @@ pub fn read_outcomes(
     records::read_outcomes(&r)
 }
 
-/// What a loading step starts from: the ensemble, the input key and, per particle, its
-/// outcome at the step before (none at step 0) with the states file to restore it from.
-struct StepInputs {
-    ensemble: Ensemble,
-    key: String,
-    previous: Vec<Option<Outcome>>,
-    states_in: Option<Reader>,
-    packing: Option<crate::packing::Packing>,
+/// What every particle of a loading step shares: the ensemble, the input key of the step's
+/// files and, at step 0, the packing.
+pub(crate) struct StepBase {
+    pub ensemble: Ensemble,
+    pub key: String,
+    pub packing: Option<crate::packing::Packing>,
 }
 
-/// Read what loading step `step` needs; `simulate: false` skips the states and the packing
-/// (enough to record particles as failed).
-fn load_inputs(cfg: &Resolved, grains: usize, step: usize, simulate: bool) -> Result<StepInputs> {
+/// Read the base of loading step `step`; `simulate: false` skips the packing.
+pub(crate) fn step_base(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    simulate: bool,
+) -> Result<StepBase> {
     let ensemble = sample::load(cfg)?;
     let ckey = compact_key(cfg, grains)?;
-    let key = step_key(cfg, &ckey, step);
-    let n = ensemble.parameters.len();
-    let (previous, states_in) = if step == 0 {
-        (vec![None; n], None)
-    } else {
-        let prev = read_outcomes(cfg, grains, &ckey, step - 1).map_err(|e| {
-            Error::input(format!(
-                "{e}\n  loading step {step} continues from step {}: run it first",
-                step - 1
-            ))
-        })?;
-        let states = if simulate {
-            let prev_key = step_key(cfg, &ckey, step - 1);
-            let states_path = layout::states_file(cfg, grains, step - 1);
-            let rerun = format!("demcal shear --step {}", step - 1);
-            let r = Reader::open(
-                &states_path,
-                &Expect {
-                    stage: "states",
-                    inputs_sha256: Some(&prev_key),
-                    rerun: &rerun,
-                },
-            )
-            .map_err(|e| {
-                Error::input(format!(
-                    "{e}\n  (states are kept for the latest step and every run.keep_state_every-th)"
-                ))
-            })?;
-            Some(r)
-        } else {
-            None
-        };
-        (prev.into_iter().map(Some).collect(), states)
-    };
-    if previous.len() != n {
-        return Err(Error::input(format!(
-            "loading step {}: {} particles, the ensemble has {n}",
-            step.saturating_sub(1),
-            previous.len()
-        )));
-    }
     let packing = if step == 0 && simulate {
         Some(super::prepare::load(cfg, grains)?)
     } else {
         None
     };
-    Ok(StepInputs {
+    Ok(StepBase {
         ensemble,
-        key,
-        previous,
-        states_in,
+        key: step_key(cfg, &ckey, step),
         packing,
     })
 }
 
-/// A particle that failed at an earlier loading step carries that failure on.
-fn carried(previous: &Option<Outcome>) -> Option<Outcome> {
-    match previous {
-        Some(o @ Outcome::Failed { .. }) => Some(o.clone()),
-        _ => None,
+/// Per particle, its outcome at the step before loading step `step` (none at step 0) and,
+/// with `simulate`, the states file to restore it from.
+fn previous(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    n: usize,
+    simulate: bool,
+) -> Result<(Vec<Option<Outcome>>, Option<Reader>)> {
+    if step == 0 {
+        return Ok((vec![None; n], None));
+    }
+    let ckey = compact_key(cfg, grains)?;
+    let prev = read_outcomes(cfg, grains, &ckey, step - 1).map_err(|e| {
+        Error::input(format!(
+            "{e}\n  loading step {step} continues from step {}: run it first",
+            step - 1
+        ))
+    })?;
+    if prev.len() != n {
+        return Err(Error::input(format!(
+            "loading step {}: {} particles, the ensemble has {n}",
+            step - 1,
+            prev.len()
+        )));
+    }
+    let states = if simulate {
+        let r = open_states(cfg, grains, &ckey, step - 1).map_err(|e| {
+            Error::input(format!(
+                "{e}\n  (states are kept for the latest step and every run.keep_state_every-th)"
+            ))
+        })?;
+        Some(r)
+    } else {
+        None
+    };
+    Ok((prev.into_iter().map(Some).collect(), states))
+}
+
+/// The states file of step t, checked against the configuration.
+pub(crate) fn open_states(
+    cfg: &Resolved,
+    grains: usize,
+    compact_key: &str,
+    step: usize,
+) -> Result<Reader> {
+    let rerun = format!("demcal shear --step {step}");
+    Reader::open(
+        &layout::states_file(cfg, grains, step),
+        &Expect {
+            stage: "states",
+            inputs_sha256: Some(&step_key(cfg, compact_key, step)),
+            rerun: &rerun,
+        },
+    )
+}
+
+/// What one particle starts a loading step from.
+pub(crate) enum Start {
+    /// Failed at an earlier step (or its state could not be restored): recorded as failed.
+    Failed { reason: String, loading_step: usize },
+    /// Its simulation after the step before.
+    Sim(Box<Simulation>),
+    /// Loading step 0: compaction from the packing.
+    Compact,
+}
+
+impl Start {
+    /// How a particle with `outcome` and (when ok) simulation `sim` starts the next step.
+    pub(crate) fn after(outcome: &Outcome, sim: Option<Box<Simulation>>, step: usize) -> Start {
+        match (outcome, sim) {
+            (
+                Outcome::Failed {
+                    reason,
+                    loading_step,
+                },
+                _,
+            ) => Start::Failed {
+                reason: reason.clone(),
+                loading_step: *loading_step,
+            },
+            (Outcome::Ok(_), Some(sim)) => Start::Sim(sim),
+            (Outcome::Ok(_), None) => Start::Failed {
+                reason: "no state to continue from".into(),
+                loading_step: step + 1,
+            },
+        }
+    }
+}
+
+/// How particle i starts loading step `step`, from its outcome at the step before and the
+/// states file of that step (read here: HDF5 is serialised anyway).
+fn start_of(previous: &Option<Outcome>, states: Option<&Reader>, i: usize, step: usize) -> Start {
+    match (previous, states) {
+        (None, _) if step == 0 => Start::Compact,
+        (Some(o @ Outcome::Failed { .. }), _) => Start::after(o, None, step),
+        (Some(Outcome::Ok(_)), Some(r)) => {
+            match records::read_snapshot(r, &step_files::particle_group(i)).and_then(|s| {
+                Simulation::restore(&s)
+                    .map_err(|e| Error::input(format!("{}: particle {i}: {e}", r.path.display())))
+            }) {
+                Ok(sim) => Start::Sim(Box::new(sim)),
+                Err(e) => Start::Failed {
+                    reason: e.to_string(),
+                    loading_step: step,
+                },
+            }
+        }
+        _ => Start::Failed {
+            reason: "no state to continue from".into(),
+            loading_step: step,
+        },
+    }
+}
+
+/// How every particle starts the loading step after `step`, restored from its files.
+pub(crate) fn restore_starts(cfg: &Resolved, grains: usize, step: usize) -> Result<Vec<Start>> {
+    let n = sample::load(cfg)?.parameters.len();
+    let (prev, states) = previous(cfg, grains, step + 1, n, true)?;
+    Ok(prev
+        .iter()
+        .enumerate()
+        .map(|(i, p)| start_of(p, states.as_ref(), i, step + 1))
+        .collect())
+}
+
+/// What one particle ended a loading step with.
+pub(crate) struct Done {
+    pub outcome: Outcome,
+    /// Its simulation, when asked to keep it (ok particles only).
+    pub sim: Option<Box<Simulation>>,
+    /// Its state, when asked for it (ok particles only).
+    pub snapshot: Option<Snapshot>,
+    /// Wall seconds of its DEM work (the state snapshot excluded).
+    pub wall_s: f64,
+}
+
+/// Run loading step `step` for `starts` (ensemble index, start) on `run.threads` threads,
+/// the largest `cost` (one per start) first; results in the order of `starts`. `keep`:
+/// return the simulations; `snapshot`: return their states.
+pub(crate) fn advance_particles(
+    cfg: &Resolved,
+    base: &StepBase,
+    step: usize,
+    starts: Vec<(usize, Start)>,
+    cost: &[f64],
+    (keep, snapshot): (bool, bool),
+    pb: &indicatif::ProgressBar,
+) -> Result<Vec<Done>> {
+    let done = map_longest_first(cfg.config.run.threads, starts, cost, pb, |(i, start)| {
+        let t0 = Instant::now();
+        let (outcome, sim) = match start {
+            Start::Failed {
+                reason,
+                loading_step,
+            } => (
+                Outcome::Failed {
+                    reason,
+                    loading_step,
+                },
+                None,
+            ),
+            Start::Sim(sim) => advance(cfg, *sim, step),
+            Start::Compact => match base.packing.as_ref() {
+                Some(p) => compact(cfg, p, &base.ensemble, i),
+                None => (
+                    Outcome::Failed {
+                        reason: "no state to continue from".into(),
+                        loading_step: step,
+                    },
+                    None,
+                ),
+            },
+        };
+        let wall_s = t0.elapsed().as_secs_f64();
+        Done {
+            outcome,
+            snapshot: sim.as_ref().filter(|_| snapshot).map(|s| s.snapshot()),
+            sim: sim.filter(|_| keep).map(Box::new),
+            wall_s,
+        }
+    })?;
+    if store::crash_hook("DEMCAL_TEST_DIE_IN_STEP", step) {
+        // Test hook: a crash in the middle of a loading step, particles done, none written.
+        std::process::abort();
+    }
+    Ok(done)
+}
+
+/// Each particle's wall seconds at the step before `step` (from its timing sidecar), the
+/// order to run them in; empty when unknown (step 0, a merged or missing sidecar).
+pub(crate) fn previous_wall(cfg: &Resolved, grains: usize, step: usize, n: usize) -> Vec<f64> {
+    let Some(before) = step.checked_sub(1) else {
+        return Vec::new();
+    };
+    let path = layout::timing_file(&layout::outcomes_file(cfg, grains, before));
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|t| {
+            let w: Vec<f64> = t["particle_wall_s"]
+                .as_array()?
+                .iter()
+                .map(|x| x.as_f64().unwrap_or(0.0))
+                .collect();
+            (w.len() == n).then_some(w)
+        })
+        .unwrap_or_default()
+}
+
+/// A loading step's files being written: results pushed in particle order, then committed
+/// with the timing sidecar.
+pub(crate) struct StepWriter {
+    files: StepFiles,
+    step: usize,
+    wall: Vec<f64>,
+    timing: serde_json::Value,
+}
+
+impl StepWriter {
+    /// Start the files of `step` (`with_states`: the states file too).
+    pub(crate) fn create(
+        cfg: &Resolved,
+        grains: usize,
+        step: usize,
+        base: &StepBase,
+        extent: Extent,
+        with_states: bool,
+    ) -> Result<StepWriter> {
+        let n = base.ensemble.parameters.len();
+        let files = StepFiles::create_with(cfg, grains, step, &base.key, n, &extent, with_states)?;
+        let part = matches!(extent, Extent::Part(_));
+        let mut timing = serde_json::json!({
+            "stage": step_files::outcomes_stage(step, part),
+            "step": step,
+            "threads": super::parallel::thread_count(cfg.config.run.threads),
+            "states_written": with_states,
+        });
+        if let Extent::Part(r) = &extent {
+            timing["particles"] = serde_json::json!([r.start, r.end]);
+        }
+        Ok(StepWriter {
+            files,
+            step,
+            wall: Vec::new(),
+            timing,
+        })
+    }
+
+    /// Push `done` in order; returns their simulations (when kept) beside their outcomes.
+    pub(crate) fn push(&mut self, done: Vec<Done>) -> Result<Vec<Start>> {
+        let mut next = Vec::with_capacity(done.len());
+        for d in done {
+            self.files.push(d.outcome.clone(), d.snapshot.as_ref())?;
+            self.wall.push(d.wall_s);
+            next.push(Start::after(&d.outcome, d.sim, self.step));
+        }
+        Ok(next)
+    }
+
+    /// Commit the files and write the timing sidecar; `extra` adds fields to it.
+    pub(crate) fn commit(
+        mut self,
+        started: Instant,
+        extra: serde_json::Value,
+    ) -> Result<StepSummary> {
+        let (path, outcomes) = self.files.commit()?;
+        let wall_s = started.elapsed().as_secs_f64();
+        self.timing["wall_s"] = serde_json::json!(wall_s);
+        self.timing["particle_wall_s"] = serde_json::json!(self.wall);
+        if let (Some(t), Some(e)) = (self.timing.as_object_mut(), extra.as_object()) {
+            t.extend(e.clone());
+        }
+        store::write_atomically(
+            &layout::timing_file(&path),
+            format!("{:#}\n", self.timing).as_bytes(),
+        )?;
+        Ok(StepSummary {
+            step: self.step,
+            outcomes,
+            wall_s,
+            path,
+        })
     }
 }
 
@@ -196,106 +434,33 @@ pub fn check_range(particles: &Range<usize>, n: usize) -> Result<()> {
     Ok(())
 }
 
+/// One loading step from the files of the step before, every state written: the path of
+/// `demcal compact|shear`, one chunk of states in memory at a time.
 fn run_extent(cfg: &Resolved, grains: usize, step: usize, extent: &Extent) -> Result<StepSummary> {
     let started = Instant::now();
-    let inputs = load_inputs(cfg, grains, step, true)?;
-    let n = inputs.ensemble.parameters.len();
+    let base = step_base(cfg, grains, step, true)?;
+    let n = base.ensemble.parameters.len();
     let range = extent.range(n);
     check_range(&range, n)?;
-    let stage = step_files::outcomes_stage(step, matches!(extent, Extent::Part(_)));
-    let mut files = StepFiles::create(cfg, grains, step, &inputs.key, n, extent)?;
+    let (prev, states) = previous(cfg, grains, step, n, true)?;
+    let cost = previous_wall(cfg, grains, step, n);
+    let mut w = StepWriter::create(cfg, grains, step, &base, extent.clone(), true)?;
     let pb = progress(range.len() as u64, &format!("N{grains} step {step:>3}"));
-    let threads = cfg.config.run.threads;
-    let mut wall = Vec::with_capacity(range.len());
-    let all: Vec<usize> = range.clone().collect();
+    let all: Vec<usize> = range.collect();
     for idx in all.chunks(CHUNK) {
-        // Read this chunk's states on this thread (HDF5 is serialised anyway).
-        let mut work = Vec::with_capacity(idx.len());
-        for &i in idx {
-            let input = match (
-                carried(&inputs.previous[i]),
-                &inputs.previous[i],
-                &inputs.states_in,
-            ) {
-                (
-                    Some(Outcome::Failed {
-                        reason,
-                        loading_step,
-                    }),
-                    ..,
-                ) => Err((reason, loading_step)),
-                (None, Some(Outcome::Ok(_)), Some(r)) => {
-                    records::read_snapshot(r, &step_files::particle_group(i))
-                        .and_then(|s| {
-                            Simulation::restore(&s).map_err(|e| {
-                                Error::input(format!("{}: particle {i}: {e}", r.path.display()))
-                            })
-                        })
-                        .map(Some)
-                        .map_err(|e| (e.to_string(), step))
-                }
-                _ => Ok(None),
-            };
-            work.push(std::sync::Mutex::new(Some(input)));
-        }
-        let results = map_particles(threads, &(0..idx.len()).collect::<Vec<_>>(), &pb, |k| {
-            let t0 = Instant::now();
-            let input = work[k].lock().ok().and_then(|mut g| g.take());
-            let res = match input {
-                Some(Err((reason, at))) => (
-                    Outcome::Failed {
-                        reason,
-                        loading_step: at,
-                    },
-                    None,
-                ),
-                Some(Ok(Some(sim))) => advance(cfg, sim, step),
-                Some(Ok(None)) => match inputs.packing.as_ref() {
-                    Some(p) => compact(cfg, p, &inputs.ensemble, idx[k]),
-                    None => (
-                        Outcome::Failed {
-                            reason: "no state to continue from".into(),
-                            loading_step: step,
-                        },
-                        None,
-                    ),
-                },
-                None => (
-                    Outcome::Failed {
-                        reason: "internal: input taken twice".into(),
-                        loading_step: step,
-                    },
-                    None,
-                ),
-            };
-            (res, t0.elapsed().as_secs_f64())
-        })?;
-        if store::crash_hook("DEMCAL_TEST_DIE_IN_STEP", step) {
-            // Test hook: a crash in the middle of a loading step, some particles done.
-            std::process::abort();
-        }
-        for ((outcome, snap), secs) in results {
-            files.push(outcome, snap.as_ref())?;
-            wall.push(secs);
-        }
+        let starts = idx
+            .iter()
+            .map(|&i| (i, start_of(&prev[i], states.as_ref(), i, step)))
+            .collect();
+        let c: Vec<f64> = idx
+            .iter()
+            .map(|&i| cost.get(i).copied().unwrap_or(0.0))
+            .collect();
+        let done = advance_particles(cfg, &base, step, starts, &c, (false, true), &pb)?;
+        w.push(done)?;
     }
     pb.finish_and_clear();
-    let (path, outcomes) = files.commit()?;
-    let wall_s = started.elapsed().as_secs_f64();
-    let mut timing = serde_json::json!({ "stage": stage, "step": step, "wall_s": wall_s, "particle_wall_s": wall, "threads": threads });
-    if let Extent::Part(r) = extent {
-        timing["particles"] = serde_json::json!([r.start, r.end]);
-    }
-    store::write_atomically(
-        &layout::timing_file(&path),
-        format!("{timing:#}\n").as_bytes(),
-    )?;
-    Ok(StepSummary {
-        step,
-        outcomes,
-        wall_s,
-        path,
-    })
+    w.commit(started, serde_json::json!({}))
 }
 
 /// Write the part files of particles a..b of loading step `step` without running them: each
@@ -309,16 +474,20 @@ pub fn record_failed_part(
     particles: Range<usize>,
     reason: &str,
 ) -> Result<PathBuf> {
-    let inputs = load_inputs(cfg, grains, step, false)?;
-    let n = inputs.ensemble.parameters.len();
+    let base = step_base(cfg, grains, step, false)?;
+    let n = base.ensemble.parameters.len();
     check_range(&particles, n)?;
+    let (prev, _) = previous(cfg, grains, step, n, false)?;
     let extent = Extent::Part(particles.clone());
-    let mut files = StepFiles::create(cfg, grains, step, &inputs.key, n, &extent)?;
+    let mut files = StepFiles::create(cfg, grains, step, &base.key, n, &extent)?;
     for i in particles {
-        let o = carried(&inputs.previous[i]).unwrap_or_else(|| Outcome::Failed {
-            reason: reason.to_string(),
-            loading_step: step,
-        });
+        let o = match &prev[i] {
+            Some(o @ Outcome::Failed { .. }) => o.clone(),
+            _ => Outcome::Failed {
+                reason: reason.to_string(),
+                loading_step: step,
+            },
+        };
         files.push(o, None)?;
     }
     Ok(files.commit()?.0)
@@ -330,7 +499,7 @@ fn compact(
     p: &crate::packing::Packing,
     e: &Ensemble,
     i: usize,
-) -> (Outcome, Option<crate::dem::snapshot::Snapshot>) {
+) -> (Outcome, Option<Simulation>) {
     let params = setup::micro_params(&e.parameters[i]);
     let sim = setup::simulation(cfg, p, setup::law(cfg), setup::moment_mode(cfg), &params);
     let mut sim = match sim {
@@ -359,18 +528,14 @@ fn compact(
     {
         Ok(rec) => {
             triaxial::begin_shear(&mut sim, sigma, &setup::rates(cfg), &setup::tolerances(cfg));
-            (Outcome::Ok(rec), Some(sim.snapshot()))
+            (Outcome::Ok(rec), Some(sim))
         }
         Err(f) => (Outcome::failure(&f, 0), None),
     }
 }
 
 /// One axial strain increment of a restored simulation.
-fn advance(
-    cfg: &Resolved,
-    mut sim: Simulation,
-    step: usize,
-) -> (Outcome, Option<crate::dem::snapshot::Snapshot>) {
+fn advance(cfg: &Resolved, mut sim: Simulation, step: usize) -> (Outcome, Option<Simulation>) {
     let e = &cfg.config.experiment;
     match triaxial::shear_increment(
         &mut sim,
@@ -379,7 +544,7 @@ fn advance(
         &setup::rates(cfg),
         &setup::tolerances(cfg),
     ) {
-        Ok(rec) => (Outcome::Ok(rec), Some(sim.snapshot())),
+        Ok(rec) => (Outcome::Ok(rec), Some(sim)),
         Err(f) => (Outcome::failure(&f, step), None),
     }
 }

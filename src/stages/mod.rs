@@ -15,6 +15,7 @@ pub mod parallel;
 pub mod parts;
 pub mod prepare;
 pub mod records;
+pub mod resident;
 pub mod sample;
 pub mod setup;
 pub mod step_files;

@@ -2,7 +2,9 @@
 //! (`compact|shear/N<g>/step_<t>.h5`, one column per quantity) and the DEM states
 //! (`states/N<g>/step_<t>.h5`, one group per particle). The same writer makes the whole step
 //! (every particle) and a part of it (particles a..b, `step_<t>.part_<a>-<b>.h5`), so a merge
-//! of parts goes through exactly the calls a whole run makes and gives the same bytes.
+//! of parts goes through exactly the calls a whole run makes and gives the same bytes. A local
+//! assimilation that keeps its simulations in memory writes the states only at the steps it
+//! retains (`with_states: false` otherwise); the outcomes are the same bytes either way.
 
 use super::layout;
 use super::records::{self, Outcome};
@@ -77,7 +79,7 @@ pub fn particle_group(i: usize) -> String {
 /// The outcomes and states files of one loading step being written, particle after particle.
 pub struct StepFiles {
     out: Writer,
-    states: Writer,
+    states: Option<Writer>,
     range: Range<usize>,
     outcomes: Vec<Outcome>,
 }
@@ -94,17 +96,34 @@ impl StepFiles {
         particles: usize,
         extent: &Extent,
     ) -> Result<StepFiles> {
+        Self::create_with(cfg, grains, step, key, particles, extent, true)
+    }
+
+    /// As `create`; with `with_states: false`, the outcomes file only.
+    pub fn create_with(
+        cfg: &Resolved,
+        grains: usize,
+        step: usize,
+        key: &str,
+        particles: usize,
+        extent: &Extent,
+        with_states: bool,
+    ) -> Result<StepFiles> {
         let range = extent.range(particles);
         let part = matches!(extent, Extent::Part(_));
         let out = Writer::create(
             &outcomes_path(cfg, grains, step, extent),
             &super::header(cfg, outcomes_stage(step, part), key)?,
         )?;
-        let states = Writer::create(
-            &states_path(cfg, grains, step, extent),
-            &super::header(cfg, states_stage(part), key)?,
-        )?;
-        for w in [&out, &states] {
+        let states = if with_states {
+            Some(Writer::create(
+                &states_path(cfg, grains, step, extent),
+                &super::header(cfg, states_stage(part), key)?,
+            )?)
+        } else {
+            None
+        };
+        for w in std::iter::once(&out).chain(states.as_ref()) {
             w.root().u64_attr("step", step as u64)?;
             w.root().u64_attr("grains", grains as u64)?;
             w.root().u64_attr("particles", particles as u64)?;
@@ -135,15 +154,21 @@ impl StepFiles {
                 self.range.start, self.range.end
             )));
         }
-        if let Some(s) = state {
-            records::write_snapshot(&self.states.root().group(&particle_group(i))?, s)?;
+        match (state, &self.states) {
+            (Some(s), Some(w)) => records::write_snapshot(&w.root().group(&particle_group(i))?, s)?,
+            (Some(_), None) => {
+                return Err(Error::failed(format!(
+                    "internal: a state for particle {i} but no states file"
+                )))
+            }
+            (None, _) => {}
         }
         self.outcomes.push(outcome);
         Ok(())
     }
 
     /// Write the outcomes and rename both files into place (states first: an outcomes file
-    /// that exists always has its states beside it). Returns the outcomes file and outcomes.
+    /// written with states always has them beside it). Returns the outcomes file and outcomes.
     pub fn commit(self) -> Result<(PathBuf, Vec<Outcome>)> {
         if self.outcomes.len() != self.range.len() {
             return Err(Error::failed(format!(
@@ -154,7 +179,9 @@ impl StepFiles {
             )));
         }
         records::write_outcomes(&self.out.root(), &self.outcomes)?;
-        self.states.commit()?;
+        if let Some(w) = self.states {
+            w.commit()?;
+        }
         let path = self.out.commit()?;
         Ok((path, self.outcomes))
     }
