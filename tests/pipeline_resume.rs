@@ -168,7 +168,8 @@ fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
     let out = demcal_env(dir.path(), &args(&["assimilate", "--from-step", "4"]), &[]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(
-        stderr(&out).contains("states/N200/step_003.h5: missing"),
+        stderr(&out).contains("states/N200/step_003.h5: missing")
+            && stderr(&out).contains("on disk for steps 0, 2, 4, 5"),
         "{}",
         stderr(&out)
     );
@@ -186,4 +187,101 @@ fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
     a = args(&["shear", "--step", "9"]);
     let out = demcal_env(dir.path(), &a, &[]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}
+
+#[test]
+fn a_run_killed_between_retained_steps_resumes_from_the_last_retained_states() {
+    let (_ref_dir, want) = reference();
+    // The states stay in memory between retained steps: the reference wrote none for 1 and 3.
+    assert!(
+        !want.contains_key("states/N200/step_001.h5")
+            && !want.contains_key("states/N200/step_003.h5")
+    );
+    let dir = scratch(|y| y);
+    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+        .status
+        .success());
+    // Killed in step 4: steps 1..3 are complete, the latest states on disk are step 2's.
+    let crashed = assimilate(dir.path(), "2", &[("DEMCAL_TEST_DIE_IN_STEP", "4")]);
+    assert!(!crashed.status.success(), "the run was meant to crash");
+    let mid = h5_files(&dir.path().join("stages"));
+    for f in ["shear/N200/step_003.h5", "filter/N200/step_003.h5"] {
+        assert!(mid.contains_key(f), "{f} missing before the resume");
+    }
+    assert!(!mid.contains_key("states/N200/step_003.h5"));
+    assert!(!mid.contains_key("shear/N200/step_004.h5"));
+    let out = assimilate(dir.path(), "2", &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("resuming from the states of step 2, recomputing steps 3..3"),
+        "{}",
+        stderr(&out)
+    );
+    let got = h5_files(&dir.path().join("stages"));
+    assert_eq!(
+        got.keys().collect::<Vec<_>>(),
+        want.keys().collect::<Vec<_>>()
+    );
+    for (k, v) in &want {
+        assert!(got[k] == *v, "{k} differs after the resume");
+    }
+}
+
+#[test]
+fn the_longest_first_order_does_not_change_a_byte() {
+    let (_ref_dir, want) = reference();
+    let dir = scratch(|y| y);
+    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+        .status
+        .success());
+    let a = args(&["--set", "run.threads=2", "assimilate", "--to-step", "2"]);
+    let out = demcal_env(dir.path(), &a, &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    // Step 3 runs its particles by decreasing wall time at step 2: make that the reverse of
+    // the particle order, on one thread (which then runs them in exactly that order).
+    let sidecar = dir.path().join("stages/shear/N200/step_002.timing.json");
+    let mut t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sidecar).unwrap()).unwrap();
+    assert_eq!(t["particle_wall_s"].as_array().unwrap().len(), 4);
+    t["particle_wall_s"] = serde_json::json!([0.1, 0.2, 0.3, 0.4]);
+    std::fs::write(&sidecar, t.to_string()).unwrap();
+    let out = assimilate(dir.path(), "1", &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        h5_files(&dir.path().join("stages")) == want,
+        "another order of the particles changed the files"
+    );
+    let t: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("stages/shear/N200/step_003.timing.json"))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(t["threads"], 1);
+    assert_eq!(t["resident"], true);
+    assert_eq!(t["states_written"], false);
+}
+
+#[test]
+fn per_step_commands_give_the_bytes_of_the_in_memory_run() {
+    let (_ref_dir, want) = reference();
+    let dir = scratch(|y| y);
+    for c in [&["prepare"][..], &["sample"], &["compact"]] {
+        let out = demcal_env(dir.path(), &args(c), &[]);
+        assert!(out.status.success(), "{c:?}: {}", stderr(&out));
+    }
+    for t in ["1", "2", "3", "4", "5"] {
+        for c in ["shear", "filter"] {
+            let out = demcal_env(dir.path(), &args(&[c, "--step", t]), &[]);
+            assert!(out.status.success(), "{c} {t}: {}", stderr(&out));
+        }
+    }
+    // Restored from its file at every step or kept in memory: the same bytes.
+    let got = h5_files(&dir.path().join("stages"));
+    for (k, v) in &want {
+        assert!(got.get(k) == Some(v), "{k} differs from the in-memory run");
+    }
+    assert!(
+        got.contains_key("states/N200/step_003.h5"),
+        "shear keeps every state"
+    );
 }
