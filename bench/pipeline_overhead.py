@@ -4,8 +4,11 @@ from the timing sidecars a run leaves (`*.timing.json`, see stages/README.md).
 
     python3 bench/pipeline_overhead.py stages/ N1000
 
-DEM compute = the particles' own wall time (per-particle clocks inside the workers).
-Stage wall  = the whole compact/shear stage (reading states, computing, writing files).
+DEM compute = the particles' own wall time (per-particle clocks inside the workers, around
+              the DEM work only).
+Stage wall  = the whole compact/shear stage (reading inputs, computing, writing files; in a
+              local `demcal assimilate` the states are written only at the steps that keep
+              them, `states_written` in the sidecar).
 overhead    = (shear + compact stage wall - DEM compute / threads) + filter wall, over the total.
 parallel efficiency = DEM compute / (threads x stage wall).
 """
