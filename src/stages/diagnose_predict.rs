@@ -6,7 +6,7 @@
 //! same runs.
 
 use super::dem_steps;
-use super::parallel::{map_particles, progress};
+use super::parallel::{map_longest_first, progress};
 use super::setup;
 use super::triax;
 use crate::config::Resolved;
@@ -215,7 +215,7 @@ fn dem_runs(
         particles.len() as u64,
         &format!("N{grains} predict {label}"),
     );
-    let results = map_particles(cfg.config.run.threads, particles, &pb, |i| {
+    let results = map_longest_first(cfg.config.run.threads, particles.to_vec(), &[], &pb, |i| {
         let params = setup::micro_params(&samples.parameters[i]);
         match triax::run(other, &packing, law, mode, &params, steps) {
             Ok(run) => match run.failure {
