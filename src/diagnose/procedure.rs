@@ -3,9 +3,11 @@
 //! - `no_discrepancy`: the gate passes on the base calibration ("no detectable discrepancy at
 //!   this noise level");
 //! - `extended`: at least one mechanism was added and verified;
-//! - `ambiguous`: the gate flags but the leading candidates tie, or the leader cannot be told
-//!   apart from a base parameter (it fails verification while mostly absorbed by it), or no
-//!   candidate verifies: "add a test at another confining stress".
+//! - `ambiguous`: the gate flags but two candidates tie at screening (the data give them the
+//!   same support, [`super::rank::Ranking::ambiguous`]) and both verify with ln Bayes factors
+//!   within the tie margin, or the leader cannot be told apart from a base parameter (it fails
+//!   verification while mostly absorbed by it), or no candidate verifies: "add a test at
+//!   another confining stress".
 
 use serde::{Deserialize, Serialize};
 
@@ -185,12 +187,11 @@ pub fn diagnose(
                 (Verdict::Extended, between)
             }
         };
-        if let Some(pair) = ranking.ambiguous.clone() {
-            rounds.push(round);
-            let (v, b) = give_up(Some(pair));
-            ambiguous_between = b;
-            break v;
-        }
+        // A tie at screening is settled by verification: each tied candidate is extended; when
+        // both verify with ln BF within the tie margin the data cannot tell them apart
+        // (ambiguous); when one verifies clearly better, or only one verifies, it is added;
+        // when neither does, the loop goes on to the next candidates.
+        let tie = ranking.ambiguous.clone();
         let supported: Vec<_> = ranking
             .candidates
             .iter()
@@ -199,12 +200,11 @@ pub fn diagnose(
                 opts.rerun_base
                     || mechanisms::find(&c.mechanism).is_ok_and(|m| m.level() == Level::Measurement)
             })
-            .take(opts.max_tries_per_round)
+            .take(opts.max_tries_per_round + usize::from(tie.is_some()))
             .cloned()
             .collect();
-        let mut accepted = None;
-        for cand in &supported {
-            let (ext, ens, _) = extend(
+        let try_one = |cand: &super::rank::Candidate| {
+            extend(
                 model,
                 prior,
                 &added,
@@ -223,13 +223,57 @@ pub fn diagnose(
                 },
                 &opts.locate,
                 &opts.acceptance,
-            )?;
-            let ok = ext.accepted;
-            round.tried.push(ext);
-            if ok {
-                accepted = Some((cand.mechanism.clone(), ens));
-                break;
+            )
+        };
+        let mut accepted = None;
+        let mut tied_both_verify = None;
+        for cand in &supported {
+            if round.tried.iter().any(|e| e.mechanism == cand.mechanism) {
+                continue;
             }
+            let (ext, ens, _) = try_one(cand)?;
+            let ok = ext.accepted;
+            let ln_bf = ext.ln_bayes_factor;
+            round.tried.push(ext);
+            if !ok {
+                continue;
+            }
+            // The other member of a tie this candidate belongs to, if not tried yet.
+            let rival = tie.as_ref().and_then(|(a, b)| {
+                let other = if *a == cand.mechanism {
+                    b
+                } else if *b == cand.mechanism {
+                    a
+                } else {
+                    return None;
+                };
+                ranking.candidates.iter().find(|c| {
+                    c.mechanism == *other
+                        && !round.tried.iter().any(|e| e.mechanism == c.mechanism)
+                        && (opts.rerun_base
+                            || mechanisms::find(&c.mechanism)
+                                .is_ok_and(|m| m.level() == Level::Measurement))
+                })
+            });
+            accepted = Some((cand.mechanism.clone(), ens));
+            if let Some(r) = rival {
+                let (ext_r, ens_r, _) = try_one(r)?;
+                let (ok_r, ln_bf_r) = (ext_r.accepted, ext_r.ln_bayes_factor);
+                round.tried.push(ext_r);
+                if ok_r && (ln_bf_r - ln_bf).abs() < opts.rank.tie_log_odds {
+                    tied_both_verify = Some((cand.mechanism.clone(), r.mechanism.clone()));
+                    accepted = None;
+                } else if ok_r && ln_bf_r > ln_bf {
+                    accepted = Some((r.mechanism.clone(), ens_r));
+                }
+            }
+            break;
+        }
+        if let Some(pair) = tied_both_verify {
+            rounds.push(round);
+            let (v, b) = give_up(Some(pair));
+            ambiguous_between = b;
+            break v;
         }
         match accepted {
             Some((name, ens)) => {

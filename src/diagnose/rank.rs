@@ -9,8 +9,9 @@
 //! signature explains; the estimated amplitude a = (r . g)/(g . g) must point into the
 //! admissible range (sign check); the chi-square drop actually reached by the mechanism at
 //! that amplitude (nonlinear, base refit linearised) is the score used; a pattern match with
-//! the mismatch map; and log-odds ln prior + (S_c - dim ln n)/2. Candidates within a tie
-//! margin of the best are reported as ambiguous.
+//! the mismatch map; and log-odds ln prior + (S_c - dim ln n)/2. A candidate whose log-odds,
+//! or whose data log-odds (without the prior), lies within a tie margin of the leader's is
+//! reported as ambiguous with it: the data cannot tell them apart.
 
 use serde::{Deserialize, Serialize};
 
@@ -25,7 +26,8 @@ use super::DiagnoseError;
 /// Options of [`rank`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RankOptions {
-    /// Two candidates whose log-odds differ by less than this tie (nats).
+    /// Two candidates whose log-odds, or whose data log-odds (without the plausibility prior),
+    /// differ by less than this tie (nats).
     pub tie_log_odds: f64,
     /// A candidate with more than this share of its signature inside the span of the base
     /// sensitivities is reported as confounded with the most aligned base parameter.
@@ -75,7 +77,7 @@ pub struct Candidate {
 pub struct Ranking {
     /// Best first.
     pub candidates: Vec<Candidate>,
-    /// Names of the tied leaders, when the best two tie.
+    /// The leader and a candidate tied with it (`tie`), when the data cannot tell them apart.
     pub ambiguous: Option<(String, String)>,
     /// Residual cells scored.
     pub n_cells: usize,
@@ -94,6 +96,11 @@ impl Ranking {
 }
 
 impl Candidate {
+    /// The data's part of the log-odds, (score - dim ln n)/2 (without the plausibility prior).
+    pub fn data_log_odds(&self, n_cells: usize) -> f64 {
+        0.5 * (self.score - self.dim as f64 * (n_cells as f64).ln())
+    }
+
     /// The score beats the candidate's own dimension penalty dim ln n.
     pub fn has_support(&self, n_cells: usize) -> bool {
         self.sign_ok && self.score > self.dim as f64 * (n_cells as f64).ln()
@@ -335,16 +342,7 @@ pub fn rank(
         });
     }
     candidates.sort_by(|a, b| b.log_odds.total_cmp(&a.log_odds));
-    let ambiguous = match (candidates.first(), candidates.get(1)) {
-        (Some(a), Some(b))
-            if a.has_support(n)
-                && b.has_support(n)
-                && a.log_odds - b.log_odds < opts.tie_log_odds =>
-        {
-            Some((a.mechanism.clone(), b.mechanism.clone()))
-        }
-        _ => None,
-    };
+    let ambiguous = tie(&candidates, n, opts.tie_log_odds);
     Ok(Ranking {
         candidates,
         ambiguous,
@@ -352,6 +350,29 @@ pub fn rank(
         chi2_residual: dot(&r, &r),
         chi2_unabsorbed: dot(&r_perp, &r_perp),
     })
+}
+
+/// The tied leaders, if any. Two supported candidates tie when the data cannot tell them
+/// apart: the leader and another candidate whose data log-odds (the log-odds without the
+/// plausibility prior, (score - dim ln n)/2) lie within `margin` nats of the leader's (their
+/// projected signatures explain the residual equally well, and only the prior prefers one), or
+/// the two leaders' log-odds (prior included) lie within `margin` of each other.
+fn tie(candidates: &[Candidate], n: usize, margin: f64) -> Option<(String, String)> {
+    let lead = candidates.first().filter(|c| c.has_support(n))?;
+    let data = |c: &Candidate| c.data_log_odds(n);
+    let by_data = candidates[1..]
+        .iter()
+        .filter(|c| c.has_support(n))
+        .map(|c| (c, (data(lead) - data(c)).abs()))
+        .filter(|(_, d)| *d < margin)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(c, _)| c);
+    let by_posterior = candidates
+        .get(1)
+        .filter(|b| b.has_support(n) && lead.log_odds - b.log_odds < margin);
+    by_data
+        .or(by_posterior)
+        .map(|b| (lead.mechanism.clone(), b.mechanism.clone()))
 }
 
 /// A candidate the base parameters absorb at this layout: its signature lies (almost) in the

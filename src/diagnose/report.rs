@@ -269,9 +269,25 @@ pub fn build(d: &Diagnosis, layout: &TestLayout) -> Report {
             }
             if d.verdict == Verdict::Ambiguous {
                 match &d.ambiguous_between {
-                    Some((a, b)) if !b.is_empty() => s.push_str(&format!(
-                        " Ambiguous between {a} and {b}: add a test at another confining stress."
-                    )),
+                    Some((a, b)) if !b.is_empty() => {
+                        let bf = |name: &str| {
+                            d.rounds
+                                .last()
+                                .and_then(|r| r.tried.iter().find(|e| e.mechanism == name))
+                                .filter(|e| e.accepted)
+                                .map(|e| e.ln_bayes_factor)
+                        };
+                        if let (Some(x), Some(y)) = (bf(a), bf(b)) {
+                            s.push_str(&format!(
+                                " Both {a} and {b} explain the mismatch equally well \
+                                 (ln BF {x:+.1} and {y:+.1})."
+                            ));
+                        }
+                        s.push_str(&format!(
+                            " Ambiguous between {a} and {b}: add a test at another confining \
+                             stress."
+                        ))
+                    }
                     _ => s.push_str(
                         " No candidate explains the mismatch and verifies: ambiguous; add a test \
                          at another confining stress.",

@@ -47,7 +47,12 @@ pub struct SuiteReport {
     pub base_bias: BTreeMap<String, [f64; 2]>,
     /// Largest base-fit RMSE (noise units) per mechanism.
     pub base_rmse_max: BTreeMap<String, f64>,
-    /// Confounded pair: verdict counts at one stress and at two.
+    /// Confounded pair: the hidden truth and the rival one confining stress cannot tell it
+    /// from.
+    pub confounded_truth: String,
+    pub confounded_rival: String,
+    /// Confounded pair: outcome counts at one stress and at two
+    /// ([`super::twin_suite::pair_key`]: `ambiguous:X|Y`, `extended:NAME`, `no_discrepancy`).
     pub confounded_one_stress: BTreeMap<String, usize>,
     pub confounded_two_stress: BTreeMap<String, usize>,
     pub outcomes: Vec<TwinOutcome>,
@@ -106,27 +111,28 @@ impl SuiteReport {
                 100.0 * self.false_addition_rate
             ));
         }
-        let one: usize = self
-            .confounded_one_stress
-            .iter()
-            .filter(|(k, _)| k.starts_with("ambiguous"))
-            .map(|(_, v)| *v)
-            .sum();
+        let (t, r) = (&self.confounded_truth, &self.confounded_rival);
+        let tied = if t <= r {
+            format!("ambiguous:{t}|{r}")
+        } else {
+            format!("ambiguous:{r}|{t}")
+        };
+        let one = self.confounded_one_stress.get(&tied).copied().unwrap_or(0);
         let n_one: usize = self.confounded_one_stress.values().sum();
         if n_one > 0 && one * 5 < n_one * 4 {
             out.push(format!(
-                "confounded pair at one stress: ambiguous in {one} of {n_one}"
+                "confounded pair at one stress: {tied} in {one} of {n_one}"
             ));
         }
         let two = self
             .confounded_two_stress
-            .get("extended:cohesion")
+            .get(&format!("extended:{t}"))
             .copied()
             .unwrap_or(0);
         let n_two: usize = self.confounded_two_stress.values().sum();
         if n_two > 0 && two * 5 < n_two * 4 {
             out.push(format!(
-                "confounded pair at two stresses: extended by cohesion in {two} of {n_two}"
+                "confounded pair at two stresses: extended by {t} in {two} of {n_two}"
             ));
         }
         out
@@ -222,9 +228,84 @@ impl SuiteReport {
             out.push('\n');
         }
         out.push_str(&format!(
-            "\nConfounded pair (cohesion vs the base friction): one stress {:?}; two stresses {:?}.\n",
-            self.confounded_one_stress, self.confounded_two_stress
+            "\nConfounded pair (hidden {} vs {}): one stress {:?}; two stresses {:?}.\n",
+            self.confounded_truth,
+            self.confounded_rival,
+            self.confounded_one_stress,
+            self.confounded_two_stress
         ));
+        out.push_str(&self.confounded_table());
+        out
+    }
+
+    /// The confounded pair's twins per layout: outcome counts, gate flags, ln BF of the truth
+    /// when tried, the largest |ln BF truth - ln BF rival| where both were tried, hidden values
+    /// in their 95 % interval (when added), largest base-fit RMSE.
+    fn confounded_table(&self) -> String {
+        let mut out = String::from(
+            "\n| layout | outcomes | gate flagged | ln BF of the truth min / median | \
+             max abs ln BF truth - rival (both tried) | hidden in 95 % | max base RMSE |\n\
+             |---|---|---|---|---|---|---|\n",
+        );
+        for (layout, counts) in [
+            (SuiteLayout::OneStress, &self.confounded_one_stress),
+            (SuiteLayout::TwoStress, &self.confounded_two_stress),
+        ] {
+            let os: Vec<&TwinOutcome> = self
+                .outcomes
+                .iter()
+                .filter(|o| o.layout == layout && o.hidden == self.confounded_truth)
+                .collect();
+            if os.is_empty() {
+                continue;
+            }
+            let bf_of = |o: &TwinOutcome, name: &str| {
+                o.tried.iter().find(|(m, _)| m == name).map(|(_, b)| *b)
+            };
+            let mut bfs: Vec<f64> = os
+                .iter()
+                .filter_map(|o| bf_of(o, &self.confounded_truth))
+                .collect();
+            bfs.sort_by(f64::total_cmp);
+            let gaps: Vec<f64> = os
+                .iter()
+                .filter_map(|o| {
+                    Some(
+                        (bf_of(o, &self.confounded_truth)? - bf_of(o, &self.confounded_rival)?)
+                            .abs(),
+                    )
+                })
+                .collect();
+            let gap = if gaps.is_empty() {
+                "not tried".to_string()
+            } else {
+                format!(
+                    "{} ({} twins)",
+                    num(gaps.iter().copied().fold(0.0, f64::max)),
+                    gaps.len()
+                )
+            };
+            let in95: Vec<bool> = os.iter().filter_map(|o| o.hidden_in_95).collect();
+            // A `|` inside a key would end the Markdown cell.
+            let counts: Vec<String> = counts
+                .iter()
+                .map(|(k, v)| format!("{v} `{}`", k.replace('|', "\\|")))
+                .collect();
+            out.push_str(&format!(
+                "| {layout:?} | {} | {} of {} | {} / {} | {gap} | {} | {} |\n",
+                counts.join(", "),
+                os.iter().filter(|o| !o.gate_passed).count(),
+                os.len(),
+                num(bfs.first().copied().unwrap_or(f64::NAN)),
+                num(bfs.get(bfs.len() / 2).copied().unwrap_or(f64::NAN)),
+                if in95.is_empty() {
+                    "n/a".to_string()
+                } else {
+                    format!("{} of {}", in95.iter().filter(|b| **b).count(), in95.len())
+                },
+                num(os.iter().map(|o| o.base_rmse).fold(0.0, f64::max)),
+            ));
+        }
         out
     }
 }

@@ -423,3 +423,61 @@ fn unexplained_flag_at_one_stress_ends_ambiguous_and_asks_for_another_stress() {
         r.summary
     );
 }
+
+#[test]
+fn confounded_pair_ties_at_one_stress_and_a_second_stress_resolves_it() {
+    // Debonding (80 kPa from 5 %) is localisation with band fraction 0.4 at 0.2 MPa: the gate
+    // flags, the two explain the residual equally well, and the loop asks for another stress.
+    let opts = super::twin_suite::SuiteOptions::reduced().diagnose;
+    let hidden: [(&str, &[f64]); 1] = [("debonding", &[80.0, 5.0])];
+    let run = |layout: SuiteLayout| {
+        let (m, t) = twin(layout, &hidden, 61);
+        let masked = vec![false; t.layout.n_rows()];
+        let d = diagnose(
+            &m,
+            &StandinModel::base_prior(),
+            &t.observed,
+            &masked,
+            &t.noise.frozen(),
+            None,
+            &opts,
+        )
+        .unwrap();
+        (d, t)
+    };
+    let (d, t) = run(SuiteLayout::OneStress);
+    assert!(!d.rounds[0].gate.passed);
+    assert_eq!(d.verdict, Verdict::Ambiguous, "{:?}", d.rounds[0].ranking);
+    assert!(d.added.is_empty());
+    let (a, b) = d.ambiguous_between.clone().unwrap();
+    let mut pair = [a.as_str(), b.as_str()];
+    pair.sort_unstable();
+    assert_eq!(pair, ["debonding", "localisation"]);
+    let ranking = d.rounds[0].ranking.as_ref().unwrap();
+    let score = |name: &str| {
+        ranking
+            .candidates
+            .iter()
+            .find(|c| c.mechanism == name)
+            .map(|c| c.score)
+            .unwrap()
+    };
+    assert!((score("debonding") - score("localisation")).abs() < 1e-6 * score("debonding"));
+    // Both verify, and their evidences agree within the tie margin.
+    let tried = &d.rounds[0].tried;
+    assert_eq!(tried.len(), 2, "{tried:?}");
+    assert!(tried.iter().all(|e| e.accepted && e.ln_bayes_factor > 3.0));
+    assert!((tried[0].ln_bayes_factor - tried[1].ln_bayes_factor).abs() < 1.0);
+    let r = report::build(&d, &t.layout);
+    assert!(
+        r.summary.contains("explain the mismatch equally well")
+            && r.summary.contains("add a test at another confining stress"),
+        "{}",
+        r.summary
+    );
+    // With the 0.5 MPa test the destructured share falls to 0.16 and debonding is added.
+    let (d, _) = run(SuiteLayout::TwoStress);
+    assert_eq!(d.verdict, Verdict::Extended, "{:?}", d.rounds[0].ranking);
+    assert_eq!(d.added, vec!["debonding".to_string()]);
+    assert!(d.ln_bayes_factor > 3.0);
+}

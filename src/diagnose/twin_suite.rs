@@ -1,6 +1,7 @@
 //! Twin experiments on the stand-in model: for each catalogue mechanism, twins with that
 //! mechanism hidden (several noise seeds), negative controls with none, and the confounded
-//! pair (cohesion at one confining stress, then at two). Scores: the confusion matrix of the
+//! pair ([`confounded_pair`]: debonding, which one confining stress cannot tell from
+//! localisation, at one stress and then at two). Scores: the confusion matrix of the
 //! top-ranked candidate, top-1 accuracy per mechanism and overall, the overlap of the flagged
 //! region with the truly affected one, ln Bayes factor after the extension, whether the hidden
 //! value lies in its 95 % interval, the bias of the base parameters before and after, and the
@@ -62,6 +63,33 @@ pub fn hidden_cases() -> Vec<Hidden> {
     ]
 }
 
+/// The confounded pair: the hidden truth (loss of cementation bonds, c_b = 80 kPa from 5 %
+/// strain: a destructured share 0.4 at 0.2 MPa, 0.16 at 0.5 MPa) and its rival, shear-band
+/// localisation, which gives the same response at one confining stress (band fraction 0.4)
+/// but does not fall with the stress.
+pub fn confounded_pair() -> (Hidden, &'static str) {
+    (
+        Hidden {
+            mechanism: "debonding".to_string(),
+            values: vec![80.0, 5.0],
+        },
+        "localisation",
+    )
+}
+
+/// The key of a confounded-pair outcome: `verdict:added` when something was added,
+/// `ambiguous:X|Y` (names sorted) when ambiguous between two mechanisms, else the verdict.
+pub fn pair_key(o: &TwinOutcome) -> String {
+    if !o.added.is_empty() {
+        format!("{}:{}", o.verdict.as_str(), o.added.join("+"))
+    } else if let Some((a, b)) = o.ambiguous_between.as_ref().filter(|(_, b)| !b.is_empty()) {
+        let (x, y) = if a <= b { (a, b) } else { (b, a) };
+        format!("{}:{x}|{y}", o.verdict.as_str())
+    } else {
+        o.verdict.as_str().to_string()
+    }
+}
+
 /// Options of the suite.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SuiteOptions {
@@ -97,7 +125,7 @@ impl SuiteOptions {
         SuiteOptions {
             seeds: 3,
             control_seeds: 8,
-            confounded_seeds: 2,
+            confounded_seeds: 3,
             diagnose: DiagnoseOptions {
                 calibration: super::calibrate::CalibrationOptions {
                     particles: 600,
@@ -118,6 +146,8 @@ pub struct TwinOutcome {
     pub layout: SuiteLayout,
     pub seed: u64,
     pub verdict: Verdict,
+    /// The tied explanations when the verdict is `ambiguous`.
+    pub ambiguous_between: Option<(String, String)>,
     pub gate_passed: bool,
     /// The first round's top-ranked supported candidate; `none` if the gate passed or no
     /// candidate has support.
@@ -128,6 +158,8 @@ pub struct TwinOutcome {
     /// ln BF of the extension by the hidden mechanism when it was tried (else of the final
     /// model over the base, when something was added).
     pub ln_bayes_factor: Option<f64>,
+    /// Every extension tried (all rounds): mechanism and its ln BF.
+    pub tried: Vec<(String, f64)>,
     /// Overlap of the flagged region F with the truly affected one M: the share of the
     /// flagged cells inside the true mismatch ([`true_mismatch`]), |F & M| / |F|.
     pub flag_overlap: Option<f64>,
@@ -274,11 +306,18 @@ pub fn score_twin(
         layout,
         seed: twin.seed,
         verdict: d.verdict,
+        ambiguous_between: d.ambiguous_between.clone(),
         gate_passed: first.gate.passed,
         top_ranked,
         added: d.added.clone(),
         confounded: d.confounded.iter().map(|c| c.mechanism.clone()).collect(),
         ln_bayes_factor,
+        tried: d
+            .rounds
+            .iter()
+            .flat_map(|r| r.tried.iter())
+            .map(|e| (e.mechanism.clone(), e.ln_bayes_factor))
+            .collect(),
         flag_overlap: ov.map(|o| o.0),
         flag_jaccard: ov.map(|o| o.1),
         direct_overlap: ov_direct.map(|o| o.0),
@@ -339,14 +378,11 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
     for s in 0..opts.control_seeds as u64 {
         jobs.push((opts.layout, Vec::new(), 100_000 + s));
     }
-    // The confounded pair: cohesion against the base friction, at one stress and at two.
-    let cohesion: Vec<Hidden> = hidden_cases()
-        .into_iter()
-        .filter(|h| h.mechanism == "cohesion")
-        .collect();
+    // The confounded pair: debonding (rival: localisation), at one stress and at two.
+    let (truth, rival) = confounded_pair();
     for s in 0..opts.confounded_seeds as u64 {
-        jobs.push((SuiteLayout::OneStress, cohesion.clone(), 200_000 + s));
-        jobs.push((SuiteLayout::TwoStress, cohesion.clone(), 200_000 + s));
+        jobs.push((SuiteLayout::OneStress, vec![truth.clone()], 200_000 + s));
+        jobs.push((SuiteLayout::TwoStress, vec![truth.clone()], 200_000 + s));
     }
     let results: Vec<Result<TwinOutcome, DiagnoseError>> = jobs
         .par_iter()
@@ -436,14 +472,7 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
     let count = |l: SuiteLayout| {
         let mut m = BTreeMap::new();
         for o in confounded.iter().filter(|o| o.layout == l) {
-            let key = if !o.added.is_empty() {
-                format!("{}:{}", o.verdict.as_str(), o.added.join("+"))
-            } else if o.confounded.iter().any(|c| c == "cohesion") {
-                format!("{}:cohesion_confounded", o.verdict.as_str())
-            } else {
-                o.verdict.as_str().to_string()
-            };
-            *m.entry(key).or_default() += 1;
+            *m.entry(pair_key(o)).or_default() += 1;
         }
         m
     };
@@ -463,6 +492,8 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
         bias_reduced: bias,
         base_bias: bias_means,
         base_rmse_max: rmse,
+        confounded_truth: truth.mechanism.clone(),
+        confounded_rival: rival.to_string(),
         confounded_one_stress: count(SuiteLayout::OneStress),
         confounded_two_stress: count(SuiteLayout::TwoStress),
         outcomes: all.to_vec(),
@@ -473,33 +504,31 @@ pub fn run_suite(opts: &SuiteOptions) -> Result<SuiteReport, DiagnoseError> {
 mod tests {
     use super::*;
 
-    /// Checks the bars of issue 6 on a suite report. The confounded pair is checked for what
-    /// the method can deliver (see docs/diagnose.md): at one stress no false attribution, with
-    /// cohesion listed as confounded; at two stresses cohesion added in every twin.
+    /// Checks the bars of issue 6 on a suite report ([`SuiteReport::missed_bars`]), the
+    /// confounded pair included: at one stress ambiguous between debonding and localisation,
+    /// at two stresses extended by debonding, each in at least 80 % of its twins.
     fn assert_bars(r: &SuiteReport) {
-        let missed: Vec<String> = r
-            .missed_bars()
-            .into_iter()
-            .filter(|m| !m.starts_with("confounded pair at one stress"))
-            .collect();
+        let missed = r.missed_bars();
         assert!(missed.is_empty(), "{missed:#?}\n{}", r.tables_markdown());
-        for o in r
+        let pair = r
             .outcomes
             .iter()
-            .filter(|o| o.layout == SuiteLayout::OneStress)
-        {
-            assert!(o.added.is_empty(), "one stress: {o:?}");
-            assert!(
-                o.confounded.iter().any(|c| c == "cohesion"),
-                "one stress: {o:?}"
-            );
+            .filter(|o| o.hidden == r.confounded_truth)
+            .collect::<Vec<_>>();
+        assert!(!pair.is_empty());
+        // Nothing is ever added at one stress, and no twin is attributed to a third mechanism.
+        for o in &pair {
+            if o.layout == SuiteLayout::OneStress {
+                assert!(o.added.is_empty(), "one stress: {o:?}");
+            }
+            assert!(o.added.iter().all(|a| *a == r.confounded_truth), "{o:?}");
         }
     }
 
     #[test]
     fn reduced_twin_suite_meets_the_bars() {
         let r = run_suite(&SuiteOptions::reduced()).unwrap();
-        assert_eq!(r.outcomes.len(), 7 * 3 + 8 + 2 * 2);
+        assert_eq!(r.outcomes.len(), 7 * 3 + 8 + 2 * 3);
         assert_bars(&r);
         let json = serde_json::to_value(&r).unwrap();
         for key in [
@@ -507,6 +536,8 @@ mod tests {
             "false_addition_rate",
             "flag_overlap",
             "ln_bayes_factor",
+            "confounded_one_stress",
+            "confounded_two_stress",
         ] {
             assert!(json.get(key).is_some(), "missing {key}");
         }

@@ -81,27 +81,48 @@ impl Mechanism for Localisation {
             return Ok(());
         }
         for (i, seg) in layout.segments.iter().enumerate() {
-            let rows = &mut history[layout.rows_of(i)];
-            let (eps_a, ratio, eps_v) = with_origin(rows, seg.axial_strain_step);
-            let band_ratio = ratio[ratio.len() - 1];
-            let mut measured_eps_v = 0.0;
-            let mut w_prev = 0.0;
-            for (j, row) in rows.iter_mut().enumerate() {
-                let k = j + 1;
-                let w = band_weight(eps_a[k], onset, fraction);
-                if w == 0.0 {
-                    // Before the onset the history is untouched.
-                    measured_eps_v = eps_v[k];
-                    continue;
-                }
-                // The band no longer changes volume: only the homogeneous part's share of
-                // the increment is seen (trapezoidal weight over the step).
-                measured_eps_v += (1.0 - 0.5 * (w + w_prev)) * (eps_v[k] - eps_v[k - 1]);
-                row[EPS_V] = measured_eps_v;
-                row[RATIO] = (1.0 - w) * ratio[k] + w * band_ratio;
-                w_prev = w;
-            }
+            mix_critical_zone(
+                &mut history[layout.rows_of(i)],
+                seg.axial_strain_step,
+                onset,
+                fraction,
+            );
         }
         Ok(())
+    }
+}
+
+/// The specimen-average response when, after the onset strain `onset` (fraction), a zone of
+/// share w(eps) = `fraction` (1 - exp(-(eps - onset)/[`RAMP_STRAIN`])) reaches critical state
+/// (the segment's last recorded ratio, no further volume change) while the rest keeps the
+/// homogeneous response: one segment's `rows`, in place. Shared by [`Localisation`] (a shear
+/// band) and [`super::debonding::Debonding`] (a destructured zone).
+pub(crate) fn mix_critical_zone(
+    rows: &mut [Vec<f64>],
+    axial_strain_step: f64,
+    onset: f64,
+    fraction: f64,
+) {
+    if fraction == 0.0 {
+        return;
+    }
+    let (eps_a, ratio, eps_v) = with_origin(rows, axial_strain_step);
+    let band_ratio = ratio[ratio.len() - 1];
+    let mut measured_eps_v = 0.0;
+    let mut w_prev = 0.0;
+    for (j, row) in rows.iter_mut().enumerate() {
+        let k = j + 1;
+        let w = band_weight(eps_a[k], onset, fraction);
+        if w == 0.0 {
+            // Before the onset the history is untouched.
+            measured_eps_v = eps_v[k];
+            continue;
+        }
+        // The zone no longer changes volume: only the homogeneous part's share of the
+        // increment is seen (trapezoidal weight over the step).
+        measured_eps_v += (1.0 - 0.5 * (w + w_prev)) * (eps_v[k] - eps_v[k - 1]);
+        row[EPS_V] = measured_eps_v;
+        row[RATIO] = (1.0 - w) * ratio[k] + w * band_ratio;
+        w_prev = w;
     }
 }

@@ -3,8 +3,8 @@
 //! needs a model (DEM) rerun. All are declared in [`catalogue`]; a new mechanism is one new
 //! file implementing [`Mechanism`] plus one line there.
 //!
-//! Measurement-level mechanisms (compliance, membrane penetration, localisation, end artefact)
-//! map the base model's history to the measured one, so any model's stored trajectories can be
+//! Measurement-level mechanisms (compliance, membrane penetration, localisation, debonding,
+//! end artefact) map the base model's history to the measured one, so any model's stored trajectories can be
 //! extended without rerunning it. Model-level ones (cohesion, crushing, rolling resistance,
 //! start stiffness) change
 //! the constitutive response: the model itself implements them
@@ -17,6 +17,7 @@
 pub mod cohesion;
 pub mod compliance;
 pub mod crushing;
+pub mod debonding;
 pub mod end_artefact;
 pub mod localisation;
 pub mod membrane;
@@ -118,6 +119,7 @@ pub fn catalogue() -> Vec<&'static dyn Mechanism> {
         &compliance::Compliance,
         &membrane::MembranePenetration,
         &localisation::Localisation,
+        &debonding::Debonding,
         &end_artefact::EndArtefact,
         &cohesion::Cohesion,
         &crushing::Crushing,

@@ -232,3 +232,46 @@ fn start_stiffness_changes_the_start_and_fades() {
     assert!(late(&stiff) < 0.1 * (stiff[0][RATIO] - h[0][RATIO]));
     assert!(late(&soft) < 0.1 * (h[0][RATIO] - soft[0][RATIO]));
 }
+
+#[test]
+fn debonding_is_localisation_with_a_share_falling_as_one_over_the_confining_stress() {
+    let theta = StandinParams::toyoura_like().to_vec();
+    let onset_pct = 5.0;
+    let at = |pa: f64, name: &str, phi: &[f64]| {
+        let m = StandinModel::new(TestLayout::single(pa, 0.00085, 100)).unwrap();
+        let base = m.simulate_model(&theta, &[]).unwrap();
+        let mut h = base.clone();
+        find(name)
+            .unwrap()
+            .apply_measurement(phi, m.layout(), &mut h)
+            .unwrap();
+        (base, h)
+    };
+    // At 0.2 MPa, 80 kPa of bonds give the response of a band fraction 0.4 (the confound).
+    let (base, bonded) = at(0.2e6, "debonding", &[80.0, onset_pct]);
+    let (_, band) = at(0.2e6, "localisation", &[0.4, onset_pct]);
+    for (a, b) in bonded.iter().zip(&band) {
+        assert!((a[RATIO] - b[RATIO]).abs() < 1e-12 && (a[EPS_V] - b[EPS_V]).abs() < 1e-12);
+    }
+    // Before the onset nothing changes; after it the ratio softens and eps_v flattens.
+    let onset_step = (onset_pct / 0.085) as usize;
+    assert_eq!(bonded[..onset_step], base[..onset_step]);
+    assert!(bonded[99][EPS_V] > base[99][EPS_V] + 0.003);
+    let peak = peak_step(&base);
+    assert!(bonded[80][RATIO] < base[80][RATIO] && peak < onset_step);
+    // At 0.5 MPa the same bonds destructure a share 0.16 only: a band fraction 0.16, and
+    // much less than the stress-independent band of 0.4.
+    let (base5, bonded5) = at(0.5e6, "debonding", &[80.0, onset_pct]);
+    let (_, band5) = at(0.5e6, "localisation", &[0.16, onset_pct]);
+    let (_, band5_04) = at(0.5e6, "localisation", &[0.4, onset_pct]);
+    for (a, b) in bonded5.iter().zip(&band5) {
+        assert!((a[RATIO] - b[RATIO]).abs() < 1e-12 && (a[EPS_V] - b[EPS_V]).abs() < 1e-12);
+    }
+    let flattening = |h: &[Vec<f64>]| h[99][EPS_V] - base5[99][EPS_V];
+    assert!(flattening(&bonded5) > 0.0 && flattening(&bonded5) < 0.5 * flattening(&band5_04));
+    // The share is capped.
+    assert_eq!(
+        debonding::destructured_share(160.0, 0.1e6),
+        debonding::MAX_SHARE
+    );
+}
