@@ -158,8 +158,10 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Find where a calibration disagrees with the recording and which physics is missing.
-    /// Today: the twin-experiment suite on the fast stand-in model (`--twin-suite`).
+    /// Find where a finished calibration disagrees with the recording, which physics is
+    /// missing, add it and recalibrate on the stored trajectories, predict the recordings of
+    /// `diagnose.predict`; writes <run>/diagnose/N<g>/. With --twin-suite: the stand-in twin
+    /// experiments instead.
     Diagnose {
         /// Rerun the stand-in twin experiments and print the confusion matrix and metrics.
         #[arg(long)]
