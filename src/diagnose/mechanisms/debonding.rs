@@ -15,7 +15,7 @@
 //! Parameters: the bond strength c_b in kPa (null 0) and the bond-yield strain in %. Applied
 //! to the history like [`super::localisation`] (no model rerun).
 
-use super::localisation::mix_critical_zone;
+use super::localisation::{mix_critical_zone, onset_param};
 use super::{check_values, Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
 use crate::diagnose::DiagnoseError;
@@ -53,16 +53,7 @@ impl Mechanism for Debonding {
                 upper: 160.0,
                 role: ParamRole::Amplitude { probe: 60.0 },
             },
-            MechanismParam {
-                name: "onset_pct",
-                unit: "% axial strain",
-                null_value: 4.0,
-                lower: 1.0,
-                upper: 8.0,
-                role: ParamRole::Shape {
-                    grid: (0..15).map(|i| 1.0 + 0.5 * i as f64).collect(),
-                },
-            },
+            onset_param(),
         ]
     }
 

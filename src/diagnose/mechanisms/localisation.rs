@@ -47,16 +47,7 @@ impl Mechanism for Localisation {
                 upper: 0.8,
                 role: ParamRole::Amplitude { probe: 0.3 },
             },
-            MechanismParam {
-                name: "onset_pct",
-                unit: "% axial strain",
-                null_value: 4.0,
-                lower: 1.0,
-                upper: 8.0,
-                role: ParamRole::Shape {
-                    grid: (0..15).map(|i| 1.0 + 0.5 * i as f64).collect(),
-                },
-            },
+            onset_param(),
         ]
     }
 
@@ -124,5 +115,20 @@ pub(crate) fn mix_critical_zone(
         row[EPS_V] = measured_eps_v;
         row[RATIO] = (1.0 - w) * ratio[k] + w * band_ratio;
         w_prev = w;
+    }
+}
+
+/// The strain (in %) from which a zone goes to critical state: a shape parameter scanned on a
+/// grid (shared by `localisation` and `debonding`, whose onsets mean the same).
+pub(super) fn onset_param() -> MechanismParam {
+    MechanismParam {
+        name: "onset_pct",
+        unit: "% axial strain",
+        null_value: 4.0,
+        lower: 1.0,
+        upper: 8.0,
+        role: ParamRole::Shape {
+            grid: (0..15).map(|i| 1.0 + 0.5 * i as f64).collect(),
+        },
     }
 }
