@@ -4,7 +4,8 @@
 # the equilibrium only between chunks, so YADE's compaction counts are multiples of 200 (800,
 # 1000, 1200) and it relaxes up to 199 steps longer than demcal before the shear starts. This
 # script runs a copy of triax.py with O.run(1) there (nothing else changed) on seed 1, both laws,
-# for the first 5 loading steps (--stopAt 0.005), into bench/validate/out/exact_stop/.
+# for the first 5 loading steps (--stopAt 0.005), into bench/validate/out/exact_stop/ (the
+# patched copy is made there each run and not committed: triax.py is the one source).
 # Usage: bench/validate/yade_exact_stop.sh     (needs yade; ~1 min CPU per law, slow Python loop)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
