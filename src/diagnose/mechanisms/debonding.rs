@@ -15,7 +15,7 @@
 //! Parameters: the bond strength c_b in kPa (null 0) and the bond-yield strain in %. Applied
 //! to the history like [`super::localisation`] (no model rerun).
 
-use super::localisation::{mix_critical_zone, onset_param};
+use super::localisation::{mix_critical_zones, onset_param};
 use super::{check_values, Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
 use crate::diagnose::DiagnoseError;
@@ -77,14 +77,9 @@ impl Mechanism for Debonding {
         if bond_kpa == 0.0 {
             return Ok(());
         }
-        for (i, seg) in layout.segments.iter().enumerate() {
-            mix_critical_zone(
-                &mut history[layout.rows_of(i)],
-                seg.axial_strain_step,
-                onset,
-                destructured_share(bond_kpa, seg.confining_pa),
-            );
-        }
+        mix_critical_zones(history, layout, onset, |seg| {
+            destructured_share(bond_kpa, seg.confining_pa)
+        });
         Ok(())
     }
 }

@@ -9,7 +9,7 @@
 //! critical state a history offers); the ramp is fixed at 0.5 % axial strain.
 
 use super::{check_values, with_origin, Level, Mechanism, MechanismParam, ParamRole, EPS_V, RATIO};
-use crate::diagnose::layout::TestLayout;
+use crate::diagnose::layout::{Segment, TestLayout};
 use crate::diagnose::DiagnoseError;
 
 /// Axial strain over which the band takes its share (fraction).
@@ -71,15 +71,25 @@ impl Mechanism for Localisation {
         if fraction == 0.0 {
             return Ok(());
         }
-        for (i, seg) in layout.segments.iter().enumerate() {
-            mix_critical_zone(
-                &mut history[layout.rows_of(i)],
-                seg.axial_strain_step,
-                onset,
-                fraction,
-            );
-        }
+        mix_critical_zones(history, layout, onset, |_| fraction);
         Ok(())
+    }
+}
+
+/// [`mix_critical_zone`] on every segment of `layout`, the zone's share given per segment.
+pub(crate) fn mix_critical_zones(
+    history: &mut [Vec<f64>],
+    layout: &TestLayout,
+    onset: f64,
+    share: impl Fn(&Segment) -> f64,
+) {
+    for (i, seg) in layout.segments.iter().enumerate() {
+        mix_critical_zone(
+            &mut history[layout.rows_of(i)],
+            seg.axial_strain_step,
+            onset,
+            share(seg),
+        );
     }
 }
 
