@@ -41,20 +41,12 @@ pub fn standardised_vector(
 /// give at all.
 pub fn regression_weights(ensemble: &Ensemble, p: usize) -> Result<(Vec<f64>, f64), DiagnoseError> {
     let w = ensemble.weights();
-    let ess_of = |w: &[f64]| {
-        let s: f64 = w.iter().map(|x| x * x).sum();
-        if s > 0.0 {
-            1.0 / s
-        } else {
-            0.0
-        }
-    };
     let live = (0..ensemble.len())
         .filter(|&i| ensemble.histories[i].is_some() && ensemble.log_weights[i].is_finite())
         .count();
     let need = (p + 2) as f64;
     let target = (3 * p).max(p + 2).min(live) as f64;
-    if ess_of(&w) >= target {
+    if super::stats::ess(&w) >= target {
         return Ok((w, 1.0));
     }
     let tempered = |beta: f64| {
@@ -73,7 +65,7 @@ pub fn regression_weights(ensemble: &Ensemble, p: usize) -> Result<(Vec<f64>, f6
         super::stats::normalise_log_weights(&lw)
     };
     let (mut lo, mut hi) = (0.0, 1.0);
-    if ess_of(&tempered(lo)) < need {
+    if super::stats::ess(&tempered(lo)) < need {
         return Err(DiagnoseError::InvalidInput(format!(
             "base sensitivities: {live} particles with a history; a regression on {p} parameters \
              needs an ESS of {need} even with the likelihood tempered away"
@@ -81,7 +73,7 @@ pub fn regression_weights(ensemble: &Ensemble, p: usize) -> Result<(Vec<f64>, f6
     }
     for _ in 0..60 {
         let mid = 0.5 * (lo + hi);
-        if ess_of(&tempered(mid)) >= target {
+        if super::stats::ess(&tempered(mid)) >= target {
             lo = mid;
         } else {
             hi = mid;

@@ -6,19 +6,18 @@
 //! same runs.
 
 use super::dem_steps;
+use super::diagnose_dem;
 use super::parallel::{map_longest_first, progress};
 use super::setup;
 use super::triax;
 use crate::config::Resolved;
 use crate::diagnose::ensemble::Ensemble;
-use crate::diagnose::layout::TestLayout;
 use crate::diagnose::mechanisms;
 use crate::diagnose::noise::FrozenNoise;
 use crate::diagnose::procedure::Diagnosis;
 use crate::error::{Error, Result};
 use crate::store::{Expect, Reader, Writer};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -79,18 +78,15 @@ fn pair_sources(base: &Ensemble, ext: &Ensemble) -> Result<Vec<(usize, Vec<f64>)
 
 /// The cache's key: the compaction key of the calibration, the other test, the particles.
 fn key(cfg: &Resolved, other: &Resolved, grains: usize, particles: &[usize]) -> Result<String> {
-    let ckey = dem_steps::compact_key(cfg, grains)?;
     let e = &other.config.experiment;
-    let text = serde_json::json!({
-        "compact": ckey,
-        "confining_stress_pa": e.confining_stress_pa,
-        "axial_strain_per_step": e.axial_strain_per_step,
-        "steps": e.steps,
-        "particles": particles,
-    });
-    Ok(crate::config::hex(&Sha256::digest(
-        text.to_string().as_bytes(),
-    )))
+    let test = serde_json::json!([e.confining_stress_pa, e.axial_strain_per_step, e.steps]);
+    let ids = serde_json::json!(particles);
+    Ok(super::layout::hash(&[
+        STAGE,
+        &dem_steps::compact_key(cfg, grains)?,
+        &test.to_string(),
+        &ids.to_string(),
+    ]))
 }
 
 fn cache_path(cfg: &Resolved, grains: usize, label: &str) -> PathBuf {
@@ -308,16 +304,12 @@ pub fn predict(
     run_set.dedup();
     let runs = dem_runs(cfg, other, grains, label, &run_set)?;
     let e = &other.config.experiment;
-    let layout = TestLayout::single(e.confining_stress_pa, e.axial_strain_per_step, e.steps);
-    let observed: Vec<[f64; 2]> = (0..e.steps)
-        .map(|t| {
-            [
-                other.recording.stress_ratio[t],
-                other.recording.volumetric_strain[t],
-            ]
-        })
+    let layout = diagnose_dem::layout(other);
+    let observed: Vec<[f64; 2]> = diagnose_dem::observed(other)
+        .iter()
+        .map(|r| [r[0], r[1]])
         .collect();
-    let masked: Vec<bool> = (1..=e.steps).map(|t| e.masked_steps.contains(&t)).collect();
+    let masked = diagnose_dem::masked(other);
     let ok = |i: usize| runs.get(&i).and_then(|r| r.as_ref().ok());
     let base_members: Vec<(Vec<[f64; 2]>, f64)> = base_top
         .iter()

@@ -72,7 +72,8 @@ pub fn ensemble_file(cfg: &Resolved) -> PathBuf {
     cfg.run_dir.join("sample").join("ensemble.h5")
 }
 
-fn hash(parts: &[&str]) -> String {
+/// SHA-256 (hex) of `parts`, each followed by a separator (the input keys of stage files).
+pub(crate) fn hash(parts: &[&str]) -> String {
     let mut h = Sha256::new();
     for p in parts {
         h.update(p.as_bytes());
