@@ -60,6 +60,25 @@ fn map_of(m: &StandinModel, t: &Twin, e: &Ensemble) -> MismatchMap {
     .unwrap()
 }
 
+/// The whole loop on a stand-in twin (the base calibrated here), rows `masked` left out.
+fn diagnose_twin(
+    m: &StandinModel,
+    t: &Twin,
+    masked: &[bool],
+    opts: &DiagnoseOptions,
+) -> super::procedure::Diagnosis {
+    diagnose(
+        m,
+        &StandinModel::base_prior(),
+        &t.observed,
+        masked,
+        &t.noise.frozen(),
+        None,
+        opts,
+    )
+    .unwrap()
+}
+
 #[test]
 fn gate_passes_base_twins_and_flags_a_mechanism_twin() {
     for seed in [21, 22] {
@@ -170,18 +189,7 @@ fn loop_extends_a_mechanism_twin_and_stops_on_a_base_twin() {
     let opts = DiagnoseOptions::default();
     let (m, t) = twin(SuiteLayout::TwoStress, &[("membrane", &[0.25])], 51);
     let masked = vec![false; t.layout.n_rows()];
-    let run = || {
-        diagnose(
-            &m,
-            &StandinModel::base_prior(),
-            &t.observed,
-            &masked,
-            &t.noise.frozen(),
-            None,
-            &opts,
-        )
-        .unwrap()
-    };
+    let run = || diagnose_twin(&m, &t, &masked, &opts);
     let d = run();
     assert_eq!(d.verdict, Verdict::Extended);
     assert_eq!(d.added, vec!["membrane".to_string()]);
@@ -214,16 +222,7 @@ fn loop_extends_a_mechanism_twin_and_stops_on_a_base_twin() {
     assert!(r.text().contains("membrane"));
 
     let (m, t) = twin(SuiteLayout::TwoStress, &[], 52);
-    let d = diagnose(
-        &m,
-        &StandinModel::base_prior(),
-        &t.observed,
-        &masked,
-        &t.noise.frozen(),
-        None,
-        &opts,
-    )
-    .unwrap();
+    let d = diagnose_twin(&m, &t, &masked, &opts);
     assert_eq!(d.verdict, Verdict::NoDiscrepancy);
     assert!(d.added.is_empty() && d.rounds.len() == 1);
     let r = report::build(&d, &t.layout);
@@ -375,16 +374,7 @@ fn stored_trajectories_extend_without_rerun_and_agree_with_a_rerun() {
         rerun_base: false,
         ..DiagnoseOptions::default()
     };
-    let d = diagnose(
-        &m,
-        &StandinModel::base_prior(),
-        &t.observed,
-        &vec![false; n],
-        &t.noise.frozen(),
-        None,
-        &opts,
-    )
-    .unwrap();
+    let d = diagnose_twin(&m, &t, &vec![false; n], &opts);
     assert_eq!(d.verdict, Verdict::Extended, "{:?}", d.rounds[0].tried);
     assert_eq!(d.added, vec!["end_artefact".to_string()]);
     assert!(report::build(&d, &t.layout)
@@ -397,16 +387,12 @@ fn unexplained_flag_at_one_stress_ends_ambiguous_and_asks_for_another_stress() {
     // Cohesion at one stress is absorbed by the friction; in this twin the gate still flags
     // (noise), no candidate has support, and the loop must not add anything.
     let (m, t) = twin(SuiteLayout::OneStress, &[("cohesion", &[8.0])], 200_003);
-    let d = diagnose(
+    let d = diagnose_twin(
         &m,
-        &StandinModel::base_prior(),
-        &t.observed,
+        &t,
         &[false; 100],
-        &t.noise.frozen(),
-        None,
         &super::twin_suite::SuiteOptions::reduced().diagnose,
-    )
-    .unwrap();
+    );
     assert!(!d.rounds[0].gate.passed);
     assert_eq!(d.verdict, Verdict::Ambiguous);
     assert!(d.added.is_empty());
@@ -433,16 +419,7 @@ fn confounded_pair_ties_at_one_stress_and_a_second_stress_resolves_it() {
     let run = |layout: SuiteLayout| {
         let (m, t) = twin(layout, &hidden, 61);
         let masked = vec![false; t.layout.n_rows()];
-        let d = diagnose(
-            &m,
-            &StandinModel::base_prior(),
-            &t.observed,
-            &masked,
-            &t.noise.frozen(),
-            None,
-            &opts,
-        )
-        .unwrap();
+        let d = diagnose_twin(&m, &t, &masked, &opts);
         (d, t)
     };
     let (d, t) = run(SuiteLayout::OneStress);
