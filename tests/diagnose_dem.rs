@@ -1,5 +1,6 @@
 //! `demcal diagnose` on a DEM calibration's stage files, proven on DEM twins: a small real
-//! calibration (200 grains, 24 particles, 20 loading steps), then recordings made by the DEM
+//! calibration (200 grains, 24 particles, 20 loading steps) whose weights diagnose must
+//! reproduce from the stored trajectories, then recordings made by the DEM
 //! itself from the best particle, with a hidden measurement mechanism (found, its value
 //! recovered, ln BF > 3) or without one (no discrepancy), and the figures and report.
 
@@ -47,14 +48,25 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
     let out = run(d, &["run"]);
     assert!(out.status.success(), "{}", stderr(&out));
 
-    // The real recording: whatever it finds, the JSON names the verdict and the ensemble.
+    // The real recording: diagnose re-weights the stored trajectories under the frozen noise,
+    // which is the filter's here, so its best particle and ln evidence are the filter's.
     let real = diagnose_json(d, "data/toyoura_dtc_0.2MPa_obs100_HM.dat");
-    let verdict = real["report"]["verdict"].as_str().unwrap();
-    assert!(
-        ["no_discrepancy", "extended", "ambiguous"].contains(&verdict),
-        "{verdict}"
-    );
     assert_eq!(real["particles"], 24);
+    let out = demcal(d, &["inspect", "stages/filter/N200/step_020.h5", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let filt: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(
+        real["best_particle"],
+        filt["filter"]["top_particles"][0]["particle"]
+    );
+    let (ln_z, ln_z_filter) = (
+        real["base_log_evidence"].as_f64().unwrap(),
+        filt["filter"]["log_evidence"].as_f64().unwrap(),
+    );
+    assert!(
+        (ln_z - ln_z_filter).abs() <= 1e-9 * ln_z_filter.abs(),
+        "{ln_z} vs the filter's {ln_z_filter}"
+    );
     let best = real["best_particle"].as_u64().unwrap().to_string();
 
     // A DEM twin of the best particle with hidden membrane penetration of 0.3 %.

@@ -187,7 +187,11 @@ pub fn stored_histories(
 }
 
 /// The stored calibration of `grains` grains as a weighted ensemble under the frozen noise.
-pub fn stored_ensemble(cfg: &Resolved, grains: usize) -> Result<(Ensemble, Vec<(usize, String)>)> {
+pub fn stored_ensemble(
+    cfg: &Resolved,
+    grains: usize,
+    noise: &FrozenNoise,
+) -> Result<(Ensemble, Vec<Failure>)> {
     let samples = sample::load(cfg)?;
     let n = samples.parameters.len();
     let (histories, failed) = stored_histories(cfg, grains, n)?;
@@ -198,7 +202,7 @@ pub fn stored_ensemble(cfg: &Resolved, grains: usize) -> Result<(Ensemble, Vec<(
         histories,
         &observed(cfg),
         masked(cfg),
-        &frozen_noise(cfg)?,
+        noise,
     )
     .map_err(|e| Error::failed(format!("N{grains}: {e}")))?;
     Ok((e, failed))
@@ -220,6 +224,9 @@ pub struct DemDiagnosis {
     pub best_particle: usize,
     /// ESS of the base posterior under the frozen noise.
     pub base_ess: f64,
+    /// ln p(y) of the base calibration under the frozen noise (the filter's ln evidence at
+    /// the last step when the filter's noise is this one).
+    pub base_log_evidence: f64,
     /// Tempering exponent of the base sensitivities' regression (1: the posterior weights;
     /// below 1 when the posterior rests on too few particles for a regression).
     pub sensitivity_tempering: f64,
@@ -230,14 +237,14 @@ pub struct DemDiagnosis {
 /// Diagnose the calibration of `grains` grains (reading its stage files) and predict the
 /// recordings of `diagnose.predict`. Returns the result and the full diagnosis.
 pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
-    let (ensemble, failed) = stored_ensemble(cfg, grains)?;
+    let noise = frozen_noise(cfg)?;
+    let (ensemble, failed) = stored_ensemble(cfg, grains, &noise)?;
     let names = ensemble.param_names.clone();
     let model = DemModel {
         layout: layout(cfg),
         names,
         run: None,
     };
-    let noise = frozen_noise(cfg)?;
     let opts = DiagnoseOptions {
         rerun_base: false,
         ..Default::default()
@@ -246,6 +253,7 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let particles = ensemble.len();
     let base_ess = ensemble.ess();
     let best_particle = ensemble.best_index();
+    let base_log_evidence = ensemble.log_evidence;
     let (_, sensitivity_tempering) =
         crate::diagnose::sensitivity::regression_weights(&ensemble, ensemble.param_names.len())
             .map_err(|e| Error::failed(format!("diagnose N{grains}: {e}")))?;
@@ -277,6 +285,7 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
             failed_particles: failed,
             best_particle,
             base_ess,
+            base_log_evidence,
             sensitivity_tempering,
             report: rep,
             predictions,
