@@ -21,14 +21,24 @@ pub struct Cli {
     /// Override a configuration key, e.g. --set filter.particles=64 (repeatable).
     #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// The pass of an iterative calibration the stage commands work on (`compact`, `shear`,
+    /// `merge`, `filter`, `status`; `assimilate --from-step`): 1 (default) is the pass from
+    /// the prior, k >= 2 the one in <run>/iterations/N<g>/iteration_<k>.
+    #[arg(long, global = true, value_name = "K")]
+    pub iteration: Option<usize>,
     #[command(subcommand)]
     pub command: Command,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// The whole pipeline on the configuration: every stage in order, resuming from the files.
-    Run,
+    /// The whole pipeline on the configuration: every stage in order, resuming from the files;
+    /// writes <run>/summary.json.
+    Run {
+        /// Print the summary as JSON (the content of <run>/summary.json).
+        #[arg(long)]
+        json: bool,
+    },
     /// Make the stress-free packings, one per grain count (or import one from YADE).
     Prepare {
         /// Import a YADE text packing (`##PERIODIC:: lx ly lz`, then `x y z r` lines).
@@ -73,9 +83,10 @@ pub enum Command {
         #[arg(long)]
         grains: Option<usize>,
     },
-    /// Compaction, then shear and filter step after step; resumes from the files.
+    /// Compaction, then shear and filter step after step, pass after pass; resumes from the
+    /// files; writes <run>/summary.json.
     Assimilate {
-        /// Recompute from this loading step on (needs the states of the step before).
+        /// Recompute from this loading step on (of pass --iteration, default 1).
         #[arg(long)]
         from_step: Option<usize>,
         /// Stop after this loading step (default: experiment.steps).

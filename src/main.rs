@@ -10,8 +10,14 @@ use demcal::{config, stages};
 
 fn run(cli: Cli) -> Result<()> {
     let load = || config::load(&cli.config, &cli.sets, cli.run_dir.as_deref());
+    let iteration = cli.iteration;
+    if iteration.is_some() && !takes_iteration(&cli.command) {
+        return Err(Error::input(
+            "--iteration goes with compact, shear, merge, filter, assimilate, status and slurm script",
+        ));
+    }
     match &cli.command {
-        Command::Run => {
+        Command::Run { json } => {
             let cfg = load()?;
             for p in stages::prepare::run_missing(&cfg)? {
                 println!(
@@ -21,23 +27,12 @@ fn run(cli: Cli) -> Result<()> {
                     p.packing.void_ratio()
                 );
             }
-            for c in stages::assimilate::run(&cfg, None, None)? {
-                print!("{}", report::calibration(&c));
-            }
-        }
-        Command::Sample => {
-            let cfg = load()?;
-            let (path, e) = stages::sample::run(&cfg)?;
-            println!(
-                "wrote {}: {} particles x {} parameters",
-                path.display(),
-                e.parameters.len(),
-                e.names.len()
-            );
+            calibrate(&cfg, None, None, *json)?;
         }
         Command::Compact { particles, grains } => {
             let cfg = load()?;
             for g in stages::select_grains(&cfg, *grains)? {
+                let cfg = pass(&cfg, g, iteration)?;
                 let s = match particles {
                     Some(r) => stages::dem_steps::run_part(&cfg, g, 0, r.clone())?,
                     None => stages::dem_steps::run_step(&cfg, g, 0)?,
@@ -58,6 +53,7 @@ fn run(cli: Cli) -> Result<()> {
                 )));
             }
             for g in stages::select_grains(&cfg, *grains)? {
+                let cfg = pass(&cfg, g, iteration)?;
                 let s = match particles {
                     Some(r) => stages::dem_steps::run_part(&cfg, g, *step, r.clone())?,
                     None => stages::dem_steps::run_step(&cfg, g, *step)?,
@@ -74,6 +70,7 @@ fn run(cli: Cli) -> Result<()> {
                 )));
             }
             for g in stages::select_grains(&cfg, *grains)? {
+                let cfg = pass(&cfg, g, iteration)?;
                 let m = stages::parts::merge(&cfg, g, *step)?;
                 println!("{}", report::merged(&m));
             }
@@ -81,13 +78,18 @@ fn run(cli: Cli) -> Result<()> {
         Command::Filter { step, grains } => {
             let cfg = load()?;
             for g in stages::select_grains(&cfg, *grains)? {
+                let cfg = pass(&cfg, g, iteration)?;
                 let f = stages::filter_step::run(&cfg, g, *step)?;
                 println!(
-                    "wrote {}: ESS {:.2}, ln evidence {:.3}, failed {}",
+                    "wrote {}: ESS {:.2}, ln evidence {:.3}, failed {}{}",
                     f.path.display(),
                     f.report.ess,
                     f.report.log_evidence,
-                    f.report.n_failed
+                    f.report.n_failed,
+                    match f.pruned.len() {
+                        0 => String::new(),
+                        p => format!(", {p} pruned after this step"),
+                    }
                 );
             }
         }
@@ -100,9 +102,26 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(e) = executor {
                 cfg.config.run.executor = (*e).into();
             }
-            for c in stages::assimilate::run(&cfg, *from_step, *to_step)? {
-                print!("{}", report::calibration(&c));
+            let from = from_step.map(|step| stages::iterations::FromStep {
+                iteration: iteration.unwrap_or(1),
+                step,
+            });
+            if iteration.is_some() && from.is_none() {
+                return Err(Error::input(
+                    "assimilate --iteration K goes with --from-step t (pass K from step t); without it every pass resumes from its files",
+                ));
             }
+            calibrate(&cfg, from, *to_step, false)?;
+        }
+        Command::Sample => {
+            let cfg = load()?;
+            let (path, e) = stages::sample::run(&cfg)?;
+            println!(
+                "wrote {}: {} particles x {} parameters",
+                path.display(),
+                e.parameters.len(),
+                e.names.len()
+            );
         }
         Command::Status => {
             let cfg = load()?;
@@ -110,6 +129,7 @@ fn run(cli: Cli) -> Result<()> {
                 "{}",
                 report::status(&stages::cluster::status::status(&cfg)?)
             );
+            print!("{}", report::iterations(&stages::iterations::progress(&cfg)?));
         }
         Command::Slurm {
             command: SlurmCommand::Script { step, grains, out },
@@ -125,13 +145,25 @@ fn run(cli: Cli) -> Result<()> {
                 Some(s) => vec![*s],
                 None => (0..=steps).collect(),
             };
+            let grains = stages::select_grains(&cfg, *grains)?;
+            let cfg = match iteration {
+                Some(k) if k > 1 => match grains.as_slice() {
+                    [g] => pass(&cfg, *g, Some(k))?,
+                    _ => {
+                        return Err(Error::input(
+                            "--iteration K with several packings: add --grains G (each grain count iterates on its own)",
+                        ))
+                    }
+                },
+                _ => cfg,
+            };
             let dir = out
                 .clone()
                 .unwrap_or_else(|| stages::cluster::scripts::default_dir(&cfg));
             let files = stages::cluster::scripts::write_scripts(
                 &cfg,
                 &dir,
-                &stages::select_grains(&cfg, *grains)?,
+                &grains,
                 &list,
                 step.is_none(),
             )?;
@@ -336,6 +368,51 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Run (or resume) the calibration, print its summary and write `<run>/summary.json`.
+fn calibrate(
+    cfg: &config::Resolved,
+    from: Option<stages::iterations::FromStep>,
+    to_step: Option<usize>,
+    json: bool,
+) -> Result<()> {
+    let results = stages::iterations::run(cfg, from, to_step)?;
+    if results.is_empty() {
+        return Ok(());
+    }
+    let path = stages::iterations::summary::write(cfg, &results)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&stages::iterations::summary::to_json(cfg, &results))
+                .map_err(|e| Error::failed(e.to_string()))?
+        );
+    } else {
+        for c in &results {
+            print!("{}", report::calibration_result(c));
+        }
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The configuration of pass `iteration` (default 1) of the `grains`-grain calibration.
+fn pass(cfg: &config::Resolved, grains: usize, iteration: Option<usize>) -> Result<config::Resolved> {
+    stages::iterations::manifest::pass_config(cfg, grains, iteration.unwrap_or(1))
+}
+
+fn takes_iteration(c: &Command) -> bool {
+    matches!(
+        c,
+        Command::Compact { .. }
+            | Command::Shear { .. }
+            | Command::Merge { .. }
+            | Command::Filter { .. }
+            | Command::Assimilate { .. }
+            | Command::Status
+            | Command::Slurm { .. }
+    )
 }
 
 fn main() {

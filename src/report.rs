@@ -1,7 +1,7 @@
 //! The text the binary prints at the end of a stage (formatting only).
 
-use demcal::config::Executor;
-use demcal::stages::assimilate::Calibration;
+use demcal::config::{Executor, Weighting};
+use demcal::stages::iterations::{CalibrationResult, PassProgress};
 use demcal::stages::cluster::status::{JobLine, Status};
 use demcal::stages::dem_steps::StepSummary;
 use demcal::stages::parts::Merged;
@@ -17,14 +17,49 @@ pub fn step(s: &StepSummary) -> String {
     )
 }
 
-pub fn calibration(c: &Calibration) -> String {
+/// The closing summary of an iterative calibration: the passes, the best particle, the
+/// posterior at the stated noise.
+pub fn calibration_result(c: &CalibrationResult) -> String {
+    let tempered = match c.weighting {
+        Weighting::Posterior => String::new(),
+        Weighting::Tempered => format!(
+            " (TEMPERED: GrainLearning's weights, beta {:.3e}; not a posterior at the stated noise)",
+            c.tempering_exponent
+        ),
+    };
     let mut t = format!(
-        "\nCalibration on {} grains, loading steps 1..{}: ESS {:.2}, ln evidence {:.3}, {} particle(s) failed, {:.0} s\n",
-        c.grains, c.last_step, c.ess, c.log_evidence, c.failed, c.wall_s
+        "\nCalibration on {} grains: {} passes, {} DEM runs, {} DEM steps, {:.0} s; ESS {:.1}, ln evidence {:.2}{tempered}{}\n",
+        c.grains,
+        c.iterations.len(),
+        c.dem_runs,
+        c.dem_steps,
+        c.wall_s,
+        c.ess,
+        c.log_evidence,
+        if c.converged { "; stop rule met" } else { "" },
     );
     t += &format!(
-        "  {:<20} {:>12} {:>12} {:>12} {:>12}\n",
-        "parameter", "mean", "std", "2.5 %", "97.5 %"
+        "  {:>4} {:>9} {:>10} {:>8} {:>12} {:>10} {:>10} {:>7} {:>7} {:>8}\n",
+        "pass", "particles", "beta", "ESS", "ln evidence", "RMSE q", "RMSE ev %", "failed", "pruned", "wall s"
+    );
+    for r in &c.iterations {
+        t += &format!(
+            "  {:>4} {:>9} {:>10.3e} {:>8.1} {:>12.2} {:>10.4} {:>10.4} {:>7} {:>7} {:>8.0}\n",
+            r.iteration,
+            r.particles,
+            r.proposal_beta,
+            r.ess,
+            r.log_evidence,
+            r.best_rmse_stress_ratio,
+            100.0 * r.best_rmse_volumetric_strain,
+            r.failed,
+            r.pruned,
+            r.cumulative_wall_s
+        );
+    }
+    t += &format!(
+        "  {:<20} {:>12} {:>12} {:>12} {:>12} {:>12}\n",
+        "parameter", "mean", "sd", "5 %", "95 %", "best"
     );
     for p in &c.summary.params {
         let q = |prob: f64| {
@@ -35,23 +70,23 @@ pub fn calibration(c: &Calibration) -> String {
                 .unwrap_or(f64::NAN)
         };
         t += &format!(
-            "  {:<20} {:>12.4} {:>12.4} {:>12.4} {:>12.4}\n",
+            "  {:<20} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4}\n",
             p.name,
             p.mean,
             p.std,
-            q(0.025),
-            q(0.975)
+            q(0.05),
+            q(0.95),
+            c.best.parameters.get(&p.name).copied().unwrap_or(f64::NAN)
         );
     }
-    if let Some(best) = c.summary.top.first() {
-        let vals: Vec<String> = best.params.iter().map(|v| format!("{v:.4}")).collect();
-        t += &format!(
-            "  best particle #{} (weight {:.3}): [{}]\n",
-            best.index,
-            best.weight,
-            vals.join(", ")
-        );
-    }
+    t += &format!(
+        "  best particle: iteration {} particle {}: RMSE {:.4} in stress ratio, {:.4} % in eps_v (unmasked steps)\n  posterior: {}\n",
+        c.best.iteration,
+        c.best.particle,
+        c.best.rmse_stress_ratio,
+        100.0 * c.best.rmse_volumetric_strain,
+        c.posterior_file.display()
+    );
     t
 }
 
@@ -146,6 +181,23 @@ pub fn status(s: &Status) -> String {
         job_lines(&mut t, "running", &j.running);
         job_lines(&mut t, "failed", &j.failed);
         job_lines(&mut t, "recorded as failed", &j.recorded);
+    }
+    t
+}
+
+/// The passes after the first of an iterative calibration, for `demcal status`.
+pub fn iterations(passes: &[PassProgress]) -> String {
+    let mut t = String::new();
+    for p in passes {
+        let c = &p.chain;
+        let done = match c.done_through {
+            None => "compaction not done".to_string(),
+            Some(k) => format!("loading steps done: {k} of {}", c.steps),
+        };
+        t += &format!(
+            "N{} iteration {}: {done}; {} of {} particles failed or pruned\n",
+            c.grains, p.iteration, c.failed, c.particles
+        );
     }
     t
 }

@@ -21,8 +21,14 @@ pub struct Resolved {
     pub path: PathBuf,
     /// Folder relative paths in the configuration resolve against.
     pub base_dir: PathBuf,
-    /// Run directory after `--run-dir` and path resolution.
+    /// Folder of the stage files: the run directory, or inside it the folder of one pass
+    /// after the first of an iterative calibration (`iterations/N<g>/iteration_<k>`).
     pub run_dir: PathBuf,
+    /// The run directory itself (after `--run-dir` and path resolution): packings, the
+    /// calibration's pooled files, `run.json`.
+    pub root_dir: PathBuf,
+    /// The pass these stage files belong to, when it is not the first.
+    pub iteration: Option<IterationScope>,
     /// The recording on the loading steps.
     pub recording: crate::experiment::Recording,
     /// The file's text and the overrides, to point later errors at where a value came from.
@@ -84,6 +90,49 @@ impl Resolved {
     pub fn config_sha256(&self) -> String {
         self.sections_sha256(&Section::ALL)
     }
+}
+
+/// A pass after the first of an iterative calibration: its number, its grain count (each
+/// grain count iterates on its own) and the hash of its manifest (the proposal it draws
+/// from), which enters the key of its ensemble and so of every file made from it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct IterationScope {
+    pub number: usize,
+    pub grains: usize,
+    pub manifest_sha256: String,
+}
+
+impl Resolved {
+    /// The configuration of pass `number` >= 2 of the `grains`-grain calibration: its stage
+    /// files in their own folder, its particle count, `manifest_sha256` in its keys.
+    pub fn for_iteration(&self, number: usize, grains: usize, manifest_sha256: &str) -> Resolved {
+        let mut out = self.clone();
+        out.run_dir = iteration_dir(&self.root_dir, grains, number);
+        out.config.packings.grains = vec![grains];
+        out.config.filter.particles = self
+            .config
+            .filter
+            .particles_per_iteration
+            .unwrap_or(self.config.filter.particles);
+        out.iteration = Some(IterationScope {
+            number,
+            grains,
+            manifest_sha256: manifest_sha256.to_string(),
+        });
+        out
+    }
+
+    /// The pass these stage files belong to (1: the first, in the run directory itself).
+    pub fn iteration_number(&self) -> usize {
+        self.iteration.as_ref().map_or(1, |i| i.number)
+    }
+}
+
+/// `<run>/iterations/N<g>/iteration_<k>`: the stage files of pass k >= 2.
+pub fn iteration_dir(root: &Path, grains: usize, number: usize) -> PathBuf {
+    root.join("iterations")
+        .join(format!("N{grains}"))
+        .join(format!("iteration_{number:02}"))
 }
 
 /// The configuration's sections, for stage input hashes.
@@ -172,7 +221,9 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
         config,
         path: path.to_path_buf(),
         base_dir,
+        root_dir: run_dir.clone(),
         run_dir,
+        iteration: None,
         recording,
         text,
         sets: sets.to_vec(),

@@ -360,6 +360,11 @@ pub enum NoiseKind {
 pub struct NoiseTerm {
     pub kind: NoiseKind,
     pub value: f64,
+    /// Standard deviation of the model's own error, in the observable's units, added in
+    /// quadrature to the measurement's (`value`): the likelihood's sigma^2 = value^2 +
+    /// model_error^2. `demcal diagnose` weighs misfits against the measurement alone.
+    #[serde(default)]
+    pub model_error: f64,
 }
 
 /// Observation noise, per observable (diagonal covariance, or with `correlation`).
@@ -381,14 +386,17 @@ impl Default for Noise {
             stress_ratio: NoiseTerm {
                 kind: NoiseKind::Absolute,
                 value: 0.04,
+                model_error: 0.0,
             },
             volumetric_strain: NoiseTerm {
                 kind: NoiseKind::Absolute,
                 value: 0.0009,
+                model_error: 0.0,
             },
             radial_strain: NoiseTerm {
                 kind: NoiseKind::Absolute,
                 value: 0.0009,
+                model_error: 0.0,
             },
             correlation: None,
         }
@@ -413,11 +421,67 @@ pub struct Filter {
     /// Observables in the likelihood (DISCREPANCY.md: eps_r is nearly redundant given eps_a).
     pub observables: Vec<Observable>,
     pub noise: Noise,
-    /// Iterations of resampling the parameter space (1 = the paper's single pass).
+    /// Passes at most: pass 1 from the prior, each later one from a proposal fitted to the
+    /// passes before (1 = the paper's single pass; `docs/calibration.md`).
     pub iterations: usize,
+    /// Particles of each pass after the first (absent: `particles`).
+    pub particles_per_iteration: Option<usize>,
+    /// How the proposal of the next pass is fitted.
+    pub proposal: ProposalSettings,
+    /// Stop before `iterations` once the pooled posterior's ESS at the stated noise reaches
+    /// this (absent: run every pass).
+    pub stop_ess: Option<f64>,
+    /// Stop shearing particles whose fit has fallen hopelessly behind (absent: never).
+    pub pruning: Option<Pruning>,
+    /// The final weights: `posterior` (every pass pooled at the stated noise) or `tempered`
+    /// (GrainLearning's: the last pass, ESS-targeted; for comparison only).
+    pub weighting: Weighting,
     /// ESS/N the covariance is scaled to reach (GrainLearning); absent: fixed noise model.
     pub ess_target: Option<f64>,
     pub seed: u64,
+}
+
+/// The proposal of a pass after the first: a weighted kernel density fitted to the pooled
+/// posterior tempered until its ESS reaches `ess_fraction` x the pass's particles.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProposalSettings {
+    pub ess_fraction: f64,
+    /// Multiplies Scott's kernel bandwidth.
+    pub bandwidth_factor: f64,
+    /// Share of the prior in the proposal (keeps every importance weight bounded).
+    pub defensive_fraction: f64,
+}
+
+impl Default for ProposalSettings {
+    fn default() -> Self {
+        ProposalSettings {
+            ess_fraction: 0.3,
+            bandwidth_factor: 1.0,
+            defensive_fraction: 0.1,
+        }
+    }
+}
+
+/// Pruning: after `after_step`, a particle whose cumulative ln likelihood at the stated
+/// noise is more than `log_likelihood_gap` below the best at that step (of its pass or the
+/// passes before) stops shearing.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pruning {
+    pub after_step: usize,
+    pub log_likelihood_gap: f64,
+}
+
+/// The final weights of a calibration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Weighting {
+    /// Every particle of every pass, deterministic-mixture weights at the stated noise.
+    #[default]
+    Posterior,
+    /// GrainLearning's: the last pass alone, its noise scaled to an ESS target (tempered).
+    Tempered,
 }
 
 impl Default for Filter {
@@ -428,6 +492,11 @@ impl Default for Filter {
             observables: vec![Observable::StressRatio, Observable::VolumetricStrain],
             noise: Noise::default(),
             iterations: 1,
+            particles_per_iteration: None,
+            proposal: ProposalSettings::default(),
+            stop_ess: None,
+            pruning: None,
+            weighting: Weighting::Posterior,
             ess_target: None,
             seed: 1,
         }

@@ -220,12 +220,7 @@ pub fn check(c: &Config) -> Problems {
             "expected at least one particle".into(),
         ));
     }
-    if f.iterations != 1 {
-        p.push((
-            "filter.iterations".into(),
-            format!("got {}; the pipeline runs the paper's single pass (1): iterative resampling is not wired into the stages yet", f.iterations),
-        ));
-    }
+    iterations(&mut p, f);
     if f.observables.is_empty() {
         p.push((
             "filter.observables".into(),
@@ -453,6 +448,72 @@ mod tests {
         }
         for bad in ["", "1h", "1:2:3:4", "-1", "1-", "a-1", "1:xx", "1 hour"] {
             assert!(!valid_time_limit(bad), "{bad}");
+        }
+    }
+}
+
+/// The iterative calibration's keys (`filter.iterations` and what goes with it).
+fn iterations(p: &mut Vec<(String, String)>, f: &crate::config::Filter) {
+    if f.iterations == 0 || f.iterations > 99 {
+        p.push((
+            "filter.iterations".into(),
+            format!("expected 1..=99 passes, got {}", f.iterations),
+        ));
+    }
+    if f.particles_per_iteration == Some(0) {
+        p.push((
+            "filter.particles_per_iteration".into(),
+            "expected at least one particle".into(),
+        ));
+    }
+    let q = &f.proposal;
+    if !(q.ess_fraction > 0.0 && q.ess_fraction <= 1.0) {
+        p.push((
+            "filter.proposal.ess_fraction".into(),
+            format!("expected a fraction in (0, 1], got {}", q.ess_fraction),
+        ));
+    }
+    positive(
+        p,
+        "filter.proposal.bandwidth_factor",
+        q.bandwidth_factor,
+        "bandwidth factor",
+    );
+    if !(q.defensive_fraction > 0.0 && q.defensive_fraction < 1.0) {
+        p.push((
+            "filter.proposal.defensive_fraction".into(),
+            format!(
+                "expected a share of the prior in (0, 1) (0 would leave importance weights unbounded), got {}",
+                q.defensive_fraction
+            ),
+        ));
+    }
+    if let Some(e) = f.stop_ess {
+        if !(e >= 1.0 && e.is_finite()) {
+            p.push((
+                "filter.stop_ess".into(),
+                format!("expected an effective sample size >= 1, got {e}"),
+            ));
+        }
+    }
+    if let Some(r) = &f.pruning {
+        if !(r.log_likelihood_gap > 0.0 && r.log_likelihood_gap.is_finite()) {
+            p.push((
+                "filter.pruning.log_likelihood_gap".into(),
+                format!("expected a positive gap in nats, got {}", r.log_likelihood_gap),
+            ));
+        }
+    }
+    for (name, t) in [
+        ("stress_ratio", &f.noise.stress_ratio),
+        ("volumetric_strain", &f.noise.volumetric_strain),
+        ("radial_strain", &f.noise.radial_strain),
+    ] {
+        if !(t.model_error >= 0.0 && t.model_error.is_finite()) {
+            p.push((
+                format!("filter.noise.{name}.model_error"),
+                format!("expected a standard deviation >= 0, got {}", t.model_error),
+            ));
         }
     }
 }

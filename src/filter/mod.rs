@@ -15,12 +15,14 @@
 //! - [`update`]: [`FilterState`] and the log-space weight update, ESS, evidence.
 //! - [`summary`]: weighted mean, std, quantiles, marginal densities, top particles.
 //! - [`resample`]: systematic resampling and a weighted-KDE proposal with importance weights.
+//! - [`iterate`]: passes pooled by deterministic-mixture weights, tempered proposals, pruning.
 //! - [`model`]: the [`ForwardModel`] trait and [`run_filter`] for models cheap to run whole.
 //!
 //! Every public type derives `Serialize`/`Deserialize` so a caller can store a filter state and
 //! resume it bit-for-bit. Weights of failed particles are `-inf` in log space; they are written
 //! as `null` by serde (JSON has no infinity) and read back as `-inf`.
 
+pub mod iterate;
 pub mod model;
 pub mod noise;
 pub mod prior;
@@ -30,12 +32,16 @@ pub mod summary;
 pub mod update;
 
 mod linalg;
-mod serde_log;
+pub(crate) mod serde_log;
 mod sobol_table;
 
 #[cfg(test)]
 mod validation_tests;
 
+pub use iterate::{
+    next_proposal, pooled_posterior, Pass, PooledPosterior, PooledSample, Proposal, ProposalFit,
+    ProposalRule, PruneRule,
+};
 pub use model::{
     filter_trajectories, run_filter, run_filter_with, simulate_ensemble, CovScale, FilterRun,
     ForwardModel, LogWeights, ParticleFailure, RunOptions,

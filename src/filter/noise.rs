@@ -13,6 +13,10 @@
 //!   `scale_with_max`, the largest value of observable j over the recording (numpy `max`, not
 //!   `max |.|`, as GrainLearning does). Note `sigma` scales the variance, not the std.
 //!
+//! A per-observable `model_error` adds the model's own error in quadrature (Kennedy &
+//! O'Hagan 2001: the discrepancy and, for a DEM, its scatter between equally valid packings
+//! and round-off; see `docs/calibration.md`).
+//!
 //! Steps are 0-based indices into the recording here (`observations[t]`).
 
 use serde::{Deserialize, Serialize};
@@ -39,6 +43,10 @@ pub struct ObservableNoise {
     /// Lower bound on the standard deviation (observable units); 0 = none.
     #[serde(default)]
     pub min_sigma: f64,
+    /// Standard deviation of the model's own error (observable units), added in quadrature:
+    /// sigma^2 = sigma_measurement^2 + model_error^2; 0 = none.
+    #[serde(default)]
+    pub model_error: f64,
 }
 
 impl ObservableNoise {
@@ -47,6 +55,7 @@ impl ObservableNoise {
         ObservableNoise {
             kind,
             min_sigma: 0.0,
+            model_error: 0.0,
         }
     }
 }
@@ -237,6 +246,12 @@ impl NoiseModel {
                             "observable {j}: sigma or fraction must be positive and finite, got {v}"
                         ));
                     }
+                    if !(o.model_error >= 0.0 && o.model_error.is_finite()) {
+                        return bad(format!(
+                            "observable {j}: model_error must be >= 0 and finite, got {}",
+                            o.model_error
+                        ));
+                    }
                     if !(o.min_sigma >= 0.0 && o.min_sigma.is_finite()) {
                         return bad(format!(
                             "observable {j}: min_sigma must be >= 0 and finite, got {}",
@@ -322,7 +337,8 @@ impl NoiseModel {
                         NoiseKind::RelativeToMeasurement(f) => f * y[j].abs(),
                         NoiseKind::RelativeToMax(f) => f * max_abs(observations, j),
                     }
-                    .max(o.min_sigma);
+                    .max(o.min_sigma)
+                    .hypot(o.model_error);
                     if s.is_nan() || s <= 0.0 {
                         return Err(cov_err(format!(
                             "observable {j} has standard deviation 0 (its measurement is {}); \

@@ -81,6 +81,11 @@ pub struct FilterState {
     pub failed_at: Vec<Option<usize>>,
     /// True once any step used an ESS-targeted covariance scale (evidence not comparable).
     pub cov_scaled: bool,
+    /// Each particle's ln likelihood over the steps assimilated, at the covariance as given
+    /// (never scaled to an ESS target): `-inf` once it failed. Pruning and the pooling of
+    /// iterative passes read it.
+    #[serde(with = "super::serde_log", default)]
+    pub ln_likelihood: Vec<f64>,
 }
 
 /// What one step did.
@@ -124,6 +129,7 @@ impl FilterState {
             log_evidence: 0.0,
             failed_at: vec![None; n],
             cov_scaled: false,
+            ln_likelihood: vec![0.0; n],
         }
     }
 
@@ -151,6 +157,7 @@ impl FilterState {
             log_evidence: 0.0,
             failed_at: vec![None; n],
             cov_scaled: false,
+            ln_likelihood: vec![0.0; n],
         })
     }
 
@@ -158,10 +165,13 @@ impl FilterState {
     /// weights normalised (log-sum-exp 0 within 1e-9), failed particles at zero weight.
     pub fn validate(&self) -> Result<(), FilterError> {
         let bad = |s: String| Err(FilterError::InvalidInput(format!("filter state: {s}")));
-        if self.failed_at.len() != self.log_weights.len() {
+        if self.failed_at.len() != self.log_weights.len()
+            || self.ln_likelihood.len() != self.log_weights.len()
+        {
             return bad(format!(
-                "{} failure slots for {} weights",
+                "{} failure slots and {} likelihoods for {} weights",
                 self.failed_at.len(),
+                self.ln_likelihood.len(),
                 self.log_weights.len()
             ));
         }
@@ -286,9 +296,18 @@ impl FilterState {
             return Err(FilterError::AllLikelihoodsZero { step });
         }
         let new_log_weights: Vec<f64> = joint.iter().map(|j| j - increment).collect();
+        let stated: Vec<f64> = d2
+            .iter()
+            .zip(&self.ln_likelihood)
+            .map(|(d, l)| match d {
+                Some(d) => l + factor.ln_gaussian_scaled(*d, 1.0),
+                None => f64::NEG_INFINITY,
+            })
+            .collect();
 
         // Commit.
         self.log_weights = new_log_weights;
+        self.ln_likelihood = stated;
         self.log_evidence += increment;
         for &i in &newly_failed {
             self.failed_at[i] = Some(step);
@@ -341,6 +360,7 @@ impl FilterState {
         self.log_weights = lw;
         for &i in particles {
             self.failed_at[i].get_or_insert(step);
+            self.ln_likelihood[i] = f64::NEG_INFINITY;
         }
         Ok(())
     }

@@ -104,12 +104,21 @@ fn one(
         }
         report_failures(&s.outcomes, t);
         let f = filter_step::run(cfg, grains, t)?;
+        ensemble.prune(&f.pruned);
         eprintln!(
-            "N{grains} step {t:>3}/{last}: ESS {:.1}{}, ln evidence {:.2}, failed {}, {:.1} s",
+            "N{grains}{} step {t:>3}/{last}: ESS {:.1}{}, ln evidence {:.2}, failed or pruned {}{}, {:.1} s",
+            match cfg.iteration_number() {
+                1 => String::new(),
+                k => format!(" iteration {k}"),
+            },
             f.report.ess,
             if f.report.masked { " (masked)" } else { "" },
             f.report.log_evidence,
             f.report.n_failed,
+            match f.pruned.len() {
+                0 => String::new(),
+                p => format!(" ({p} pruned now)"),
+            },
             t0.elapsed().as_secs_f64()
         );
         if f.report.ess_collapsed && !collapse_told {

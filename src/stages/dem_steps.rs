@@ -31,7 +31,7 @@ pub struct StepSummary {
 
 /// The compact key of this configuration and grain count (reads the packing's header).
 pub fn compact_key(cfg: &Resolved, grains: usize) -> Result<String> {
-    let path = crate::store::packing_file::path(&cfg.run_dir, grains);
+    let path = crate::store::packing_file::path(&cfg.root_dir, grains);
     let r = Reader::open(
         &path,
         &Expect {
@@ -107,7 +107,11 @@ pub(crate) fn step_base(
     step: usize,
     simulate: bool,
 ) -> Result<StepBase> {
-    let ensemble = sample::load(cfg)?;
+    // A later pass's ensemble is drawn from its manifest the first time it is needed.
+    let ensemble = match cfg.iteration {
+        None => sample::load(cfg)?,
+        Some(_) => sample::load_or_run(cfg)?,
+    };
     let ckey = compact_key(cfg, grains)?;
     let packing = if step == 0 && simulate {
         Some(super::prepare::load(cfg, grains)?)
@@ -182,6 +186,8 @@ pub(crate) fn open_states(
 pub(crate) enum Start {
     /// Failed at an earlier step (or its state could not be restored): recorded as failed.
     Failed { reason: String, loading_step: usize },
+    /// Stopped by the pruning rule after `after_step`: recorded as pruned, never run again.
+    Pruned { after_step: usize, reason: String },
     /// Its simulation after the step before.
     Sim(Box<Simulation>),
     /// Loading step 0: compaction from the packing.
@@ -202,6 +208,10 @@ impl Start {
                 reason: reason.clone(),
                 loading_step: *loading_step,
             },
+            (Outcome::Pruned { after_step, reason }, _) => Start::Pruned {
+                after_step: *after_step,
+                reason: reason.clone(),
+            },
             (Outcome::Ok(_), Some(sim)) => Start::Sim(sim),
             (Outcome::Ok(_), None) => Start::Failed {
                 reason: "no state to continue from".into(),
@@ -216,7 +226,9 @@ impl Start {
 fn start_of(previous: &Option<Outcome>, states: Option<&Reader>, i: usize, step: usize) -> Start {
     match (previous, states) {
         (None, _) if step == 0 => Start::Compact,
-        (Some(o @ Outcome::Failed { .. }), _) => Start::after(o, None, step),
+        (Some(o @ (Outcome::Failed { .. } | Outcome::Pruned { .. })), _) => {
+            Start::after(o, None, step)
+        }
         (Some(Outcome::Ok(_)), Some(r)) => {
             match records::read_snapshot(r, &step_files::particle_group(i)).and_then(|s| {
                 Simulation::restore(&s)
@@ -236,15 +248,50 @@ fn start_of(previous: &Option<Outcome>, states: Option<&Reader>, i: usize, step:
     }
 }
 
-/// How every particle starts the loading step after `step`, restored from its files.
+/// How every particle starts the loading step after `step`, restored from its files (the
+/// particles the filter pruned after `step` start pruned).
 pub(crate) fn restore_starts(cfg: &Resolved, grains: usize, step: usize) -> Result<Vec<Start>> {
     let n = sample::load(cfg)?.parameters.len();
     let (prev, states) = previous(cfg, grains, step + 1, n, true)?;
-    Ok(prev
+    let mut starts: Vec<Start> = prev
         .iter()
         .enumerate()
         .map(|(i, p)| start_of(p, states.as_ref(), i, step + 1))
-        .collect())
+        .collect();
+    prune_starts(&mut starts, &pruned_after(cfg, grains, step)?, step);
+    Ok(starts)
+}
+
+/// The particles the filter of `step` pruned, with the reason (none without pruning).
+pub(crate) fn pruned_after(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+) -> Result<Vec<(usize, String)>> {
+    if cfg.config.filter.pruning.is_none() || step == 0 {
+        return Ok(Vec::new());
+    }
+    let ckey = compact_key(cfg, grains)?;
+    super::filter_step::read_pruned(cfg, grains, &ckey, step).map_err(|e| {
+        Error::input(format!(
+            "{e}\n  with filter.pruning, loading step {} starts from the weights of step {step}: run `demcal filter --step {step}` first",
+            step + 1
+        ))
+    })
+}
+
+/// Stop the `pruned` particles (index, reason) after `step`.
+pub(crate) fn prune_starts(starts: &mut [Start], pruned: &[(usize, String)], step: usize) {
+    for (i, reason) in pruned {
+        if let Some(s) = starts.get_mut(*i) {
+            if matches!(s, Start::Sim(_)) {
+                *s = Start::Pruned {
+                    after_step: step,
+                    reason: reason.clone(),
+                };
+            }
+        }
+    }
 }
 
 /// What one particle ended a loading step with.
@@ -283,6 +330,7 @@ pub(crate) fn advance_particles(
                 },
                 None,
             ),
+            Start::Pruned { after_step, reason } => (Outcome::Pruned { after_step, reason }, None),
             Start::Sim(sim) => advance(cfg, *sim, step),
             Start::Compact => match base.packing.as_ref() {
                 Some(p) => compact(cfg, p, &base.ensemble, i),
@@ -443,6 +491,10 @@ fn run_extent(cfg: &Resolved, grains: usize, step: usize, extent: &Extent) -> Re
     let range = extent.range(n);
     check_range(&range, n)?;
     let (prev, states) = previous(cfg, grains, step, n, true)?;
+    let pruned = match step {
+        0 => Vec::new(),
+        s => pruned_after(cfg, grains, s - 1)?,
+    };
     let cost = previous_wall(cfg, grains, step, n);
     let mut w = StepWriter::create(cfg, grains, step, &base, extent.clone(), true)?;
     let pb = progress(range.len() as u64, &format!("N{grains} step {step:>3}"));
@@ -450,7 +502,17 @@ fn run_extent(cfg: &Resolved, grains: usize, step: usize, extent: &Extent) -> Re
     for idx in all.chunks(CHUNK) {
         let starts = idx
             .iter()
-            .map(|&i| (i, start_of(&prev[i], states.as_ref(), i, step)))
+            .map(|&i| {
+                let mut one = [start_of(&prev[i], states.as_ref(), i, step)];
+                let mine: Vec<(usize, String)> = pruned
+                    .iter()
+                    .filter(|(j, _)| *j == i)
+                    .map(|(_, r)| (0, r.clone()))
+                    .collect();
+                prune_starts(&mut one, &mine, step.saturating_sub(1));
+                let [start] = one;
+                (i, start)
+            })
             .collect();
         let c: Vec<f64> = idx
             .iter()
@@ -482,7 +544,7 @@ pub fn record_failed_part(
     let mut files = StepFiles::create(cfg, grains, step, &base.key, n, &extent)?;
     for i in particles {
         let o = match &prev[i] {
-            Some(o @ Outcome::Failed { .. }) => o.clone(),
+            Some(o @ (Outcome::Failed { .. } | Outcome::Pruned { .. })) => o.clone(),
             _ => Outcome::Failed {
                 reason: reason.to_string(),
                 loading_step: step,

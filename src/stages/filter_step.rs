@@ -22,6 +22,8 @@ pub struct FilterStep {
     pub state: FilterState,
     pub report: StepReport,
     pub summary: PosteriorSummary,
+    /// Particles the pruning rule stops after this step, with the reason.
+    pub pruned: Vec<(usize, String)>,
 }
 
 /// The filter state after step t (t = 0: uniform weights over the ensemble).
@@ -33,7 +35,13 @@ pub fn read_state(
     particles: usize,
 ) -> Result<FilterState> {
     if step == 0 {
-        return Ok(FilterState::new(particles));
+        if cfg.iteration.is_none() {
+            return Ok(FilterState::new(particles));
+        }
+        // A pass drawn from a proposal starts from its importance weights prior / proposal.
+        let e = sample::load(cfg)?;
+        return FilterState::from_log_weights(e.initial_log_weights)
+            .map_err(|e| Error::input(format!("{}: {e}", layout::ensemble_file(cfg).display())));
     }
     let key = layout::filter_key(cfg, compact_key, step);
     let rerun = format!("demcal filter --step {step}");
@@ -52,6 +60,76 @@ pub fn read_state(
             r.path.display()
         ))
     })
+}
+
+/// The particles the filter of step t pruned, with the reasons.
+pub fn read_pruned(
+    cfg: &Resolved,
+    grains: usize,
+    compact_key: &str,
+    step: usize,
+) -> Result<Vec<(usize, String)>> {
+    let key = layout::filter_key(cfg, compact_key, step);
+    let rerun = format!("demcal filter --step {step}");
+    let r = Reader::open(
+        &layout::filter_file(cfg, grains, step),
+        &Expect {
+            stage: STAGE,
+            inputs_sha256: Some(&key),
+            rerun: &rerun,
+        },
+    )?;
+    let flags = r.i64_array("pruned")?.0;
+    let reasons = r.str_list("prune_reason")?;
+    Ok(flags
+        .iter()
+        .zip(reasons)
+        .enumerate()
+        .filter(|(_, (f, _))| **f != 0)
+        .map(|(i, (_, why))| (i, why))
+        .collect())
+}
+
+/// The particles to stop after `step` by `filter.pruning`: alive ones more than the gap
+/// below the best cumulative ln likelihood at this step, of this pass or the passes before
+/// (`reference`, from the ensemble); never after the last step.
+fn prune(
+    cfg: &Resolved,
+    step: usize,
+    state: &FilterState,
+    reference: Option<f64>,
+) -> Vec<(usize, String)> {
+    let Some(rule) = &cfg.config.filter.pruning else {
+        return Vec::new();
+    };
+    if step >= cfg.config.experiment.steps {
+        return Vec::new();
+    }
+    let rule = crate::filter::PruneRule {
+        after_step: rule.after_step,
+        log_likelihood_gap: rule.log_likelihood_gap,
+    };
+    let alive: Vec<f64> = state
+        .ln_likelihood
+        .iter()
+        .zip(&state.failed_at)
+        .map(|(l, f)| if f.is_none() { *l } else { f64::NEG_INFINITY })
+        .collect();
+    let best = alive
+        .iter()
+        .copied()
+        .chain(reference)
+        .fold(f64::NEG_INFINITY, f64::max);
+    rule.select(step, &alive, best)
+        .into_iter()
+        .map(|i| {
+            let why = format!(
+                "pruned after loading step {step}: ln likelihood {:.1} is more than {} below the best {best:.1}",
+                alive[i], rule.log_likelihood_gap
+            );
+            (i, why)
+        })
+        .collect()
 }
 
 /// True when the weights of step t exist for this configuration.
@@ -139,8 +217,21 @@ pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
         &SummaryOptions::default(),
     )
     .map_err(|e| Error::failed(format!("loading step {step}: {e}")))?;
+    let reference = ensemble
+        .prune_reference
+        .get(step - 1)
+        .copied()
+        .filter(|r| r.is_finite());
+    let pruned = prune(cfg, step, &state, reference);
     let key = layout::filter_key(cfg, &ckey, step);
-    let path = write(cfg, grains, step, &key, &state, &report, &summary)?;
+    let path = write(
+        cfg,
+        grains,
+        step,
+        &key,
+        (&state, &report, &summary),
+        &pruned,
+    )?;
     let timing = serde_json::json!({ "stage": STAGE, "step": step, "wall_s": started.elapsed().as_secs_f64() });
     store::write_atomically(
         &layout::timing_file(&path),
@@ -151,18 +242,17 @@ pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
         state,
         report,
         summary,
+        pruned,
     })
 }
 
-#[allow(clippy::too_many_arguments)]
 fn write(
     cfg: &Resolved,
     grains: usize,
     step: usize,
     key: &str,
-    state: &FilterState,
-    report: &StepReport,
-    summary: &PosteriorSummary,
+    (state, report, summary): (&FilterState, &StepReport, &PosteriorSummary),
+    pruned: &[(usize, String)],
 ) -> Result<PathBuf> {
     let header = super::header(cfg, STAGE, key)?;
     let w = Writer::create(&layout::filter_file(cfg, grains, step), &header)?;
@@ -188,6 +278,27 @@ fn write(
         "normalised log weights (-inf: failed)",
     )?;
     root.f64_array("weight", &[n], &state.weights(), "1", "normalised weights")?;
+    root.f64_array(
+        "ln_likelihood",
+        &[n],
+        &state.ln_likelihood,
+        "1",
+        "ln likelihood of each particle over the steps so far, at the noise as stated (-inf: failed or pruned)",
+    )?;
+    let mut flags = vec![0i64; n];
+    let mut reasons = vec![String::new(); n];
+    for (i, why) in pruned {
+        flags[*i] = 1;
+        reasons[*i] = why.clone();
+    }
+    root.i64_array(
+        "pruned",
+        &[n],
+        &flags,
+        "1",
+        "1: stopped by filter.pruning after this step",
+    )?;
+    root.str_list("prune_reason", &reasons, "why a particle was pruned here")?;
     let d = summary.params.len();
     let names: Vec<String> = summary.params.iter().map(|p| p.name.clone()).collect();
     root.str_list("parameter_names", &names, "order of the posterior columns")?;

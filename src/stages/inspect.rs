@@ -7,6 +7,9 @@ use std::path::Path;
 
 /// A summary of any demcal file, as JSON (printed as text unless `--json`).
 pub fn summarize(path: &Path) -> Result<Value> {
+    if path.extension().is_some_and(|e| e == "json") {
+        return manifest_summary(path);
+    }
     let r = Reader::open_any(path)?;
     let mut out = Map::new();
     out.insert("file".into(), json!(path.display().to_string()));
@@ -57,6 +60,12 @@ pub fn summarize(path: &Path) -> Result<Value> {
             out.insert(
                 "ensemble".into(),
                 json!({
+                    "iteration": r.u64_attr("", "iteration").unwrap_or(1),
+                    "drawn_from": if r.u64_attr("", "iteration").unwrap_or(1) > 1 {
+                        "the proposal of the iteration's manifest (calibration/N<g>/iteration_<k>.json); initial_log_weight = ln(prior/proposal)"
+                    } else {
+                        "the prior, with the low-discrepancy sampler"
+                    },
                     "particles": e.parameters.len(),
                     "sampler": r.str_attr("", "sampler").unwrap_or_default(),
                     "parameters": e.names,
@@ -79,13 +88,18 @@ pub fn summarize(path: &Path) -> Result<Value> {
                 json!({
                     "loading_step": r.u64_attr("", "step").unwrap_or(0),
                     "particles": o.len(),
-                    "failed": o.len() - ok.len(),
+                    "failed": o.iter().filter(|x| matches!(x, super::records::Outcome::Failed { .. })).count(),
+                    "pruned": o.iter().filter(|x| matches!(x, super::records::Outcome::Pruned { .. })).count(),
+                    "not_running": not_running(&o),
                     "mean_stress_ratio": mean(&|r| r.stress_ratio),
                     "mean_volumetric_strain": mean(&|r| r.volumetric_strain),
                     "mean_void_ratio": mean(&|r| r.void_ratio),
                     "dem_steps": ok.iter().map(|r| r.dem_steps).sum::<u64>(),
                 }),
             );
+        }
+        super::iterations::pool::STAGE => {
+            out.insert("posterior".into(), posterior_summary(&r)?);
         }
         _ => {}
     }
@@ -158,6 +172,15 @@ fn datasets(r: &Reader, group: &str) -> Result<Vec<Value>> {
 /// The summary as the text a person reads.
 pub fn render_text(s: &Value) -> String {
     let g = |k: &str| s.get(k).and_then(|v| v.as_str()).unwrap_or("").to_string();
+    if g("stage") == "iteration manifest" {
+        let mut t = format!("{}\n", g("file"));
+        for (k, v) in s.as_object().into_iter().flatten() {
+            if k != "file" {
+                t += &format!("  {k}: {v}\n");
+            }
+        }
+        return t;
+    }
     let mut t = format!(
         "{}\n  stage: {}   schema: {}   demcal {}\n  created (run start): {}\n  config sha256: {}\n  inputs sha256: {}\n",
         g("file"),
@@ -229,7 +252,7 @@ pub fn render_text(s: &Value) -> String {
             );
         }
     }
-    for key in ["ensemble", "step"] {
+    for key in ["ensemble", "step", "posterior"] {
         if let Some(v) = s.get(key) {
             t += &format!("  {key}: {v}\n");
         }
@@ -246,4 +269,80 @@ pub fn render_text(s: &Value) -> String {
         }
     }
     t
+}
+
+/// The failed and pruned particles of an outcomes file, with their step and reason.
+fn not_running(o: &[super::records::Outcome]) -> Vec<Value> {
+    use super::records::Outcome;
+    o.iter()
+        .enumerate()
+        .filter_map(|(i, x)| match x {
+            Outcome::Ok(_) => None,
+            Outcome::Failed {
+                reason,
+                loading_step,
+            } => Some(json!({"particle": i, "status": "failed", "at_step": loading_step, "reason": reason})),
+            Outcome::Pruned { after_step, reason } => Some(
+                json!({"particle": i, "status": "pruned", "after_step": after_step, "reason": reason}),
+            ),
+        })
+        .collect()
+}
+
+/// The pooled posterior of an iterative calibration: passes, ESS, evidence, best particle.
+fn posterior_summary(r: &Reader) -> Result<Value> {
+    let lw = r.f64_array("log_weight")?.0;
+    let ln_l = r.f64_array("ln_likelihood")?.0;
+    let it = r.i64_array("iteration")?.0;
+    let particle = r.i64_array("particle")?.0;
+    let status = r.i64_array("status")?.0;
+    let (params, shape) = r.f64_array("parameters")?;
+    let names = r.str_list("parameter_names")?;
+    let d = shape.get(1).copied().unwrap_or(1).max(1);
+    let best = (0..ln_l.len())
+        .filter(|&i| ln_l[i].is_finite())
+        .max_by(|&a, &b| ln_l[a].total_cmp(&ln_l[b]));
+    let count = |c: i64| status.iter().filter(|&&s| s == c).count();
+    Ok(json!({
+        "what": "every particle of every iteration, weighted at the stated noise by deterministic-mixture importance weights (docs/calibration.md); weighting 'tempered' is GrainLearning's, for comparison",
+        "iterations": r.u64_attr("", "iterations")?,
+        "particles": lw.len(),
+        "finished": count(0),
+        "failed": count(1),
+        "pruned": count(2),
+        "weighting": r.str_attr("", "weighting")?,
+        "tempering_exponent": r.f64_attr("", "tempering_exponent")?,
+        "ess": r.f64_attr("", "ess")?,
+        "log_evidence": r.f64_attr("", "log_evidence")?,
+        "iteration_particles": r.i64_array("iteration_particles")?.0,
+        "best": best.map(|i| json!({
+            "iteration": it[i],
+            "particle": particle[i],
+            "ln_likelihood": ln_l[i],
+            "weight": lw[i].exp(),
+            "parameters": names.iter().cloned().zip(params[i * d..(i + 1) * d].iter().map(|v| json!(v))).collect::<Map<String, Value>>(),
+        })),
+    }))
+}
+
+/// An iteration manifest (`calibration/N<g>/iteration_<k>.json`).
+fn manifest_summary(path: &Path) -> Result<Value> {
+    let bytes = std::fs::read(path).map_err(|e| {
+        crate::error::Error::input(format!("{}: cannot read: {e}", path.display()))
+    })?;
+    let m = super::iterations::manifest::read_bytes(path, &bytes)?;
+    Ok(json!({
+        "file": path.display().to_string(),
+        "stage": "iteration manifest",
+        "what": "written before the iteration's work starts: the proposal its particles are drawn from, fitted to the iterations before it, and the reference the pruning rule compares with",
+        "iteration": m.iteration,
+        "grains": m.grains,
+        "particles": m.particles,
+        "proposal": m.proposal.kind(),
+        "proposal_beta": m.beta,
+        "proposal_fit_ess": m.fit_ess,
+        "posterior_ess_before": m.posterior_ess,
+        "fitted_to": m.inputs.len(),
+        "sha256": super::sha256_hex(&bytes),
+    }))
 }

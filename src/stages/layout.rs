@@ -118,14 +118,40 @@ pub fn packing_key(cfg: &Resolved, grains: usize, imported_sha256: Option<&str>)
     ])
 }
 
-/// The ensemble depends on the priors and the sampler.
+/// The ensemble depends on the priors and the sampler; the ensemble of a pass after the
+/// first also on its number and its manifest (the proposal it draws from).
 pub fn ensemble_key(cfg: &Resolved) -> String {
     let f = &cfg.config.filter;
-    hash(&[
-        "ensemble",
-        &json(&cfg.config.priors),
-        &json(&(f.particles, f.sampler, f.seed, f.iterations)),
-    ])
+    match &cfg.iteration {
+        None => hash(&[
+            "ensemble",
+            &json(&cfg.config.priors),
+            &json(&(f.particles, f.sampler, f.seed)),
+        ]),
+        Some(it) => hash(&[
+            "ensemble",
+            &json(&cfg.config.priors),
+            &json(&(f.particles, f.seed)),
+            &it.number.to_string(),
+            &it.manifest_sha256,
+        ]),
+    }
+}
+
+/// What pruning decides from: its rule and everything the likelihood depends on (empty
+/// without pruning, so the DEM's files then never depend on the likelihood).
+fn pruning_inputs(cfg: &Resolved) -> String {
+    let f = &cfg.config.filter;
+    match &f.pruning {
+        None => String::new(),
+        Some(p) => hash(&[
+            "pruning",
+            &json(p),
+            &json(&(&f.observables, &f.noise)),
+            &json(&cfg.config.experiment.masked_steps),
+            &cfg.recording.sha256,
+        ]),
+    }
 }
 
 /// Loading step 0 (compaction) depends on the ensemble, the packing file and the DEM settings.
@@ -147,6 +173,7 @@ pub fn shear_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
         compact_key,
         &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
         &step.to_string(),
+        &pruning_inputs(cfg),
     ])
 }
 
@@ -162,5 +189,6 @@ pub fn filter_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
         &json(&e.masked_steps),
         &cfg.recording.sha256,
         &step.to_string(),
+        &pruning_inputs(cfg),
     ])
 }

@@ -13,6 +13,7 @@ pub mod export;
 pub mod figures;
 pub mod filter_step;
 pub mod inspect;
+pub mod iterations;
 pub mod layout;
 pub mod parallel;
 pub mod parts;
@@ -37,7 +38,7 @@ pub fn header(cfg: &Resolved, stage: &str, inputs_sha256: &str) -> Result<Header
         stage: stage.to_string(),
         config_sha256: cfg.config_sha256(),
         inputs_sha256: inputs_sha256.to_string(),
-        created_utc: store::run_started_utc(&cfg.run_dir)?,
+        created_utc: store::run_started_utc(&cfg.root_dir)?,
     })
 }
 

@@ -57,7 +57,7 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
             )));
         }
         let hdr = packing_header(cfg, n, Some(&sha256_hex(&bytes)))?;
-        let path = packing_file::write(&packing_file::path(&cfg.run_dir, n), &hdr, &packing, None)?;
+        let path = packing_file::write(&packing_file::path(&cfg.root_dir, n), &hdr, &packing, None)?;
         return Ok(vec![Prepared { path, packing }]);
     }
     let mut out = Vec::new();
@@ -81,7 +81,7 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
         };
         let packing = spatially_sorted(packing);
         let path = packing_file::write(
-            &packing_file::path(&cfg.run_dir, n),
+            &packing_file::path(&cfg.root_dir, n),
             &hdr,
             &packing,
             grading,
@@ -93,7 +93,7 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
 
 /// The packing file `prepare` wrote for `grains`, checked against the configuration.
 pub fn load(cfg: &Resolved, grains: usize) -> Result<Packing> {
-    let path = packing_file::path(&cfg.run_dir, grains);
+    let path = packing_file::path(&cfg.root_dir, grains);
     // A YADE import hashes the imported file too, so only the stage is checked here and the
     // packing section separately below.
     let p = packing_file::read(&path, None)?;
@@ -118,7 +118,7 @@ pub fn run_missing(cfg: &Resolved) -> Result<Vec<Prepared>> {
         .cloned()
         .filter(|&n| {
             let key = super::layout::packing_key(cfg, n, None);
-            packing_file::read(&packing_file::path(&cfg.run_dir, n), Some(&key)).is_err()
+            packing_file::read(&packing_file::path(&cfg.root_dir, n), Some(&key)).is_err()
         })
         .collect();
     if missing.is_empty() {

@@ -16,6 +16,9 @@ pub enum Outcome {
         reason: String,
         loading_step: usize,
     },
+    /// Stopped by the pruning rule after loading step `after_step` (its fit had fallen
+    /// hopelessly behind): not sheared since, zero weight, its steps up to then kept.
+    Pruned { after_step: usize, reason: String },
 }
 
 impl Outcome {
@@ -28,7 +31,7 @@ impl Outcome {
     pub fn record(&self) -> Option<&LoadingStepRecord> {
         match self {
             Outcome::Ok(r) => Some(r),
-            Outcome::Failed { .. } => None,
+            Outcome::Failed { .. } | Outcome::Pruned { .. } => None,
         }
     }
 }
@@ -114,7 +117,8 @@ const COLUMNS: [(&str, &str, &str, Getter); 16] = [
 ];
 
 /// Write the outcomes of every particle as columns (NaN for failed particles), with `status`
-/// (0 ok, 1 failed), `failure_reason` and `failed_at_step`.
+/// (0 ok, 1 failed, 2 pruned), `failure_reason` and `failed_at_step` (for a pruned one: the
+/// first step it did not run).
 pub fn write_outcomes(node: &Node, outcomes: &[Outcome]) -> Result<()> {
     let n = outcomes.len();
     for (name, units, desc, get) in COLUMNS {
@@ -126,20 +130,24 @@ pub fn write_outcomes(node: &Node, outcomes: &[Outcome]) -> Result<()> {
     }
     let status: Vec<i64> = outcomes
         .iter()
-        .map(|o| matches!(o, Outcome::Failed { .. }) as i64)
+        .map(|o| match o {
+            Outcome::Ok(_) => 0,
+            Outcome::Failed { .. } => 1,
+            Outcome::Pruned { .. } => 2,
+        })
         .collect();
     node.i64_array(
         "status",
         &[n],
         &status,
         "1",
-        "0: ok, 1: failed (weight zero from then on)",
+        "0: ok, 1: failed, 2: pruned (weight zero from then on)",
     )?;
     let reasons: Vec<String> = outcomes
         .iter()
         .map(|o| match o {
             Outcome::Ok(_) => String::new(),
-            Outcome::Failed { reason, .. } => reason.clone(),
+            Outcome::Failed { reason, .. } | Outcome::Pruned { reason, .. } => reason.clone(),
         })
         .collect();
     node.str_list(
@@ -152,6 +160,7 @@ pub fn write_outcomes(node: &Node, outcomes: &[Outcome]) -> Result<()> {
         .map(|o| match o {
             Outcome::Ok(_) => -1,
             Outcome::Failed { loading_step, .. } => *loading_step as i64,
+            Outcome::Pruned { after_step, .. } => *after_step as i64 + 1,
         })
         .collect();
     node.i64_array(
@@ -181,6 +190,12 @@ pub fn read_outcomes(r: &Reader) -> Result<Vec<Outcome>> {
     }
     Ok((0..n)
         .map(|i| {
+            if status[i] == 2 {
+                return Outcome::Pruned {
+                    after_step: (at[i] - 1).max(0) as usize,
+                    reason: reasons[i].clone(),
+                };
+            }
             if status[i] != 0 {
                 return Outcome::Failed {
                     reason: reasons[i].clone(),

@@ -49,6 +49,11 @@ impl Resident {
         self.next
     }
 
+    /// Stop the particles the filter pruned after the step just run.
+    pub fn prune(&mut self, pruned: &[(usize, String)]) {
+        dem_steps::prune_starts(&mut self.starts, pruned, self.next.saturating_sub(1));
+    }
+
     /// Run the next loading step for every particle, longest first, and write its outcomes
     /// file and, with `with_states`, its states file.
     pub fn advance(

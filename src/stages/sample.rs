@@ -17,14 +17,38 @@ pub struct Ensemble {
     /// Points of the unit cube the parameters were mapped from.
     pub unit: Vec<Vec<f64>>,
     pub parameters: Vec<Vec<f64>>,
+    /// ln(prior / proposal) of each particle: the filter's initial weights (0 in pass 1).
+    pub initial_log_weights: Vec<f64>,
+    /// Per loading step (index t-1), the best cumulative ln likelihood of the passes before
+    /// (`-inf` in pass 1): the reference of the pruning rule.
+    pub prune_reference: Vec<f64>,
 }
 
-/// Draw the ensemble and write it.
+/// Draw the ensemble and write it: pass 1 from the prior with the low-discrepancy sampler,
+/// a later pass from the proposal of its manifest.
 pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
     let prior = setup::prior(cfg)?;
     let f = &cfg.config.filter;
-    let unit = crate::filter::sample_unit(setup::sampler(cfg), f.particles, prior.dim(), f.seed)
-        .map_err(|e| cfg.key_error("filter.sampler", &e.to_string()))?;
+    let steps = cfg.config.experiment.steps;
+    let (unit, initial_log_weights, prune_reference) = match &cfg.iteration {
+        None => {
+            let unit = crate::filter::sample_unit(setup::sampler(cfg), f.particles, prior.dim(), f.seed)
+                .map_err(|e| cfg.key_error("filter.sampler", &e.to_string()))?;
+            let n = unit.len();
+            (unit, vec![0.0; n], vec![f64::NEG_INFINITY; steps])
+        }
+        Some(it) => {
+            let m = super::iterations::manifest::read(cfg, it)?;
+            let mut rng = crate::rng::Rng::derive(f.seed, it.number as u64);
+            let unit = m.draw(f.particles, prior.dim(), &mut rng);
+            let lw = unit
+                .iter()
+                .map(|u| m.proposal.ln_density(u).map(|l| -l))
+                .collect::<std::result::Result<Vec<f64>, _>>()
+                .map_err(|e| Error::failed(e.to_string()))?;
+            (unit, lw, m.prune_reference.clone())
+        }
+    };
     let parameters = prior
         .map_unit_samples(&unit)
         .map_err(|e| Error::failed(e.to_string()))?;
@@ -32,6 +56,8 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         names: PARAM_NAMES.iter().map(|s| s.to_string()).collect(),
         unit,
         parameters,
+        initial_log_weights,
+        prune_reference,
     };
     let path = layout::ensemble_file(cfg);
     let w = Writer::create(
@@ -41,7 +67,7 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
     let root = w.root();
     let (n, d) = (e.parameters.len(), e.names.len());
     root.u64_attr("particles", n as u64)?;
-    root.u64_attr("iteration", 1)?;
+    root.u64_attr("iteration", cfg.iteration_number() as u64)?;
     root.u64_attr("seed", f.seed)?;
     root.str_attr("sampler", &format!("{:?}", f.sampler).to_lowercase())?;
     root.str_list(
@@ -88,6 +114,20 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         "prior upper bounds",
     )?;
     root.str_list("prior_kind", &kinds, "uniform or loguniform")?;
+    root.f64_array(
+        "initial_log_weight",
+        &[n],
+        &e.initial_log_weights,
+        "1",
+        "ln(prior / proposal) of each particle: the filter's weights before step 1",
+    )?;
+    root.f64_array(
+        "prune_reference",
+        &[e.prune_reference.len()],
+        &e.prune_reference,
+        "1",
+        "best cumulative ln likelihood after each loading step in the passes before (-inf: none)",
+    )?;
     Ok((w.commit()?, e))
 }
 
@@ -119,10 +159,22 @@ pub fn read(r: &Reader) -> Result<Ensemble> {
         )));
     }
     let rows = |v: Vec<f64>| v.chunks(d).map(|c| c.to_vec()).collect::<Vec<_>>();
+    let (initial_log_weights, _) = r.f64_array("initial_log_weight")?;
+    let (prune_reference, _) = r.f64_array("prune_reference")?;
+    if initial_log_weights.len() != ps[0] {
+        return Err(Error::input(format!(
+            "{}: {} initial weights for {} particles",
+            r.path.display(),
+            initial_log_weights.len(),
+            ps[0]
+        )));
+    }
     Ok(Ensemble {
         names,
         unit: rows(u),
         parameters: rows(p),
+        initial_log_weights,
+        prune_reference,
     })
 }
 

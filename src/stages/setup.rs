@@ -130,11 +130,14 @@ pub fn noise_model(cfg: &Resolved) -> Result<NoiseModel> {
                 Observable::VolumetricStrain => &n.volumetric_strain,
                 Observable::RadialStrain => &n.radial_strain,
             };
-            ObservableNoise::new(match t.kind {
-                CfgNoise::Absolute => NoiseKind::Absolute(t.value),
-                CfgNoise::RelativeToMeasurement => NoiseKind::RelativeToMeasurement(t.value),
-                CfgNoise::RelativeToMax => NoiseKind::RelativeToMax(t.value),
-            })
+            ObservableNoise {
+                model_error: t.model_error,
+                ..ObservableNoise::new(match t.kind {
+                    CfgNoise::Absolute => NoiseKind::Absolute(t.value),
+                    CfgNoise::RelativeToMeasurement => NoiseKind::RelativeToMeasurement(t.value),
+                    CfgNoise::RelativeToMax => NoiseKind::RelativeToMax(t.value),
+                })
+            }
         })
         .collect();
     let correlation = n.correlation.clone();

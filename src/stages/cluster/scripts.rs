@@ -18,7 +18,13 @@ pub struct Launch {
     /// Shell text that runs demcal (already quoted).
     pub demcal: String,
     pub config: PathBuf,
+    /// The run directory the jobs are given (`--run-dir`).
     pub run_dir: PathBuf,
+    /// The folder of this pass's stage files (the run directory for pass 1), which holds
+    /// the executor's own files.
+    pub stage_dir: PathBuf,
+    /// The pass the jobs work on (`--iteration`; none for pass 1).
+    pub iteration: Option<usize>,
     pub sets: Vec<String>,
 }
 
@@ -56,7 +62,9 @@ impl Launch {
         Ok(Launch {
             demcal,
             config: absolute(&cfg.path)?,
-            run_dir: absolute(&cfg.run_dir)?,
+            run_dir: absolute(&cfg.root_dir)?,
+            stage_dir: absolute(&cfg.run_dir)?,
+            iteration: cfg.iteration.as_ref().map(|i| i.number),
             sets: cfg.sets().to_vec(),
         })
     }
@@ -70,6 +78,10 @@ impl Launch {
             "--run-dir".into(),
             sh(&self.run_dir.display().to_string()),
         ];
+        if let Some(k) = self.iteration {
+            words.push("--iteration".into());
+            words.push(k.to_string());
+        }
         for s in &self.sets {
             words.push("--set".into());
             words.push(sh(s));
@@ -81,7 +93,7 @@ impl Launch {
 
     /// The executor's folder of this run.
     pub fn slurm_dir(&self) -> PathBuf {
-        self.run_dir.join("slurm")
+        self.stage_dir.join("slurm")
     }
     pub fn scripts_dir(&self) -> PathBuf {
         self.slurm_dir().join("scripts")
@@ -94,7 +106,7 @@ impl Launch {
 /// The tag in this run's job names: a short hash of the run directory, so that two runs of
 /// one user never mix up their jobs.
 pub fn tag(launch: &Launch) -> String {
-    let h = Sha256::digest(launch.run_dir.display().to_string().as_bytes());
+    let h = Sha256::digest(launch.stage_dir.display().to_string().as_bytes());
     crate::config::hex(&h)[..8].to_string()
 }
 

@@ -56,7 +56,7 @@ pub struct Status {
     pub slurm: Option<SlurmStatus>,
 }
 
-fn chain_status(cfg: &Resolved, grains: usize) -> ChainStatus {
+pub fn chain_status(cfg: &Resolved, grains: usize) -> ChainStatus {
     let steps = cfg.config.experiment.steps;
     let particles = cfg.config.filter.particles;
     let ckey = dem_steps::compact_key(cfg, grains).ok();

@@ -1,0 +1,400 @@
+//! The calibration as passes (`filter.iterations`; `docs/calibration.md`): pass 1 draws
+//! from the prior; each later pass draws from a proposal fitted to every pass before it,
+//! runs through the same stage files (in `<run>/iterations/N<g>/iteration_<k>/`), and the
+//! posterior pools them all at the stated noise (`filter::iterate`).
+//!
+//! One iteration is four readable steps, as in GrainLearning: fit the proposal (from the
+//! files of the passes before), write its manifest, run the pass (sample, compact, then
+//! shear + filter step after step, pruning on the way), pool. Every step is a function of
+//! files, so a calibration killed anywhere resumes with the same bytes.
+
+pub mod manifest;
+pub mod pool;
+pub mod summary;
+
+use crate::config::{Executor, Resolved, Weighting};
+use crate::error::{Error, Result};
+use crate::filter::{
+    iterate::tempered, next_proposal, KdeProposal, PosteriorSummary, Proposal, ProposalOptions,
+    ProposalRule,
+};
+use crate::stages::{assimilate, setup};
+use manifest::Manifest;
+use pool::{PassRecord, Status};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One pass in the summary of a calibration.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct IterationRow {
+    pub iteration: usize,
+    pub particles: usize,
+    /// `prior` (pass 1) or `kde`.
+    pub proposal: String,
+    /// Tempering exponent of the weights the proposal was fitted to (1 for pass 1).
+    pub proposal_beta: f64,
+    /// ESS and ln evidence of the pooled posterior after this pass, at the stated noise.
+    pub ess: f64,
+    pub log_evidence: f64,
+    /// The best particle so far (largest likelihood): its RMSE over the unmasked steps.
+    pub best_rmse_stress_ratio: f64,
+    pub best_rmse_volumetric_strain: f64,
+    pub failed: usize,
+    pub pruned: usize,
+    pub dem_steps: u64,
+    /// Wall seconds of this pass and of the calibration up to its end.
+    pub wall_s: f64,
+    pub cumulative_wall_s: f64,
+}
+
+/// The particle of largest likelihood at the stated noise over every pass.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BestParticle {
+    pub iteration: usize,
+    pub particle: usize,
+    pub parameters: BTreeMap<String, f64>,
+    pub ln_likelihood: f64,
+    pub rmse_stress_ratio: f64,
+    /// A fraction.
+    pub rmse_volumetric_strain: f64,
+}
+
+/// Where an iterative calibration of one grain count ended.
+#[derive(Clone, Debug)]
+pub struct CalibrationResult {
+    pub grains: usize,
+    pub weighting: Weighting,
+    /// 1 for `posterior`; the exponent of GrainLearning's ESS-targeted last pass otherwise.
+    pub tempering_exponent: f64,
+    pub iterations: Vec<IterationRow>,
+    pub ess: f64,
+    pub log_evidence: f64,
+    pub best: BestParticle,
+    pub summary: PosteriorSummary,
+    pub dem_runs: usize,
+    pub dem_steps: u64,
+    pub wall_s: f64,
+    /// `filter.stop_ess` was reached (false without a stop rule).
+    pub converged: bool,
+    pub posterior_file: std::path::PathBuf,
+}
+
+/// Where a command asked the calibration to start again: pass `iteration` from `step`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FromStep {
+    pub iteration: usize,
+    pub step: usize,
+}
+
+/// Run (or resume) the calibration of every grain count: every pass up to
+/// `filter.iterations` or the stop rule. `to_step` < experiment.steps runs the first pass
+/// only (the passes after it need it whole).
+pub fn run(
+    cfg: &Resolved,
+    from: Option<FromStep>,
+    to_step: Option<usize>,
+) -> Result<Vec<CalibrationResult>> {
+    let last = assimilate::check_steps(cfg, from.map(|f| f.step), to_step)?;
+    let k_max = cfg.config.filter.iterations;
+    if let Some(f) = from {
+        if f.iteration == 0 || f.iteration > k_max {
+            return Err(Error::input(format!(
+                "--iteration {}: expected 1..={k_max} (filter.iterations)",
+                f.iteration
+            )));
+        }
+    }
+    let from_in = |k: usize| from.filter(|f| f.iteration == k).map(|f| f.step);
+    assimilate::run(cfg, from_in(1), to_step)?;
+    if last < cfg.config.experiment.steps {
+        if k_max > 1 {
+            eprintln!("--to-step {last}: pass 1 only; the later passes need it whole");
+        }
+        return Ok(Vec::new());
+    }
+    let mut out = Vec::new();
+    for &g in &cfg.config.packings.grains {
+        out.push(calibrate(cfg, g, last, &from_in)?);
+    }
+    Ok(out)
+}
+
+/// Passes 2.. of the `grains`-grain calibration after pass 1, then the pooled result.
+fn calibrate(
+    cfg: &Resolved,
+    grains: usize,
+    last: usize,
+    from_in: &dyn Fn(usize) -> Option<usize>,
+) -> Result<CalibrationResult> {
+    let first = manifest::Manifest {
+        iteration: 1,
+        grains,
+        particles: cfg.config.filter.particles,
+        proposal: Proposal::Prior,
+        beta: 1.0,
+        fit_ess: f64::NAN,
+        posterior_ess: f64::NAN,
+        prune_reference: vec![f64::NEG_INFINITY; last],
+        inputs: Vec::new(),
+    };
+    manifest::write(&cfg.root_dir, &first)?;
+    let mut records = vec![pool::read_pass(cfg, grains, last)?];
+    let mut manifests = vec![first];
+    let mut rows = vec![row(cfg, last, &records, &manifests)?];
+    log_row(grains, &rows[0]);
+    let mut converged = stop(cfg, &rows[0]);
+    for k in 2..=cfg.config.filter.iterations {
+        if converged {
+            break;
+        }
+        let m = next_manifest(cfg, grains, k, last, &records, &manifests)?;
+        eprintln!(
+            "N{grains} iteration {k}: {} particles from a proposal fitted at beta {:.3e} (ESS {:.1}); pooled ESS so far {:.1}",
+            m.particles, m.beta, m.fit_ess, m.posterior_ess
+        );
+        let sha = manifest::write(&cfg.root_dir, &m)?;
+        let cfg_k = cfg.for_iteration(k, grains, &sha);
+        run_pass(&cfg_k, from_in(k), last)?;
+        records.push(pool::read_pass(&cfg_k, grains, last)?);
+        manifests.push(m);
+        rows.push(row(cfg, last, &records, &manifests)?);
+        log_row(grains, rows.last().expect("a row per pass"));
+        converged = stop(cfg, rows.last().expect("a row per pass"));
+    }
+    result(cfg, grains, last, records, manifests, rows, converged)
+}
+
+/// One pass after the first, with the configured executor.
+fn run_pass(cfg_k: &Resolved, from_step: Option<usize>, last: usize) -> Result<()> {
+    let to = Some(last);
+    match cfg_k.config.run.executor {
+        Executor::Slurm => crate::stages::cluster::run(cfg_k, from_step, to).map(|_| ()),
+        Executor::Local => assimilate::run(cfg_k, from_step, to).map(|_| ()),
+    }
+}
+
+fn stop(cfg: &Resolved, r: &IterationRow) -> bool {
+    cfg.config.filter.stop_ess.is_some_and(|s| r.ess >= s)
+}
+
+fn log_row(grains: usize, r: &IterationRow) {
+    eprintln!(
+        "N{grains} iteration {}: pooled ESS {:.1}, ln evidence {:.2}; best RMSE {:.4} (stress ratio), {:.4} % (eps_v); {} failed, {} pruned; {:.0} s ({:.0} s in all)",
+        r.iteration,
+        r.ess,
+        r.log_evidence,
+        r.best_rmse_stress_ratio,
+        100.0 * r.best_rmse_volumetric_strain,
+        r.failed,
+        r.pruned,
+        r.wall_s,
+        r.cumulative_wall_s
+    );
+}
+
+/// The manifest of pass `k`: its proposal fitted to the passes before (pooled and
+/// tempered; GrainLearning's way with `weighting: tempered`) and pruning's reference.
+fn next_manifest(
+    cfg: &Resolved,
+    grains: usize,
+    k: usize,
+    last: usize,
+    records: &[PassRecord],
+    manifests: &[Manifest],
+) -> Result<Manifest> {
+    let f = &cfg.config.filter;
+    let particles = f.particles_per_iteration.unwrap_or(f.particles);
+    let kde = ProposalOptions {
+        bandwidth_factor: f.proposal.bandwidth_factor,
+        min_std: 1e-3,
+        defensive_fraction: f.proposal.defensive_fraction,
+    };
+    let fail = |e: crate::filter::FilterError| {
+        Error::failed(format!("N{grains} iteration {k}: fitting the proposal: {e}"))
+    };
+    let (passes, samples) = pool::pooled_inputs(records, manifests)?;
+    let (proposal, beta, fit_ess, posterior_ess) = match f.weighting {
+        Weighting::Posterior => {
+            let rule = ProposalRule {
+                ess_fraction: f.proposal.ess_fraction,
+                kde,
+            };
+            let fit = next_proposal(&passes, &samples, particles, &rule).map_err(fail)?;
+            (fit.proposal, fit.beta, fit.ess, fit.posterior_ess)
+        }
+        Weighting::Tempered => {
+            let prev = records.last().expect("pass 1 is done");
+            let target = f.ess_target.unwrap_or(0.3) * prev.particles() as f64;
+            let zeros = vec![0.0; prev.particles()];
+            let (beta, lw) = tempered(&prev.ln_likelihood, &zeros, target).map_err(fail)?;
+            let q = KdeProposal::fit(&prev.unit, &lw, &kde).map_err(fail)?;
+            let post = crate::filter::pooled_posterior(&passes, &samples).map_err(fail)?;
+            (
+                Proposal::Kde(q),
+                beta,
+                crate::filter::iterate::ess(&lw),
+                post.ess,
+            )
+        }
+    };
+    Ok(Manifest {
+        iteration: k,
+        grains,
+        particles,
+        proposal,
+        beta,
+        fit_ess,
+        posterior_ess,
+        prune_reference: prune_reference(records, last),
+        inputs: records.iter().map(|r| r.key.clone()).collect(),
+    })
+}
+
+/// Per loading step, the best cumulative ln likelihood among the particles of `records`
+/// that finished every step.
+fn prune_reference(records: &[PassRecord], last: usize) -> Vec<f64> {
+    (0..last)
+        .map(|t| {
+            records
+                .iter()
+                .flat_map(|r| {
+                    r.status
+                        .iter()
+                        .zip(&r.cumulative[t])
+                        .filter(|(s, _)| **s == Status::Ok)
+                        .map(|(_, c)| *c)
+                })
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect()
+}
+
+/// The best particle (largest likelihood) of `records`: (pass index, particle).
+fn best_of(records: &[PassRecord]) -> Option<(usize, usize)> {
+    let mut best: Option<(usize, usize, f64)> = None;
+    for (k, r) in records.iter().enumerate() {
+        for (i, l) in r.ln_likelihood.iter().enumerate() {
+            if l.is_finite() && best.is_none_or(|b| *l > b.2) {
+                best = Some((k, i, *l));
+            }
+        }
+    }
+    best.map(|(k, i, _)| (k, i))
+}
+
+fn row(
+    cfg: &Resolved,
+    last: usize,
+    records: &[PassRecord],
+    manifests: &[Manifest],
+) -> Result<IterationRow> {
+    let r = records.last().expect("a pass");
+    let (post, _) = pool::final_weights(cfg, records, manifests)?;
+    let rmse = best_of(records)
+        .and_then(|(k, i)| pool::rmse(cfg, &records[k].histories[i], last))
+        .unwrap_or([f64::NAN; 2]);
+    let m = manifests.last().expect("a manifest per pass");
+    Ok(IterationRow {
+        iteration: r.iteration,
+        particles: r.particles(),
+        proposal: m.proposal.kind().to_string(),
+        proposal_beta: m.beta,
+        ess: post.ess,
+        log_evidence: post.log_evidence,
+        best_rmse_stress_ratio: rmse[0],
+        best_rmse_volumetric_strain: rmse[1],
+        failed: r
+            .status
+            .iter()
+            .filter(|s| matches!(s, Status::Failed { .. }))
+            .count(),
+        pruned: r
+            .status
+            .iter()
+            .filter(|s| matches!(s, Status::Pruned { .. }))
+            .count(),
+        dem_steps: r.dem_steps.iter().sum(),
+        wall_s: r.wall_s,
+        cumulative_wall_s: records.iter().map(|r| r.wall_s).sum(),
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn result(
+    cfg: &Resolved,
+    grains: usize,
+    last: usize,
+    records: Vec<PassRecord>,
+    manifests: Vec<Manifest>,
+    iterations: Vec<IterationRow>,
+    converged: bool,
+) -> Result<CalibrationResult> {
+    let (posterior_file, post, beta) =
+        pool::write_posterior(cfg, grains, last, &records, &manifests)?;
+    let (k, i) = best_of(&records)
+        .ok_or_else(|| Error::failed(format!("N{grains}: every particle failed or was pruned")))?;
+    let r = &records[k];
+    let rmse = pool::rmse(cfg, &r.histories[i], last).unwrap_or([f64::NAN; 2]);
+    let best = BestParticle {
+        iteration: r.iteration,
+        particle: i,
+        parameters: setup::PARAM_NAMES
+            .iter()
+            .map(|n| n.to_string())
+            .zip(r.parameters[i].iter().copied())
+            .collect(),
+        ln_likelihood: r.ln_likelihood[i],
+        rmse_stress_ratio: rmse[0],
+        rmse_volumetric_strain: rmse[1],
+    };
+    let params: Vec<Vec<f64>> = records
+        .iter()
+        .flat_map(|r| r.parameters.iter().cloned())
+        .collect();
+    let opts = crate::filter::SummaryOptions {
+        quantiles: vec![0.05, 0.5, 0.95],
+        ..Default::default()
+    };
+    let summary = crate::filter::summarize(&setup::prior(cfg)?, &params, &post.log_weights, &opts)
+        .map_err(|e| Error::failed(format!("N{grains}: posterior summary: {e}")))?;
+    Ok(CalibrationResult {
+        grains,
+        weighting: cfg.config.filter.weighting,
+        tempering_exponent: beta,
+        ess: post.ess,
+        log_evidence: post.log_evidence,
+        best,
+        summary,
+        dem_runs: records.iter().map(|r| r.particles()).sum(),
+        dem_steps: records.iter().flat_map(|r| r.dem_steps.iter()).sum(),
+        wall_s: iterations.last().map_or(0.0, |r| r.cumulative_wall_s),
+        iterations,
+        converged,
+        posterior_file,
+    })
+}
+
+/// How far one pass after the first has come (for `demcal status`).
+#[derive(Clone, Debug)]
+pub struct PassProgress {
+    pub iteration: usize,
+    pub chain: crate::stages::cluster::status::ChainStatus,
+}
+
+/// Every pass after the first whose manifest is written, and the steps it has done.
+pub fn progress(cfg: &Resolved) -> Result<Vec<PassProgress>> {
+    let mut out = Vec::new();
+    for &g in &cfg.config.packings.grains {
+        for k in 2..=cfg.config.filter.iterations {
+            if !manifest::path(&cfg.root_dir, g, k).exists() {
+                break;
+            }
+            let c = manifest::pass_config(cfg, g, k)?;
+            out.push(PassProgress {
+                iteration: k,
+                chain: crate::stages::cluster::status::chain_status(&c, g),
+            });
+        }
+    }
+    Ok(out)
+}

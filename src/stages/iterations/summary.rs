@@ -1,0 +1,80 @@
+//! `<run>/summary.json`: what a script reads of a finished calibration, per grain count
+//! (`demcal run --json` prints the same).
+
+use super::CalibrationResult;
+use crate::config::Resolved;
+use crate::error::{Error, Result};
+use serde_json::{json, Value};
+use std::path::PathBuf;
+
+/// The summary of `results` as JSON.
+pub fn to_json(cfg: &Resolved, results: &[CalibrationResult]) -> Value {
+    let calibrations: Vec<Value> = results.iter().map(one).collect();
+    json!({
+        "demcal_version": env!("CARGO_PKG_VERSION"),
+        "recording": cfg.config.experiment.recording,
+        "contact_law": cfg.config.dem.contact_law,
+        "moment_law": cfg.config.dem.moment_law,
+        "noise": cfg.config.filter.noise,
+        "masked_steps": cfg.config.experiment.masked_steps,
+        "calibrations": calibrations,
+    })
+}
+
+fn one(c: &CalibrationResult) -> Value {
+    let posterior: serde_json::Map<String, Value> = c
+        .summary
+        .params
+        .iter()
+        .map(|p| {
+            let q = |prob: f64| {
+                p.quantiles
+                    .iter()
+                    .find(|q| (q.probability - prob).abs() < 1e-9)
+                    .map(|q| q.value)
+            };
+            (
+                p.name.clone(),
+                json!({
+                    "mean": p.mean,
+                    "sd": p.std,
+                    "median": q(0.5),
+                    "interval_90": [q(0.05), q(0.95)],
+                }),
+            )
+        })
+        .collect();
+    json!({
+        "grains": c.grains,
+        "weighting": c.weighting,
+        "tempering_exponent": c.tempering_exponent,
+        "best": {
+            "iteration": c.best.iteration,
+            "particle": c.best.particle,
+            "parameters": c.best.parameters,
+            "ln_likelihood": c.best.ln_likelihood,
+        },
+        "rmse": {
+            "stress_ratio": c.best.rmse_stress_ratio,
+            "volumetric_strain": c.best.rmse_volumetric_strain,
+        },
+        "ess": c.ess,
+        "log_evidence": c.log_evidence,
+        "posterior": posterior,
+        "dem_runs": c.dem_runs,
+        "dem_steps": c.dem_steps,
+        "wall_s": c.wall_s,
+        "converged": c.converged,
+        "iterations": c.iterations,
+        "posterior_file": c.posterior_file,
+    })
+}
+
+/// Write `<run>/summary.json`.
+pub fn write(cfg: &Resolved, results: &[CalibrationResult]) -> Result<PathBuf> {
+    let path = cfg.root_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&to_json(cfg, results))
+        .map_err(|e| Error::failed(e.to_string()))?;
+    crate::store::write_atomically(&path, format!("{text}\n").as_bytes())?;
+    Ok(path)
+}
