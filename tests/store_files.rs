@@ -2,6 +2,8 @@
 
 mod common;
 use common::*;
+use std::collections::BTreeMap;
+use std::path::Path;
 
 #[test]
 fn prepare_is_byte_identical_on_rerun_and_inspect_reports() {
@@ -50,6 +52,84 @@ fn a_write_killed_before_the_rename_leaves_the_old_file_intact() {
     );
     let v: serde_json::Value = serde_json::from_str(&stdout(&ok)).unwrap();
     assert_eq!(v["packing"]["seed"], 1);
+}
+
+/// The stage commands of a one-step run on 200 grains and 4 particles.
+const SMALL: &[&str] = &[
+    "--set",
+    "packings.grains=[200]",
+    "--set",
+    "filter.particles=4",
+    "--set",
+    "experiment.steps=1",
+];
+const ONE_STEP: [&[&str]; 5] = [
+    &["prepare"],
+    &["sample"],
+    &["compact"],
+    &["shear", "--step", "1"],
+    &["filter", "--step", "1"],
+];
+
+/// demcal in `dir` with the small configuration, the clock pinned (byte-identical files), and
+/// `env` set.
+fn small_run(dir: &Path, cmd: &[&str], env: &[(&str, String)]) -> std::process::Output {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"));
+    c.current_dir(dir)
+        .args(SMALL)
+        .args(cmd)
+        .env("SOURCE_DATE_EPOCH", "1797033600");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+/// Every .h5 file under `dir` with its bytes, by relative path.
+fn h5_bytes(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    walk(dir)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "h5"))
+        .map(|p| {
+            let rel = p.strip_prefix(dir).unwrap().display().to_string();
+            (rel, std::fs::read(&p).unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn a_write_killed_right_after_the_rename_leaves_a_complete_file() {
+    // The packing, the ensemble, the step files and the weights of an uninterrupted run.
+    let reference = scratch(|y| y);
+    for cmd in ONE_STEP {
+        let out = small_run(reference.path(), cmd, &[]);
+        assert!(out.status.success(), "{cmd:?}: {}", stderr(&out));
+    }
+    let want = h5_bytes(&reference.path().join("stages"));
+    assert_eq!(want.len(), 7, "{:?}", want.keys());
+    // Each command killed right after its 1st, 2nd... rename, until it runs through: every
+    // file under its final name is then the complete file (HDF5 used to write the data after
+    // the rename, and such a kill left ensembles and weights unreadable).
+    let dir = scratch(|y| y);
+    for cmd in ONE_STEP {
+        for n in 1.. {
+            let die = [("DEMCAL_TEST_DIE_AFTER_RENAME", n.to_string())];
+            let out = small_run(dir.path(), cmd, &die);
+            for (name, bytes) in h5_bytes(&dir.path().join("stages")) {
+                assert!(
+                    want.get(&name) == Some(&bytes),
+                    "{cmd:?} killed after rename {n}: {name} is not the complete file ({} bytes, want {})",
+                    bytes.len(),
+                    want.get(&name).map(|b| b.len()).unwrap_or(0)
+                );
+            }
+            if out.status.success() {
+                break;
+            }
+            assert!(n < 10, "{cmd:?}: still dying after {n} renames");
+        }
+    }
+    assert_eq!(h5_bytes(&dir.path().join("stages")), want);
 }
 
 #[test]

@@ -179,6 +179,9 @@ impl<'a> Node<'a> {
 /// A stage file being written to a temporary name; `commit` renames it into place.
 pub struct Writer {
     file: Option<hdf5::File>,
+    /// The root group opened as a group: a clone of the file's own handle (what
+    /// `File::as_group` gives) would keep the file open past `commit`'s close.
+    root: hdf5::Group,
     tmp: PathBuf,
     dest: PathBuf,
 }
@@ -191,12 +194,20 @@ impl Writer {
             Error::failed(format!("{}: cannot create the folder: {e}", dir.display()))
         })?;
         let tmp = atomic::temp_name(dest);
+        // Strong close: `commit`'s close then closes every group and dataset still open and
+        // writes everything out. The default (weak) close only drops the file's handle while a
+        // caller's `Node` is alive, and the file was renamed into place half written.
         let file = hdf5::File::with_options()
+            .with_fapl(|p| p.fclose_degree(hdf5::file::FileCloseDegree::Strong))
             .with_fcpl(|p| p.obj_track_times(false))
             .create(&tmp)
             .map_err(|e| h5err(&tmp, "creating", e))?;
+        let root = file
+            .group("/")
+            .map_err(|e| h5err(&tmp, "opening the root group", e))?;
         let w = Writer {
             file: Some(file),
+            root,
             tmp,
             dest: dest.to_path_buf(),
         };
@@ -212,24 +223,43 @@ impl Writer {
 
     /// The file's root group.
     pub fn root(&self) -> Node<'_> {
-        let group = match &self.file {
-            Some(f) => f.as_group().expect("an open HDF5 file is a group"),
-            None => unreachable!("Writer used after commit"),
-        };
         Node {
-            group,
+            group: self.root.clone(),
             path: &self.dest,
         }
     }
 
-    /// Close, flush to disk and rename into place: readers see the old file or the new one.
+    /// Close, flush to disk and rename into place: readers see the old file or the new one,
+    /// and the new one only once it is complete.
     pub fn commit(mut self) -> Result<PathBuf> {
         if let Some(f) = self.file.take() {
-            f.close().map_err(|e| h5err(&self.tmp, "closing", e))?;
+            close_fully(&self.tmp, f)?;
         }
+        // Read back under the temporary name: a file that does not open whole never gets the
+        // final name, where a resume or a second process would take it for a finished stage.
+        Reader::open_any(&self.tmp).map_err(|e| {
+            Error::failed(format!(
+                "{}: the file just written does not read back ({e}); nothing was renamed into place",
+                self.dest.display()
+            ))
+        })?;
         atomic::publish(&self.tmp, &self.dest)?;
         Ok(self.dest.clone())
     }
+}
+
+/// Close `f` for good: the last handle of the file, closed strongly (every object inside
+/// closed and written out, the file descriptor released).
+fn close_fully(tmp: &Path, f: hdf5::File) -> Result<()> {
+    // Another `File` of the same file (e.g. from `Group::file`) would keep it open.
+    let handles = f.refcount();
+    if handles != 1 {
+        return Err(Error::failed(format!(
+            "{}: internal: {handles} handles of the file are open at commit; it would stay open",
+            tmp.display()
+        )));
+    }
+    f.close().map_err(|e| h5err(tmp, "closing", e))
 }
 
 impl Drop for Writer {
