@@ -6,13 +6,33 @@ mod report;
 use clap::Parser;
 use cli::{Cli, Command, SlurmCommand};
 use demcal::error::{Error, Result};
+use demcal::store::{Access, RunLock};
 use demcal::{config, stages};
+use std::ops::Range;
+
+/// Take the run directory's lock for a writing command (inspect, status, plot, report and the
+/// other read-only commands never do), recording this command line for a refused writer.
+fn lock(cfg: &config::Resolved, access: Access) -> Result<Option<RunLock>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    stages::lock_run_dir(cfg, access, &format!("demcal {}", args.join(" ")))
+}
+
+/// A part writer (`--particles a..b`) writes only its own part files: it shares the lock with
+/// the other part writers of the run.
+fn part_access(particles: &Option<Range<usize>>) -> Access {
+    if particles.is_some() {
+        Access::Shared
+    } else {
+        Access::Exclusive
+    }
+}
 
 fn run(cli: Cli) -> Result<()> {
     let load = || config::load(&cli.config, &cli.sets, cli.run_dir.as_deref());
     match &cli.command {
         Command::Run => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for p in stages::prepare::run_missing(&cfg)? {
                 println!(
                     "prepared {}: {} grains, void ratio {:.3}",
@@ -27,6 +47,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Sample => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             let (path, e) = stages::sample::run(&cfg)?;
             println!(
                 "wrote {}: {} particles x {} parameters",
@@ -37,6 +58,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Compact { particles, grains } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, part_access(particles))?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let s = match particles {
                     Some(r) => stages::dem_steps::run_part(&cfg, g, 0, r.clone())?,
@@ -57,6 +79,7 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
+            let _lock = lock(&cfg, part_access(particles))?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let s = match particles {
                     Some(r) => stages::dem_steps::run_part(&cfg, g, *step, r.clone())?,
@@ -73,6 +96,7 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let m = stages::parts::merge(&cfg, g, *step)?;
                 println!("{}", report::merged(&m));
@@ -80,6 +104,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Filter { step, grains } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let f = stages::filter_step::run(&cfg, g, *step)?;
                 println!(
@@ -100,6 +125,7 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(e) = executor {
                 cfg.config.run.executor = (*e).into();
             }
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for c in stages::assimilate::run(&cfg, *from_step, *to_step)? {
                 print!("{}", report::calibration(&c));
             }
@@ -125,6 +151,7 @@ fn run(cli: Cli) -> Result<()> {
                 Some(s) => vec![*s],
                 None => (0..=steps).collect(),
             };
+            let _lock = lock(&cfg, Access::Exclusive)?;
             let dir = out
                 .clone()
                 .unwrap_or_else(|| stages::cluster::scripts::default_dir(&cfg));
@@ -139,6 +166,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Prepare { from_yade } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for p in stages::prepare::run(&cfg, from_yade.as_deref())? {
                 println!(
                     "prepared {}: {} grains, porosity {:.3}",
@@ -240,6 +268,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             if !*twin_suite {
                 let cfg = load()?;
+                let _lock = lock(&cfg, Access::Exclusive)?;
                 for &g in &cfg.config.packings.grains {
                     let (dd, files) = stages::diagnose_dem::run_and_write(&cfg, g)?;
                     eprintln!(

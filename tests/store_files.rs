@@ -264,3 +264,90 @@ fn yade_text_round_trip_through_export_and_import() {
         stderr(&out)
     );
 }
+
+/// Every file under `dir` whose name says it is a temporary (`NAME.tmp.<pid>...`).
+fn temporaries(dir: &Path) -> Vec<std::path::PathBuf> {
+    walk(dir)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().contains(".tmp."))
+        .collect()
+}
+
+#[test]
+fn a_second_writer_on_one_run_directory_is_refused_naming_the_first() {
+    let dir = scratch(|y| y);
+    let lock = dir.path().join("stages/.lock");
+    // Five loading steps take seconds: time for a second writer and a reader to come.
+    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"))
+        .current_dir(dir.path())
+        .args(SMALL)
+        .args(["--set", "experiment.steps=5", "run"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while std::fs::read_to_string(&lock).unwrap_or_default().is_empty() {
+        assert!(start.elapsed().as_secs() < 60, "the first run never took the lock");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let second = demcal(dir.path(), &[SMALL, &["run"]].concat());
+    let status = demcal(dir.path(), &[SMALL, &["status"]].concat());
+    let still_running = first.try_wait().unwrap().is_none();
+    let err = stderr(&second);
+    assert_eq!(second.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("stages: another demcal is writing into this run directory")
+            && err.contains(&format!("pid {} on host", first.id()))
+            && err.contains("run`, started 20")
+            && err.contains("stages/.lock")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+    // Reading is never locked out.
+    assert!(status.status.success(), "status: {}", stderr(&status));
+    assert!(still_running, "the first run ended before the checks: inconclusive");
+    let out = first.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Released: the lock file is empty again and the next writer goes ahead.
+    assert_eq!(std::fs::read_to_string(&lock).unwrap(), "");
+    let again = demcal(dir.path(), &[SMALL, &["--set", "experiment.steps=5", "run"]].concat());
+    assert!(again.status.success(), "{}", stderr(&again));
+}
+
+#[test]
+fn temporaries_of_killed_writers_are_removed_by_the_next_writer() {
+    let dir = scratch(|y| y);
+    assert!(small_run(dir.path(), &["sample"], &[]).status.success());
+    // A storm of writers killed during their write: each leaves its temporary behind, and
+    // each removes the one of the writer killed before it (they used to pile up).
+    let die = [("DEMCAL_TEST_DIE_BEFORE_RENAME", "1".to_string())];
+    let stages = dir.path().join("stages");
+    for _ in 0..4 {
+        assert!(!small_run(dir.path(), &["sample"], &die).status.success());
+        assert_eq!(temporaries(&stages).len(), 1, "{:?}", temporaries(&stages));
+    }
+    // One from a demcal that did not record its host, one of a live writer (this test).
+    let dead = {
+        let mut c = std::process::Command::new("true").spawn().unwrap();
+        c.wait().unwrap();
+        c.id()
+    };
+    let old = stages.join(format!("run.json.tmp.{dead}"));
+    let live = stages.join(format!("sample/ensemble.h5.tmp.{}", std::process::id()));
+    std::fs::write(&old, b"x").unwrap();
+    std::fs::write(&live, b"x").unwrap();
+    // A read-only command removes nothing.
+    assert!(demcal(dir.path(), &["inspect", "stages/sample/ensemble.h5"])
+        .status
+        .success());
+    assert_eq!(temporaries(&stages).len(), 3);
+    let out = small_run(dir.path(), &["sample"], &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("removed 2 temporary file(s) left by interrupted writes"),
+        "{}",
+        stderr(&out)
+    );
+    assert_eq!(temporaries(&stages), vec![live]);
+}

@@ -41,6 +41,35 @@ pub fn header(cfg: &Resolved, stage: &str, inputs_sha256: &str) -> Result<Header
     })
 }
 
+/// Take the run directory's lock for a command that writes into it (`command`: its words, for
+/// a refused writer to read), after which the temporaries of crashed writers are removed.
+///
+/// `None` for a job of this run's Slurm chain: its writes are ordered by the chain's
+/// dependencies, under the lock of the driver that submitted it, and a driver killed and
+/// started again must find its running jobs holding nothing. (A chain left running by a dead
+/// driver is therefore not seen by a writer started meanwhile.)
+pub fn lock_run_dir(
+    cfg: &Resolved,
+    access: store::Access,
+    command: &str,
+) -> Result<Option<store::RunLock>> {
+    if cluster::scripts::in_own_job(cfg) {
+        return Ok(None);
+    }
+    let lock = store::RunLock::acquire(&cfg.run_dir, access, command)?;
+    if access == store::Access::Exclusive {
+        let removed = store::lock::remove_stale_temporaries(&cfg.run_dir);
+        if let Some(first) = removed.first() {
+            eprintln!(
+                "demcal: removed {} temporary file(s) left by interrupted writes (e.g. {})",
+                removed.len(),
+                first.display()
+            );
+        }
+    }
+    Ok(Some(lock))
+}
+
 /// SHA-256 (hex) of a byte string, e.g. an input file's contents.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     crate::config::hex(&Sha256::digest(bytes))

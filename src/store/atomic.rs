@@ -5,14 +5,39 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// `dest` with `.tmp.<pid>` appended, in the same folder (a rename across folders may copy).
+/// `dest` with `.tmp.<pid>.<host>` appended, in the same folder (a rename across folders may
+/// copy). The pid and host tell a later writer whether the temporary's writer still runs
+/// (`lock::remove_stale_temporaries`); Slurm tasks on other hosts share the folder.
 pub fn temp_name(dest: &Path) -> PathBuf {
     let mut name = dest
         .file_name()
         .map(|n| n.to_os_string())
         .unwrap_or_default();
-    name.push(format!(".tmp.{}", std::process::id()));
+    name.push(temp_suffix(std::process::id(), &temp_host()));
     dest.with_file_name(name)
+}
+
+/// `.tmp.<pid>.<host>`, or `.tmp.<pid>` when the host is unknown.
+pub(crate) fn temp_suffix(pid: u32, host: &str) -> String {
+    if host.is_empty() {
+        format!(".tmp.{pid}")
+    } else {
+        format!(".tmp.{pid}.{host}")
+    }
+}
+
+/// This host's name as it goes into file names (letters, digits, '-' and '.').
+pub(crate) fn temp_host() -> String {
+    super::lock::this_host()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
 }
 
 static PUBLISHED: AtomicUsize = AtomicUsize::new(0);

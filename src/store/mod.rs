@@ -8,12 +8,14 @@
 //! results to one writer.
 
 mod atomic;
+pub mod lock;
 pub mod packing_file;
 mod time;
 
 #[doc(hidden)]
 pub use atomic::crash_hook;
 pub use atomic::write_atomically;
+pub use lock::{Access, RunLock};
 pub use time::run_started_utc;
 
 use crate::error::{Error, Result};
@@ -187,7 +189,7 @@ pub struct Writer {
 }
 
 impl Writer {
-    /// Start writing `dest` (through `dest.tmp.<pid>` in the same folder) with the header.
+    /// Start writing `dest` (through `dest.tmp.<pid>.<host>` in the same folder) with the header.
     pub fn create(dest: &Path, header: &Header) -> Result<Writer> {
         let dir = dest.parent().unwrap_or(Path::new("."));
         std::fs::create_dir_all(dir).map_err(|e| {

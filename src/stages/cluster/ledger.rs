@@ -6,6 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::store;
+use crate::store::lock::{process_alive, this_host};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -244,25 +245,6 @@ impl Ledger {
 /// `<run>/slurm/driver.lock`: one driver per run directory.
 pub struct DriverLock {
     path: PathBuf,
-}
-
-/// True when process `pid` runs on this host (a zombie, killed but not yet reaped, does not).
-fn process_alive(pid: u64) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // The state follows the command name, which is in parentheses and may hold spaces.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().next())
-            .is_some_and(|state| state != "Z" && state != "X"),
-        Err(_) => false,
-    }
-}
-
-fn this_host() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
-        .map(|s| s.trim().to_string())
-        .unwrap_or_default()
 }
 
 impl DriverLock {

@@ -94,8 +94,25 @@ impl Launch {
 /// The tag in this run's job names: a short hash of the run directory, so that two runs of
 /// one user never mix up their jobs.
 pub fn tag(launch: &Launch) -> String {
-    let h = Sha256::digest(launch.run_dir.display().to_string().as_bytes());
+    dir_tag(&launch.run_dir)
+}
+
+/// The tag of an absolute run directory.
+fn dir_tag(run_dir: &Path) -> String {
+    let h = Sha256::digest(run_dir.display().to_string().as_bytes());
     crate::config::hex(&h)[..8].to_string()
+}
+
+/// True when this process is a job of this run's Slurm chain: its job name (set by
+/// `array_script`/`merge_script`, which the driver and the submit scripts both use) carries the
+/// run directory's tag.
+pub fn in_own_job(cfg: &Resolved) -> bool {
+    let Ok(name) = std::env::var("SLURM_JOB_NAME") else {
+        return false;
+    };
+    std::fs::canonicalize(&cfg.run_dir)
+        .map(|d| name.starts_with(&format!("demcal-{}-", dir_tag(&d))))
+        .unwrap_or(false)
 }
 
 /// Chunks of a step of `n` particles: ceil(n / per_task).
