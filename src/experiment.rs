@@ -45,12 +45,32 @@ fn is_number(s: &str) -> bool {
     s.parse::<f64>().is_ok()
 }
 
+/// Whether a line before the first data row names the columns: a comment that is not a
+/// commented-out row of numbers, or a line of names only. A line mixing numbers and other
+/// text is a data row (a label column, or a bad value reported with its line), never a
+/// header: taken as one, it would shift every observation by one step.
+fn is_header(commented: bool, fields: &[String]) -> bool {
+    if commented {
+        !fields.iter().all(|f| is_number(f))
+    } else {
+        !fields.iter().any(|f| is_number(f))
+    }
+}
+
 /// Read and map the recording. Errors name the file, and the line where there is one.
 pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
     let file = path.display().to_string();
     let bytes =
         std::fs::read(path).map_err(|err| format!("{file}: cannot read the recording: {err}"))?;
-    let text = String::from_utf8_lossy(&bytes);
+    if bytes.starts_with(&[0xFF, 0xFE]) || bytes.starts_with(&[0xFE, 0xFF]) {
+        return Err(format!(
+            "{file}: UTF-16 text; expected UTF-8 or ASCII (save the recording as UTF-8)"
+        ));
+    }
+    // A UTF-8 byte-order mark (spreadsheets write one) is not part of the first field: kept,
+    // it made the first data row a header and shifted every observation by one step.
+    let body = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+    let text = String::from_utf8_lossy(body);
     let mut header: Option<Vec<String>> = None;
     let mut rows = Vec::new();
     for (n, raw) in text.lines().enumerate() {
@@ -63,10 +83,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
         if fields.is_empty() {
             continue;
         }
-        if rows.is_empty()
-            && header.is_none()
-            && (commented || !fields.iter().all(|f| is_number(f)))
-        {
+        if rows.is_empty() && header.is_none() && is_header(commented, &fields) {
             header = Some(fields);
             continue;
         }
@@ -360,6 +377,79 @@ mod tests {
         assert!((peak - 5.689).abs() < 0.05, "peak {peak}");
         // Dilation negative in the file = contraction positive: kept as is, in fractions.
         assert!(r.volumetric_strain[99] < 0.0);
+    }
+
+    /// `name` from data/ copied into a temporary folder with `edit` applied to its bytes.
+    fn edited_copy(name: &str, edit: impl Fn(Vec<u8>) -> Vec<u8>) -> tempfile::TempDir {
+        let dir = tempfile::tempdir().unwrap();
+        let bytes = std::fs::read(data(name)).unwrap();
+        std::fs::write(dir.path().join(name), edit(bytes)).unwrap();
+        dir
+    }
+
+    fn same_observations(a: &Recording, b: &Recording) {
+        assert_eq!(a.axial_strain, b.axial_strain);
+        assert_eq!(a.stress_ratio, b.stress_ratio);
+        assert_eq!(a.volumetric_strain, b.volumetric_strain);
+        assert_eq!(a.radial_strain, b.radial_strain);
+        assert_eq!(a.grid, b.grid);
+    }
+
+    #[test]
+    fn a_utf8_byte_order_mark_changes_no_observation() {
+        let bom = |b: Vec<u8>| [b"\xEF\xBB\xBF".to_vec(), b].concat();
+        let name = "toyoura_dtc_0.2MPa_obs100_HM.dat";
+        let e = Experiment::default();
+        let plain = load(&data(name), &e).unwrap();
+        let dir = edited_copy(name, bom);
+        let marked = load(&dir.path().join(name), &e).unwrap();
+        same_observations(&plain, &marked);
+        // And a header line after the mark still names its columns.
+        let csv = "dobrany_sand_CID_drained_triaxial.csv";
+        let e = Experiment {
+            columns: Columns {
+                axial_strain: Some(ColumnRef::Name("axial_strain_pct".into())),
+                deviator_stress: Some(ColumnRef::Name("q_kPa".into())),
+                volumetric_strain: Some(ColumnRef::Name("vol_strain_pct_dilation_negative".into())),
+                stress_ratio: None,
+                radial_strain: None,
+            },
+            select: Some(RowSelect {
+                column: ColumnRef::Name("test_id".into()),
+                equals: "CID-REC-1".into(),
+            }),
+            confining_stress_pa: 5e4,
+            stress_unit: StressUnit::Kpa,
+            steps: 20,
+            axial_strain_per_step: 0.002,
+            masked_steps: vec![],
+            ..Experiment::default()
+        };
+        let plain = load(&data(csv), &e).unwrap();
+        let dir = edited_copy(csv, bom);
+        same_observations(&plain, &load(&dir.path().join(csv), &e).unwrap());
+        // UTF-16 is refused, not read as noise.
+        let dir = edited_copy(name, |b| [vec![0xFF, 0xFE], b].concat());
+        let err = load(&dir.path().join(name), &Experiment::default()).unwrap_err();
+        assert!(err.contains("UTF-16"), "{err}");
+    }
+
+    #[test]
+    fn a_first_row_with_a_bad_value_is_reported_not_taken_for_a_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.dat");
+        let e = Experiment {
+            steps: 2,
+            masked_steps: vec![],
+            ..Experiment::default()
+        };
+        std::fs::write(&p, "1 2.5x 3\n1 2 3\n1 2 3\n").unwrap();
+        let err = load(&p, &e).unwrap_err();
+        assert!(err.contains("r.dat:1: column 2"), "{err}");
+        // A commented-out row of numbers is skipped, not taken for the column names.
+        std::fs::write(&p, "# 9 9 9\n1 2 3\n4 5 6\n").unwrap();
+        let r = load(&p, &e).unwrap();
+        assert_eq!(r.stress_ratio, vec![2.0, 5.0]);
     }
 
     #[test]
