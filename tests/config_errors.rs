@@ -58,6 +58,49 @@ fn cases() -> Vec<Case> {
         ("unknown contact law", Box::new(|y: String| y.replace("contact_law: hm", "contact_law: hertz")), vec![], "demcal: error: pipeline.yaml:{L:contact_law:}:16: unknown variant `hertz`, expected one of cl, hm"),
         ("old density band", Box::new(|y| y), vec!["--set", "dem.adaptive_density={target_time_step_s: 1.2e-4}"], "demcal: error: --set dem.adaptive_density={target_time_step_s: 1.2e-4}: dem.adaptive_density.target_time_step_s: no longer accepted: the density only sets the inertial number at the strain-rate cap, and a time-step target moved the authors' HM peak by +0.2 (docs/performance.md, \"Density scaling\"); expected {inertial_number: I}, e.g. 2.3e-3 for the authors' x1000 at 0.1/s"),
         ("missing configuration", Box::new(|y| y), vec!["--config", "nope.yaml"], "demcal: error: nope.yaml: cannot read the configuration (No such file or directory (os error 2)); pass --config FILE"),
+        // Sizes that would be allocated before anything runs (a 10^9 ensemble aborted, rc 134).
+        ("a billion particles", Box::new(|y| y), vec!["--set", "filter.particles=1000000000"], "demcal: error: --set filter.particles=1000000000: filter.particles: expected at most 100000 particles (each one is a whole DEM simulation; the paper uses 2000), got 1000000000: the ensemble alone would need about 208 GB of memory, one loading step's DEM states about 500 TB at 1000 grains"),
+        ("10^12 loading steps", Box::new(|y: String| y.replace("  steps: 100 ", "  steps: 1000000000000 ")), vec![], "demcal: error: pipeline.yaml:{L:  steps: 1000000000000}:3: experiment.steps: expected at most 100000 loading steps (the paper's recordings have 100), got 1000000000000: the step grid alone would need about 48 TB of memory"),
+        // Accepted without a word before.
+        (
+            "void ratio below random close packing",
+            Box::new(|y: String| y.replace("target_void_ratio: 0.68", "target_void_ratio: 0.2 ")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:target_void_ratio:}:3: packings.target_void_ratio: expected a void ratio of at least 0.45, got 0.2: no random packing of spheres is that dense (random close packing has a solid fraction of 0.64 to 0.66 for gradings like Toyoura's, e = 0.52 to 0.56), so the friction-reduction preparation cannot reach it",
+        ),
+        (
+            "Hertz-Mindlin Poisson ratio above 0.5",
+            Box::new(|y: String| y.replace("poisson: {kind: uniform, lower: 0.0, upper: 0.5}", "poisson: {kind: uniform, lower: 0.0, upper: 0.7}")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:poisson: {kind}:3: priors.poisson.upper: expected an upper bound of at most 0.5 with dem.contact_law: hm, got 0.7: Hertz-Mindlin reads nu as the grains' Poisson ratio, which must be below 0.5 (with cl it is ks/kn and may be larger)",
+        ),
+        (
+            "every loading step masked",
+            Box::new(|y: String| y.replace("  steps: 100 ", "  steps: 3   ").replace("masked_steps: [96, 97, 98, 99, 100]", "masked_steps: [3, 1, 2]")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:masked_steps: [3}:3: experiment.masked_steps: masks every loading step 1..=3, so the likelihood is empty and the weights never leave the prior; expected at least one step left unmasked",
+        ),
+        // Misleading before.
+        ("correlation not positive definite", Box::new(|y| y), vec!["--set", "filter.noise.correlation=[[1, 1.2], [1.2, 1]]"], "demcal: error: --set filter.noise.correlation=[[1, 1.2], [1.2, 1]]: filter.noise.correlation: symmetric with unit diagonal but not positive definite, so no noise has these correlations (with two observables: |r| < 1; with more, the correlations must also agree with each other), got [[1.0, 1.2], [1.2, 1.0]]"),
+        ("correlation of the wrong shape", Box::new(|y| y), vec!["--set", "filter.noise.correlation=[[1, 0], [0]]"], "demcal: error: --set filter.noise.correlation=[[1, 0], [0]]: filter.noise.correlation: expected a 2 x 2 matrix (one row and column per filter.observables entry), got 2 rows of [2, 1] entries"),
+        (
+            "unclosed [ (the parser stops at the next key)",
+            Box::new(|y: String| y.replace("grains: [1000]  ", "grains: [1000   ")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:grains: [1000 }:11: unclosed '[': this list has no closing ']' (line {L:  grading:}: illegal placement of ':' indicator)",
+        ),
+        (
+            "a line indented too far (read as the value above)",
+            Box::new(|y: String| y.replace("  seed: 1\n  densify", "   seed: 1\n  densify")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:   seed: 1}:4: indented more than `cloud_solid_fraction` on line {L:cloud_solid_fraction:}, so YAML reads it as more of that key's value; indent `seed` like the keys beside it (line {L:cloud_solid_fraction:}: comment intercepting the multiline text)",
+        ),
+        (
+            "keys not indented under their section",
+            Box::new(|y: String| y.replace("\n  particles: 64", "\nparticles: 64")),
+            vec![],
+            "demcal: error: pipeline.yaml:{L:particles: 64}:1: the keys of `filter:` (line {L:filter:}) go on the lines after it, indented more; `particles` is not, so `filter` is left empty (line {L:filter:}: expected mapping start)",
+        ),
     ]
 }
 

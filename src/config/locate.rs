@@ -49,9 +49,141 @@ fn find_key(text: &str, path: &[&str]) -> Option<(usize, usize)> {
     None
 }
 
+/// Where a YAML mistake really is, when the parser noticed it on another line.
+#[derive(Debug, PartialEq)]
+pub struct Culprit {
+    /// 1-based line and column.
+    pub line: usize,
+    pub col: usize,
+    /// What is wrong there, in words.
+    pub what: String,
+}
+
+/// A line without its comment (a `#` at the start or after a blank, outside quotes).
+fn strip_comment(line: &str) -> &str {
+    let mut quote: Option<char> = None;
+    let mut prev = ' ';
+    for (i, c) in line.char_indices() {
+        match quote {
+            Some(q) if c == q => quote = None,
+            Some(_) => {}
+            // A quote opens a quoted scalar only where a scalar starts ("it's" is plain).
+            None if (c == '\'' || c == '"') && (prev.is_whitespace() || ":[{,".contains(prev)) => {
+                quote = Some(c)
+            }
+            None if c == '#' && prev.is_whitespace() => return &line[..i],
+            None => {}
+        }
+        prev = c;
+    }
+    line
+}
+
+/// The YAML parser stops where the text stops making sense, which is often a line after the
+/// mistake: an unclosed `[` is noticed at the next `key:`, a line indented too far is read as
+/// more of the value above it. Given the line the parser (or the schema) reported, find the
+/// line to fix: a flow collection still open there, a more indented line after a `key: value`
+/// line, or the keys of a `key:` line that are not indented under it.
+pub fn yaml_culprit(text: &str, reported: usize) -> Option<Culprit> {
+    let lines: Vec<&str> = text.lines().collect();
+    unclosed_flow(&lines, reported).or_else(|| misindented(&lines, reported))
+}
+
+/// A `[` or `{` opened before line `reported` and still open where it starts.
+fn unclosed_flow(lines: &[&str], reported: usize) -> Option<Culprit> {
+    let mut open: Vec<(char, usize, usize)> = Vec::new();
+    for (n, raw) in lines.iter().enumerate().take(reported.saturating_sub(1)) {
+        let mut quote: Option<char> = None;
+        let mut prev = ' ';
+        for (col, c) in strip_comment(raw).chars().enumerate() {
+            match (quote, c) {
+                (Some(q), c) if c == q => quote = None,
+                (Some(_), _) => {}
+                (None, '\'' | '"') if prev.is_whitespace() || ":[{,".contains(prev) => {
+                    quote = Some(c)
+                }
+                (None, '[' | '{') => open.push((c, n + 1, col + 1)),
+                (None, ']' | '}') => {
+                    open.pop();
+                }
+                _ => {}
+            }
+            prev = c;
+        }
+    }
+    let (c, line, col) = *open.first()?;
+    let (what, close) = if c == '[' {
+        ("list", ']')
+    } else {
+        ("mapping", '}')
+    };
+    Some(Culprit {
+        line,
+        col,
+        what: format!("unclosed '{c}': this {what} has no closing '{close}'"),
+    })
+}
+
+/// The line after `reported` when its indentation is what went wrong.
+fn misindented(lines: &[&str], reported: usize) -> Option<Culprit> {
+    let at = strip_comment(lines.get(reported.checked_sub(1)?)?);
+    let content = at.trim_start();
+    let indent = at.len() - content.len();
+    let (key, value) = content.split_once(':')?;
+    let (key, value) = (key.trim(), value.trim());
+    if key.is_empty() || key.starts_with('-') || value.starts_with(['|', '>']) {
+        return None;
+    }
+    let (n, next) = lines
+        .iter()
+        .enumerate()
+        .skip(reported)
+        .map(|(n, l)| (n, strip_comment(l)))
+        .find(|(_, l)| !l.trim().is_empty())?;
+    let next_indent = next.len() - next.trim_start().len();
+    let next_key = next.trim().split(':').next().unwrap_or("").trim();
+    let what = if !value.is_empty() && next_indent > indent {
+        format!(
+            "indented more than `{key}` on line {reported}, so YAML reads it as more of that key's value; indent `{next_key}` like the keys beside it"
+        )
+    } else if value.is_empty() && next_indent <= indent {
+        format!(
+            "the keys of `{key}:` (line {reported}) go on the lines after it, indented more; `{next_key}` is not, so `{key}` is left empty"
+        )
+    } else {
+        return None;
+    };
+    Some(Culprit {
+        line: n + 1,
+        col: next_indent + 1,
+        what,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn yaml_mistakes_are_found_where_they_are() {
+        let t = "a:\n  b: [1, 2\n  c: 3\n";
+        let c = yaml_culprit(t, 3).unwrap();
+        assert_eq!((c.line, c.col), (2, 6), "{c:?}");
+        assert!(c.what.starts_with("unclosed '['"), "{c:?}");
+        let t = "a:\n  b: 1 # note\n   c: 3\nd: 4\n";
+        let c = yaml_culprit(t, 2).unwrap();
+        assert_eq!((c.line, c.col), (3, 4), "{c:?}");
+        assert!(c.what.contains("indented more than `b`"), "{c:?}");
+        let t = "a:\nb: 1\n  c: 2\n";
+        let c = yaml_culprit(t, 1).unwrap();
+        assert_eq!((c.line, c.col), (2, 1), "{c:?}");
+        assert!(c.what.contains("`a` is left empty"), "{c:?}");
+        // Nothing to add where the parser is right: a bad value on a well-indented line, a
+        // list closed on its line, a '#' inside quotes.
+        assert_eq!(yaml_culprit("a:\n  b: x\n  c: 3\n", 2), None);
+        assert_eq!(yaml_culprit("a: [1, 2]\nb: 3\n", 2), None);
+        assert_eq!(yaml_culprit("a: \"x # [\"\nb: 3\n", 2), None);
+    }
 
     #[test]
     fn finds_nested_keys() {

@@ -134,7 +134,7 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
             path.display()
         ))
     })?;
-    let mut config: Config = serde_saphyr::from_str(&text).map_err(|e| yaml_error(path, &e))?;
+    let mut config: Config = serde_saphyr::from_str(&text).map_err(|e| yaml_error(path, &text, &e))?;
     for set in sets {
         config = apply_set(config, set)?;
     }
@@ -179,7 +179,7 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
     })
 }
 
-fn yaml_error(path: &Path, e: &serde_saphyr::Error) -> Error {
+fn yaml_error(path: &Path, text: &str, e: &serde_saphyr::Error) -> Error {
     let msg = e.without_snippet().to_string();
     // serde-saphyr writes "error: line L column C: message"; say it as file:line:col.
     let msg = msg.strip_prefix("error: ").unwrap_or(&msg).to_string();
@@ -192,13 +192,24 @@ fn yaml_error(path: &Path, e: &serde_saphyr::Error) -> Error {
                 .unwrap_or(msg.clone());
             let suffix = format!(" at line {}, column {}", loc.line(), loc.column());
             let tail = tail.strip_suffix(&suffix).unwrap_or(&tail);
-            Error::input(format!(
-                "{}:{}:{}: {}",
-                path.display(),
-                loc.line(),
-                loc.column(),
-                plain_type_words(tail)
-            ))
+            let said = plain_type_words(tail);
+            let line = loc.line() as usize;
+            match locate::yaml_culprit(text, line) {
+                // The parser's own words stay: they say what it met where it stopped.
+                Some(c) => Error::input(format!(
+                    "{}:{}:{}: {} (line {line}: {said})",
+                    path.display(),
+                    c.line,
+                    c.col,
+                    c.what
+                )),
+                None => Error::input(format!(
+                    "{}:{}:{}: {said}",
+                    path.display(),
+                    loc.line(),
+                    loc.column()
+                )),
+            }
         }
         None => Error::input(format!("{}: {}", path.display(), msg)),
     }

@@ -4,6 +4,62 @@ use super::schema::*;
 
 type Problems = Vec<(String, String)>;
 
+/// Most particles of an ensemble. Each is a whole DEM simulation (the paper: 2000), and memory
+/// is allocated from the count before any DEM runs: the ensemble, the weights, the states.
+pub const MAX_PARTICLES: usize = 100_000;
+
+/// Most loading steps (the paper's recordings: 100); arrays of steps are allocated up front.
+pub const MAX_STEPS: usize = 100_000;
+
+/// The loosest void ratio friction reduction can compact a random sphere packing to is above
+/// random close packing: solid fraction 0.64 to 0.66 (e = 0.52 to 0.56) for gradings like the
+/// scaled Toyoura one. Below this bound the preparation can only end short of its target.
+pub const MIN_VOID_RATIO: f64 = 0.45;
+
+/// Bytes in words for messages: "3 GB", "512 MB".
+fn bytes_in_words(b: f64) -> String {
+    let units = [(1e15, "PB"), (1e12, "TB"), (1e9, "GB"), (1e6, "MB")];
+    for (scale, unit) in units {
+        if b >= scale {
+            return format!("{:.0} {unit}", b / scale);
+        }
+    }
+    format!("{:.0} kB", (b / 1e3).max(1.0))
+}
+
+/// Memory the ensemble of `n` particles takes (unit points and parameters, 5 each, as vectors,
+/// and their copies when written), and one loading step's DEM states at `grains` grains
+/// (about 0.5 MB a particle at 1000 grains, `stages/README.md`).
+fn ensemble_memory(n: usize, grains: usize) -> String {
+    let ensemble = n as f64 * 208.0;
+    let states = n as f64 * grains as f64 * 500.0;
+    format!(
+        "the ensemble alone would need about {} of memory, one loading step's DEM states about {} at {grains} grains",
+        bytes_in_words(ensemble),
+        bytes_in_words(states)
+    )
+}
+
+/// True when the symmetric matrix `r` is positive definite (its Cholesky factor exists).
+fn positive_definite(r: &[Vec<f64>]) -> bool {
+    let m = r.len();
+    let mut l = vec![vec![0.0; m]; m];
+    for i in 0..m {
+        for j in 0..=i {
+            let s = r[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
+            if i == j {
+                if !(s > 0.0 && s.is_finite()) {
+                    return false;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    true
+}
+
 fn positive(p: &mut Problems, key: &str, v: f64, what: &str) {
     if !(v.is_finite() && v > 0.0) {
         p.push((key.into(), format!("expected a positive {what}, got {v}")));
@@ -85,13 +141,23 @@ pub fn check(c: &Config) -> Problems {
             ));
         }
     }
-    in_range(
-        &mut p,
-        "packings.target_void_ratio",
-        k.target_void_ratio,
-        0.2,
-        3.0,
-    );
+    if k.target_void_ratio.is_finite() && k.target_void_ratio < MIN_VOID_RATIO {
+        p.push((
+            "packings.target_void_ratio".into(),
+            format!(
+                "expected a void ratio of at least {MIN_VOID_RATIO}, got {}: no random packing of spheres is that dense (random close packing has a solid fraction of 0.64 to 0.66 for gradings like Toyoura's, e = 0.52 to 0.56), so the friction-reduction preparation cannot reach it",
+                k.target_void_ratio
+            ),
+        ));
+    } else {
+        in_range(
+            &mut p,
+            "packings.target_void_ratio",
+            k.target_void_ratio,
+            MIN_VOID_RATIO,
+            3.0,
+        );
+    }
     for (i, &s) in k.specimen_size_m.iter().enumerate() {
         if !(s.is_finite() && s > 0.0) {
             p.push((
@@ -212,12 +278,33 @@ pub fn check(c: &Config) -> Problems {
             "expected a non-negative lower bound".into(),
         ));
     }
+    // A draw above 0.5 is no material for Hertz-Mindlin (E/(1 - nu^2) and the shear modulus
+    // lose their meaning): every such particle would fail at compaction, unannounced.
+    if c.dem.contact_law == ContactLawChoice::Hm && pr.poisson.upper > 0.5 {
+        p.push((
+            "priors.poisson.upper".into(),
+            format!(
+                "expected an upper bound of at most 0.5 with dem.contact_law: hm, got {}: Hertz-Mindlin reads nu as the grains' Poisson ratio, which must be below 0.5 (with cl it is ks/kn and may be larger)",
+                pr.poisson.upper
+            ),
+        ));
+    }
 
     let f = &c.filter;
     if f.particles == 0 {
         p.push((
             "filter.particles".into(),
             "expected at least one particle".into(),
+        ));
+    } else if f.particles > MAX_PARTICLES {
+        let grains = k.grains.iter().copied().max().unwrap_or(1000);
+        p.push((
+            "filter.particles".into(),
+            format!(
+                "expected at most {MAX_PARTICLES} particles (each one is a whole DEM simulation; the paper uses 2000), got {}: {}",
+                f.particles,
+                ensemble_memory(f.particles, grains)
+            ),
         ));
     }
     if f.iterations != 1 {
@@ -245,17 +332,8 @@ pub fn check(c: &Config) -> Problems {
         );
     }
     if let Some(r) = &f.noise.correlation {
-        let m = f.observables.len();
-        let square = r.len() == m && r.iter().all(|row| row.len() == m);
-        let ok = square
-            && (0..m).all(|i| (r[i][i] - 1.0).abs() < 1e-12)
-            && (0..m)
-                .all(|i| (0..m).all(|j| (r[i][j] - r[j][i]).abs() < 1e-12 && r[i][j].abs() <= 1.0));
-        if !ok {
-            p.push((
-                "filter.noise.correlation".into(),
-                format!("expected a symmetric {m} x {m} matrix with unit diagonal (one row per filter.observables entry)"),
-            ));
+        if let Some(msg) = correlation_problem(r, f.observables.len()) {
+            p.push(("filter.noise.correlation".into(), msg));
         }
     }
     if let Some(t) = f.ess_target {
@@ -277,6 +355,34 @@ pub fn check(c: &Config) -> Problems {
     }
     slurm(&mut p, &c.run.slurm);
     p
+}
+
+/// What is wrong with correlation matrix `r` for `m` observables, if anything: its shape, its
+/// symmetry and diagonal, then whether it is positive definite (a correlation matrix of
+/// Gaussian noise must be, and the likelihood needs its Cholesky factor).
+fn correlation_problem(r: &[Vec<f64>], m: usize) -> Option<String> {
+    let square = r.len() == m && r.iter().all(|row| row.len() == m);
+    if !square {
+        return Some(format!(
+            "expected a {m} x {m} matrix (one row and column per filter.observables entry), got {} rows of {:?} entries",
+            r.len(),
+            r.iter().map(|row| row.len()).collect::<Vec<_>>()
+        ));
+    }
+    let finite = r.iter().flatten().all(|x| x.is_finite());
+    let unit = (0..m).all(|i| (r[i][i] - 1.0).abs() < 1e-12);
+    let symmetric = (0..m).all(|i| (0..m).all(|j| (r[i][j] - r[j][i]).abs() < 1e-12));
+    if !(finite && unit && symmetric) {
+        return Some(format!(
+            "expected a symmetric {m} x {m} matrix with unit diagonal (one row per filter.observables entry)"
+        ));
+    }
+    if !positive_definite(r) {
+        return Some(format!(
+            "symmetric with unit diagonal but not positive definite, so no noise has these correlations (with two observables: |r| < 1; with more, the correlations must also agree with each other), got {r:?}"
+        ));
+    }
+    None
 }
 
 /// An experiment section (`experiment`, or one of `diagnose.predict`) at key `prefix`.
@@ -313,6 +419,15 @@ fn experiment(p: &mut Problems, prefix: &str, e: &Experiment) {
             format!("{prefix}.steps"),
             "expected at least one loading step".into(),
         ));
+    } else if e.steps > MAX_STEPS {
+        p.push((
+            format!("{prefix}.steps"),
+            format!(
+                "expected at most {MAX_STEPS} loading steps (the paper's recordings have 100), got {}: the step grid alone would need about {} of memory",
+                e.steps,
+                bytes_in_words(e.steps as f64 * 8.0 * 6.0)
+            ),
+        ));
     }
     if e.columns.stress_ratio.is_none() && e.columns.deviator_stress.is_none() {
         p.push((
@@ -337,6 +452,14 @@ fn experiment(p: &mut Problems, prefix: &str, e: &Experiment) {
         p.push((
             format!("{prefix}.masked_steps"),
             "loading steps are numbered from 1".into(),
+        ));
+    } else if e.steps > 0 && (1..=e.steps).all(|t| e.masked_steps.contains(&t)) {
+        p.push((
+            format!("{prefix}.masked_steps"),
+            format!(
+                "masks every loading step 1..={}, so the likelihood is empty and the weights never leave the prior; expected at least one step left unmasked",
+                e.steps
+            ),
         ));
     }
 }
