@@ -138,10 +138,20 @@ fn inspect_refuses_damaged_and_foreign_files_with_exit_2() {
     assert!(demcal(dir.path(), &["prepare"]).status.success());
     let bytes = std::fs::read(dir.path().join("stages/prepare/packing_N200.h5")).unwrap();
     std::fs::write(dir.path().join("cut.h5"), &bytes[..bytes.len() / 3]).unwrap();
+    std::fs::create_dir(dir.path().join("folder.h5")).unwrap();
+    // HDF5's own cause is kept (it was dropped, and a directory was "damaged, truncated").
     for (file, want) in [
-        ("cut.h5", "not a readable HDF5 file"),
-        ("pipeline.yaml", "not a readable HDF5 file"),
-        ("none.h5", "no such file"),
+        (
+            "cut.h5",
+            "cut.h5: not a readable HDF5 file: an HDF5 file, but damaged or truncated (HDF5: H5Fopen(): unable to open file: truncated file: eof = ",
+        ),
+        (
+            "pipeline.yaml",
+            "pipeline.yaml: not a readable HDF5 file: no HDF5 signature, so another format (HDF5: H5Fopen(): unable to open file: file signature not found)",
+        ),
+        ("none.h5", "none.h5: no such file"),
+        ("folder.h5", "folder.h5: is a directory, not a demcal file"),
+        ("stages", "stages: is a directory, not a demcal file"),
     ] {
         let out = demcal(dir.path(), &["inspect", file]);
         let err = stderr(&out);
@@ -350,4 +360,36 @@ fn temporaries_of_killed_writers_are_removed_by_the_next_writer() {
         stderr(&out)
     );
     assert_eq!(temporaries(&stages), vec![live]);
+}
+
+#[test]
+fn a_step_file_copied_from_another_step_is_named_as_such() {
+    let dir = scratch(|y| y);
+    let two = ["--set", "experiment.steps=2"];
+    for cmd in [
+        &["prepare"][..],
+        &["sample"],
+        &["compact"],
+        &["shear", "--step", "1"],
+        &["filter", "--step", "1"],
+    ] {
+        let out = small_run(dir.path(), &[&two[..], cmd].concat(), &[]);
+        assert!(out.status.success(), "{cmd:?}: {}", stderr(&out));
+    }
+    let shear = dir.path().join("stages/shear/N200");
+    std::fs::copy(shear.join("step_001.h5"), shear.join("step_002.h5")).unwrap();
+    let out = small_run(dir.path(), &[&two[..], &["filter", "--step", "2"]].concat(), &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert_eq!(
+        stderr(&out).trim_end(),
+        "demcal: error: stages/shear/N200/step_002.h5: the `shear` file of loading step 1, not of step 2 (copied or renamed from another step?); rerun `demcal shear --step 2`"
+    );
+    // Under another configuration it is still the configuration that is named.
+    let out = small_run(
+        dir.path(),
+        &[&two[..], &["--set", "dem.damping=0.3", "filter", "--step", "1"]].concat(),
+        &[],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("made under a different configuration"), "{}", stderr(&out));
 }

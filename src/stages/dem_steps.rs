@@ -38,6 +38,7 @@ pub fn compact_key(cfg: &Resolved, grains: usize) -> Result<String> {
             stage: "prepare",
             inputs_sha256: None,
             rerun: "demcal prepare",
+            step: None,
         },
     )?;
     Ok(layout::compact_key(cfg, &r.header.inputs_sha256))
@@ -63,6 +64,7 @@ pub fn is_done(cfg: &Resolved, grains: usize, compact_key: &str, step: usize) ->
             stage,
             inputs_sha256: Some(&key),
             rerun: "",
+            step: Some(step),
         },
     )
     .is_ok()
@@ -87,6 +89,7 @@ pub fn read_outcomes(
             stage,
             inputs_sha256: Some(&key),
             rerun: &rerun,
+            step: Some(step),
         },
     )?;
     records::read_outcomes(&r)
@@ -174,6 +177,7 @@ pub(crate) fn open_states(
             stage: "states",
             inputs_sha256: Some(&step_key(cfg, compact_key, step)),
             rerun: &rerun,
+            step: Some(step),
         },
     )
 }

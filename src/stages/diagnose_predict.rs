@@ -110,6 +110,7 @@ fn read_cache(
             stage: STAGE,
             inputs_sha256: Some(key),
             rerun: "",
+            step: None,
         },
     )
     .ok()?;

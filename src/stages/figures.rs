@@ -160,6 +160,7 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
                 stage: "filter",
                 inputs_sha256: Some(&key),
                 rerun: "",
+                step: Some(t),
             },
         ) else {
             break;

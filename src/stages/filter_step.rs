@@ -43,6 +43,7 @@ pub fn read_state(
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: &rerun,
+            step: Some(step),
         },
     )?;
     let json = r.str_attr("", "filter_state_json")?;
@@ -63,6 +64,7 @@ pub fn is_done(cfg: &Resolved, grains: usize, compact_key: &str, step: usize) ->
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: "",
+            step: Some(step),
         },
     )
     .is_ok()

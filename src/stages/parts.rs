@@ -156,6 +156,7 @@ fn open(grains: usize, step: usize, key: &str, n: usize, p: &Part) -> Result<Ope
             stage: step_files::outcomes_stage(step, true),
             inputs_sha256: Some(key),
             rerun: &rerun,
+            step: Some(step),
         },
     )?;
     check_attrs(&r, grains, step, n, &p.particles)?;
@@ -174,6 +175,7 @@ fn open(grains: usize, step: usize, key: &str, n: usize, p: &Part) -> Result<Ope
             stage: step_files::states_stage(true),
             inputs_sha256: Some(key),
             rerun: &rerun,
+            step: Some(step),
         },
     )?;
     check_attrs(&states, grains, step, n, &p.particles)?;

@@ -101,6 +101,7 @@ pub fn load(cfg: &Resolved) -> Result<Ensemble> {
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: "demcal sample",
+            step: None,
         },
     )?;
     read(&r)

@@ -289,6 +289,9 @@ pub struct Expect<'a> {
     pub inputs_sha256: Option<&'a str>,
     /// The command that writes this file afresh.
     pub rerun: &'a str,
+    /// The loading step of a step file (its root `step` attribute), to name a file copied
+    /// from another step as such rather than as one of another configuration.
+    pub step: Option<usize>,
 }
 
 impl Reader {
@@ -298,9 +301,10 @@ impl Reader {
         if !path.exists() {
             return Err(bad("no such file".into()));
         }
-        let file = hdf5::File::open(path).map_err(|_| {
-            bad("not a readable HDF5 file (damaged, truncated, or another format)".into())
-        })?;
+        if path.is_dir() {
+            return Err(bad("is a directory, not a demcal file".into()));
+        }
+        let file = hdf5::File::open(path).map_err(|e| bad(unreadable(path, &e)))?;
         let root = file
             .as_group()
             .map_err(|e| h5err(path, "opening the root group", e))?;
@@ -358,6 +362,17 @@ impl Reader {
         }
         if let Some(want) = expect.inputs_sha256 {
             if r.header.inputs_sha256 != want {
+                let got_step = r.u64_attr("", "step").ok();
+                if let (Some(want_step), Some(got)) = (expect.step, got_step) {
+                    if got != want_step as u64 {
+                        return Err(Error::input(format!(
+                            "{}: the `{}` file of loading step {got}, not of step {want_step} (copied or renamed from another step?); rerun `{}`",
+                            path.display(),
+                            r.header.stage,
+                            expect.rerun
+                        )));
+                    }
+                }
                 return Err(Error::input(format!(
                     "{}: made under a different configuration (inputs {} here, {} now); rerun `{}`",
                     path.display(),
@@ -497,6 +512,29 @@ impl Reader {
         m.sort();
         Ok(m)
     }
+}
+
+/// Why `path` does not open as HDF5, in words, with HDF5's own cause kept: a file the OS
+/// refuses, one of another format (no HDF5 signature), or a damaged or truncated HDF5 file.
+fn unreadable(path: &Path, e: &hdf5::Error) -> String {
+    const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+    let mut head = Vec::new();
+    let read = std::fs::File::open(path).and_then(|f| {
+        use std::io::Read;
+        f.take(1 << 16).read_to_end(&mut head)
+    });
+    let what = match read {
+        Err(io) => return format!("cannot read the file: {io}"),
+        // HDF5 looks for its signature at 0, 512, 1024, 2048... (after a user block).
+        Ok(_) if ![0usize, 512, 1024, 2048, 4096, 8192, 16384, 32768]
+            .iter()
+            .any(|&at| head.get(at..at + 8) == Some(&SIGNATURE[..])) =>
+        {
+            "not a readable HDF5 file: no HDF5 signature, so another format"
+        }
+        Ok(_) => "not a readable HDF5 file: an HDF5 file, but damaged or truncated",
+    };
+    format!("{what} (HDF5: {e})")
 }
 
 /// The first 12 hex digits of a hash, for messages.

@@ -86,6 +86,7 @@ pub fn read(path: &Path, inputs_sha256: Option<&str>) -> Result<Packing> {
             stage: STAGE,
             inputs_sha256,
             rerun: "demcal prepare",
+            step: None,
         },
     )?;
     read_from(&r)
@@ -192,6 +193,7 @@ mod tests {
                 stage: "shear",
                 inputs_sha256: None,
                 rerun: "demcal shear",
+                step: None,
             },
         )
         .err()
