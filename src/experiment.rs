@@ -123,8 +123,12 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
     if rows.is_empty() {
         return Err(match &e.select {
             Some(s) => format!(
-                "{file}: no row has {:?} = {:?} (experiment.select)",
-                s.column, s.equals
+                "{file}: no row has {} = {:?} (experiment.select)",
+                match &s.column {
+                    ColumnRef::Index(i) => format!("column {i}"),
+                    ColumnRef::Name(n) => format!("column {n:?}"),
+                },
+                s.equals
             ),
             None => format!("{file}: no data rows"),
         });

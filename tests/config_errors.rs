@@ -99,7 +99,7 @@ fn cases() -> Vec<Case> {
             "keys not indented under their section",
             Box::new(|y: String| y.replace("\n  particles: 64", "\nparticles: 64")),
             vec![],
-            "demcal: error: pipeline.yaml:{L:particles: 64}:1: the keys of `filter:` (line {L:filter:}) go on the lines after it, indented more; `particles` is not, so `filter` is left empty (line {L:filter:}: expected mapping start)",
+            "demcal: error: pipeline.yaml:{L:particles: 64}:1: the keys of `filter:` (line {L:filter:}) go on the lines after it, indented more; `particles` is not, so `filter` is left empty (line {L:filter:}: expected a section of `key: value` lines)",
         ),
     ]
 }

@@ -297,8 +297,14 @@ fn a_second_writer_on_one_run_directory_is_refused_naming_the_first() {
         .spawn()
         .unwrap();
     let start = std::time::Instant::now();
-    while std::fs::read_to_string(&lock).unwrap_or_default().is_empty() {
-        assert!(start.elapsed().as_secs() < 60, "the first run never took the lock");
+    while std::fs::read_to_string(&lock)
+        .unwrap_or_default()
+        .is_empty()
+    {
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "the first run never took the lock"
+        );
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
     let second = demcal(dir.path(), &[SMALL, &["run"]].concat());
@@ -316,12 +322,22 @@ fn a_second_writer_on_one_run_directory_is_refused_naming_the_first() {
     );
     // Reading is never locked out.
     assert!(status.status.success(), "status: {}", stderr(&status));
-    assert!(still_running, "the first run ended before the checks: inconclusive");
+    assert!(
+        still_running,
+        "the first run ended before the checks: inconclusive"
+    );
     let out = first.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // Released: the lock file is empty again and the next writer goes ahead.
     assert_eq!(std::fs::read_to_string(&lock).unwrap(), "");
-    let again = demcal(dir.path(), &[SMALL, &["--set", "experiment.steps=5", "run"]].concat());
+    let again = demcal(
+        dir.path(),
+        &[SMALL, &["--set", "experiment.steps=5", "run"]].concat(),
+    );
     assert!(again.status.success(), "{}", stderr(&again));
 }
 
@@ -348,9 +364,11 @@ fn temporaries_of_killed_writers_are_removed_by_the_next_writer() {
     std::fs::write(&old, b"x").unwrap();
     std::fs::write(&live, b"x").unwrap();
     // A read-only command removes nothing.
-    assert!(demcal(dir.path(), &["inspect", "stages/sample/ensemble.h5"])
-        .status
-        .success());
+    assert!(
+        demcal(dir.path(), &["inspect", "stages/sample/ensemble.h5"])
+            .status
+            .success()
+    );
     assert_eq!(temporaries(&stages).len(), 3);
     let out = small_run(dir.path(), &["sample"], &[]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -378,7 +396,11 @@ fn a_step_file_copied_from_another_step_is_named_as_such() {
     }
     let shear = dir.path().join("stages/shear/N200");
     std::fs::copy(shear.join("step_001.h5"), shear.join("step_002.h5")).unwrap();
-    let out = small_run(dir.path(), &[&two[..], &["filter", "--step", "2"]].concat(), &[]);
+    let out = small_run(
+        dir.path(),
+        &[&two[..], &["filter", "--step", "2"]].concat(),
+        &[],
+    );
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert_eq!(
         stderr(&out).trim_end(),
@@ -387,9 +409,17 @@ fn a_step_file_copied_from_another_step_is_named_as_such() {
     // Under another configuration it is still the configuration that is named.
     let out = small_run(
         dir.path(),
-        &[&two[..], &["--set", "dem.damping=0.3", "filter", "--step", "1"]].concat(),
+        &[
+            &two[..],
+            &["--set", "dem.damping=0.3", "filter", "--step", "1"],
+        ]
+        .concat(),
         &[],
     );
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
-    assert!(stderr(&out).contains("made under a different configuration"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("made under a different configuration"),
+        "{}",
+        stderr(&out)
+    );
 }

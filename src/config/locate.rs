@@ -86,30 +86,42 @@ fn strip_comment(line: &str) -> &str {
 /// line, or the keys of a `key:` line that are not indented under it.
 pub fn yaml_culprit(text: &str, reported: usize) -> Option<Culprit> {
     let lines: Vec<&str> = text.lines().collect();
-    unclosed_flow(&lines, reported).or_else(|| misindented(&lines, reported))
+    unclosed(&lines, reported).or_else(|| misindented(&lines, reported))
 }
 
-/// A `[` or `{` opened before line `reported` and still open where it starts.
-fn unclosed_flow(lines: &[&str], reported: usize) -> Option<Culprit> {
+/// A `[`, `{` or quote opened before line `reported` and still open where it starts (YAML
+/// lets both run over lines, so the parser only stops at what follows).
+fn unclosed(lines: &[&str], reported: usize) -> Option<Culprit> {
     let mut open: Vec<(char, usize, usize)> = Vec::new();
+    let mut quote: Option<(char, usize, usize)> = None;
     for (n, raw) in lines.iter().enumerate().take(reported.saturating_sub(1)) {
-        let mut quote: Option<char> = None;
         let mut prev = ' ';
-        for (col, c) in strip_comment(raw).chars().enumerate() {
-            match (quote, c) {
-                (Some(q), c) if c == q => quote = None,
-                (Some(_), _) => {}
-                (None, '\'' | '"') if prev.is_whitespace() || ":[{,".contains(prev) => {
-                    quote = Some(c)
+        for (col, c) in raw.chars().enumerate() {
+            match quote {
+                Some((q, _, _)) if c == q => quote = None,
+                Some(_) => {}
+                // A quote opens a quoted scalar only where a scalar starts ("it's" is plain).
+                None if (c == '\'' || c == '"')
+                    && (prev.is_whitespace() || ":[{,".contains(prev)) =>
+                {
+                    quote = Some((c, n + 1, col + 1))
                 }
-                (None, '[' | '{') => open.push((c, n + 1, col + 1)),
-                (None, ']' | '}') => {
+                None if c == '#' && prev.is_whitespace() => break,
+                None if c == '[' || c == '{' => open.push((c, n + 1, col + 1)),
+                None if c == ']' || c == '}' => {
                     open.pop();
                 }
-                _ => {}
+                None => {}
             }
             prev = c;
         }
+    }
+    if let Some((q, line, col)) = quote {
+        return Some(Culprit {
+            line,
+            col,
+            what: format!("unclosed {q}: the quoted text opened here runs on to line {reported}"),
+        });
     }
     let (c, line, col) = *open.first()?;
     let (what, close) = if c == '[' {
@@ -141,6 +153,10 @@ fn misindented(lines: &[&str], reported: usize) -> Option<Culprit> {
         .map(|(n, l)| (n, strip_comment(l)))
         .find(|(_, l)| !l.trim().is_empty())?;
     let next_indent = next.len() - next.trim_start().len();
+    // A tab in the indentation is its own mistake, which the parser names on its line.
+    if at[..indent].contains('\t') || next[..next_indent].contains('\t') {
+        return None;
+    }
     let next_key = next.trim().split(':').next().unwrap_or("").trim();
     let what = if !value.is_empty() && next_indent > indent {
         format!(
@@ -178,8 +194,13 @@ mod tests {
         let c = yaml_culprit(t, 1).unwrap();
         assert_eq!((c.line, c.col), (2, 1), "{c:?}");
         assert!(c.what.contains("`a` is left empty"), "{c:?}");
+        let t = "a:\n  b: \"x\n  c: 3\n  d: \"y\"\n";
+        let c = yaml_culprit(t, 4).unwrap();
+        assert_eq!((c.line, c.col), (2, 6), "{c:?}");
+        assert!(c.what.starts_with("unclosed \""), "{c:?}");
         // Nothing to add where the parser is right: a bad value on a well-indented line, a
-        // list closed on its line, a '#' inside quotes.
+        // list closed on its line, a '#' inside quotes, a tab.
+        assert_eq!(yaml_culprit("a:\n\tb: 1\n  c: 2\n", 2), None);
         assert_eq!(yaml_culprit("a:\n  b: x\n  c: 3\n", 2), None);
         assert_eq!(yaml_culprit("a: [1, 2]\nb: 3\n", 2), None);
         assert_eq!(yaml_culprit("a: \"x # [\"\nb: 3\n", 2), None);

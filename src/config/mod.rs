@@ -134,7 +134,8 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
             path.display()
         ))
     })?;
-    let mut config: Config = serde_saphyr::from_str(&text).map_err(|e| yaml_error(path, &text, &e))?;
+    let mut config: Config =
+        serde_saphyr::from_str(&text).map_err(|e| yaml_error(path, &text, &e))?;
     for set in sets {
         config = apply_set(config, set)?;
     }
@@ -227,6 +228,9 @@ fn plain_type_words(msg: &str) -> String {
         if msg == format!("invalid {t}") {
             return format!("expected {words}");
         }
+    }
+    if msg == "expected mapping start" {
+        return "expected a section of `key: value` lines".into();
     }
     msg.to_string()
 }

@@ -39,7 +39,10 @@ impl RunLock {
     pub fn acquire(run_dir: &Path, access: Access, command: &str) -> Result<RunLock> {
         let path = lock_path(run_dir);
         std::fs::create_dir_all(run_dir).map_err(|e| {
-            Error::failed(format!("{}: cannot create the folder: {e}", run_dir.display()))
+            Error::failed(format!(
+                "{}: cannot create the folder: {e}",
+                run_dir.display()
+            ))
         })?;
         // Never truncated on open: the holder's words must survive a refused writer's open.
         let mut file = std::fs::OpenOptions::new()
@@ -231,7 +234,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let a = RunLock::acquire(dir.path(), Access::Exclusive, "demcal run").unwrap();
         let words = std::fs::read_to_string(lock_path(dir.path())).unwrap();
-        assert!(words.contains(&format!("pid: {}", std::process::id())), "{words}");
+        assert!(
+            words.contains(&format!("pid: {}", std::process::id())),
+            "{words}"
+        );
         // flock locks belong to the open file, so a second open in this process is refused too.
         for access in [Access::Exclusive, Access::Shared] {
             let e = RunLock::acquire(dir.path(), access, "demcal sample").unwrap_err();
@@ -263,7 +269,10 @@ mod tests {
             (sub.join(format!("step_001.h5.tmp.{dead}")), true),
             (sub.join(format!("step_002.h5{}", here(dead))), true),
             (dir.path().join(format!("run.json{}", here(dead))), true),
-            (sub.join(format!("step_003.h5{}", here(std::process::id()))), false),
+            (
+                sub.join(format!("step_003.h5{}", here(std::process::id()))),
+                false,
+            ),
             (sub.join(format!("step_004.h5.tmp.{dead}.elsewhere")), false),
             (sub.join("step_005.h5"), false),
         ];

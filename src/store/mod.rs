@@ -526,9 +526,10 @@ fn unreadable(path: &Path, e: &hdf5::Error) -> String {
     let what = match read {
         Err(io) => return format!("cannot read the file: {io}"),
         // HDF5 looks for its signature at 0, 512, 1024, 2048... (after a user block).
-        Ok(_) if ![0usize, 512, 1024, 2048, 4096, 8192, 16384, 32768]
-            .iter()
-            .any(|&at| head.get(at..at + 8) == Some(&SIGNATURE[..])) =>
+        Ok(_)
+            if ![0usize, 512, 1024, 2048, 4096, 8192, 16384, 32768]
+                .iter()
+                .any(|&at| head.get(at..at + 8) == Some(&SIGNATURE[..])) =>
         {
             "not a readable HDF5 file: no HDF5 signature, so another format"
         }
