@@ -1,5 +1,5 @@
 //! The run directory's writer lock, `<run>/.lock`: one writing command at a time, so that two
-//! `demcal run` on one folder never mix their files. The lock is flock(2) (`File::try_lock`):
+//! `demcal run` on one folder never mix their files. The lock is flock(2), not blocking:
 //! the kernel releases it when its holder dies, even by SIGKILL, so a crash never leaves a lock
 //! to delete by hand. While held exclusively the file names its holder; released, it is empty.
 //!
@@ -7,7 +7,8 @@
 //! so the temporaries that crashed writers left (`NAME.tmp.<pid>.<host>`) are removed then.
 
 use crate::error::{Error, Result};
-use std::fs::{File, TryLockError};
+use rustix::fs::FlockOperation;
+use std::fs::File;
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
@@ -52,14 +53,16 @@ impl RunLock {
             .truncate(false)
             .open(&path)
             .map_err(|e| Error::failed(format!("{}: cannot open the lock: {e}", path.display())))?;
-        let taken = match access {
-            Access::Exclusive => file.try_lock(),
-            Access::Shared => file.try_lock_shared(),
+        let op = match access {
+            Access::Exclusive => FlockOperation::NonBlockingLockExclusive,
+            Access::Shared => FlockOperation::NonBlockingLockShared,
         };
-        match taken {
+        match rustix::fs::flock(&file, op) {
             Ok(()) => {}
-            Err(TryLockError::WouldBlock) => return Err(busy(run_dir, &path, &mut file)),
-            Err(TryLockError::Error(e)) => {
+            Err(e) if e == rustix::io::Errno::WOULDBLOCK => {
+                return Err(busy(run_dir, &path, &mut file))
+            }
+            Err(e) => {
                 return Err(Error::failed(format!(
                     "{}: cannot take the lock: {e}",
                     path.display()
