@@ -89,22 +89,38 @@ pub fn yaml_culprit(text: &str, reported: usize) -> Option<Culprit> {
     unclosed(&lines, reported).or_else(|| misindented(&lines, reported))
 }
 
-/// A `[`, `{` or quote opened before line `reported` and still open where it starts (YAML
-/// lets both run over lines, so the parser only stops at what follows).
+/// A `[` or `{` opened before line `reported` and never closed, or a quote opened before it
+/// that runs over lines which look like `key:` lines (YAML lets both span lines, so the
+/// parser only stops at what follows). A list that spans lines and closes is not one.
 fn unclosed(lines: &[&str], reported: usize) -> Option<Culprit> {
     let mut open: Vec<(char, usize, usize)> = Vec::new();
-    let mut quote: Option<(char, usize, usize)> = None;
-    for (n, raw) in lines.iter().enumerate().take(reported.saturating_sub(1)) {
+    // The open quote: its character, line and column, and whether it swallowed a `key:` line.
+    let mut quote: Option<(char, usize, usize, bool)> = None;
+    for (n, raw) in lines.iter().enumerate() {
+        if n + 1 == reported {
+            if let Some((q, line, col, true)) = quote {
+                return Some(Culprit {
+                    line,
+                    col,
+                    what: format!(
+                        "unclosed {q}: the quoted text opened here runs on to line {reported}"
+                    ),
+                });
+            }
+        }
+        if let Some((_, _, _, swallowed)) = &mut quote {
+            *swallowed |= looks_like_key(raw);
+        }
         let mut prev = ' ';
         for (col, c) in raw.chars().enumerate() {
             match quote {
-                Some((q, _, _)) if c == q => quote = None,
+                Some((q, ..)) if c == q => quote = None,
                 Some(_) => {}
                 // A quote opens a quoted scalar only where a scalar starts ("it's" is plain).
                 None if (c == '\'' || c == '"')
                     && (prev.is_whitespace() || ":[{,".contains(prev)) =>
                 {
-                    quote = Some((c, n + 1, col + 1))
+                    quote = Some((c, n + 1, col + 1, false))
                 }
                 None if c == '#' && prev.is_whitespace() => break,
                 None if c == '[' || c == '{' => open.push((c, n + 1, col + 1)),
@@ -116,14 +132,7 @@ fn unclosed(lines: &[&str], reported: usize) -> Option<Culprit> {
             prev = c;
         }
     }
-    if let Some((q, line, col)) = quote {
-        return Some(Culprit {
-            line,
-            col,
-            what: format!("unclosed {q}: the quoted text opened here runs on to line {reported}"),
-        });
-    }
-    let (c, line, col) = *open.first()?;
+    let (c, line, col) = *open.first().filter(|(_, line, _)| *line < reported)?;
     let (what, close) = if c == '[' {
         ("list", ']')
     } else {
@@ -134,6 +143,20 @@ fn unclosed(lines: &[&str], reported: usize) -> Option<Culprit> {
         col,
         what: format!("unclosed '{c}': this {what} has no closing '{close}'"),
     })
+}
+
+/// True for a line that starts like a block mapping key (`name:` then a blank or the end).
+fn looks_like_key(line: &str) -> bool {
+    let t = line.trim_start();
+    let key_len = t
+        .find(|c: char| !(c.is_ascii_alphanumeric() || "_.-".contains(c)))
+        .unwrap_or(t.len());
+    key_len > 0
+        && t[key_len..].starts_with(':')
+        && t[key_len + 1..]
+            .chars()
+            .next()
+            .is_none_or(|c| c.is_whitespace())
 }
 
 /// The line after `reported` when its indentation is what went wrong.
@@ -199,7 +222,10 @@ mod tests {
         assert_eq!((c.line, c.col), (2, 6), "{c:?}");
         assert!(c.what.starts_with("unclosed \""), "{c:?}");
         // Nothing to add where the parser is right: a bad value on a well-indented line, a
-        // list closed on its line, a '#' inside quotes, a tab.
+        // list closed on its line or on a later one, a '#' inside quotes, a quoted text over
+        // two lines, a tab.
+        assert_eq!(yaml_culprit("a: [1,\n  x]\nb: 3\n", 2), None);
+        assert_eq!(yaml_culprit("a: \"one\n  two\"\nb: [\n", 3), None);
         assert_eq!(yaml_culprit("a:\n\tb: 1\n  c: 2\n", 2), None);
         assert_eq!(yaml_culprit("a:\n  b: x\n  c: 3\n", 2), None);
         assert_eq!(yaml_culprit("a: [1, 2]\nb: 3\n", 2), None);
