@@ -196,9 +196,10 @@ impl Writer {
             Error::failed(format!("{}: cannot create the folder: {e}", dir.display()))
         })?;
         let tmp = atomic::temp_name(dest);
-        // Strong close: `commit`'s close then closes every group and dataset still open and
-        // writes everything out. The default (weak) close only drops the file's handle while a
-        // caller's `Node` is alive, and the file was renamed into place half written.
+        // Strong close: when `commit` closes the file's last handle, every group and dataset
+        // still open in it (a caller's `Node` outlives the commit) is closed and written out
+        // first. The default (weak) close keeps the file open, half written, until they are
+        // dropped: after the rename.
         let file = hdf5::File::with_options()
             .with_fapl(|p| p.fclose_degree(hdf5::file::FileCloseDegree::Strong))
             .with_fcpl(|p| p.obj_track_times(false))
