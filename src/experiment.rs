@@ -353,9 +353,9 @@ mod tests {
         assert!(err.contains("lower experiment.steps"), "{err}");
     }
 
-    #[test]
-    fn dobrany_deviator_with_row_selection() {
-        let e = Experiment {
+    /// Test `test_id` of the Dobrany file (named columns, deviator in kPa), `steps` of 0.2 %.
+    fn dobrany(test_id: &str, confining_stress_pa: f64, steps: usize) -> Experiment {
+        Experiment {
             recording: String::new(),
             columns: Columns {
                 axial_strain: Some(ColumnRef::Name("axial_strain_pct".into())),
@@ -366,15 +366,20 @@ mod tests {
             },
             select: Some(RowSelect {
                 column: ColumnRef::Name("test_id".into()),
-                equals: "CID-REC-2".into(),
+                equals: test_id.into(),
             }),
-            confining_stress_pa: 1e5,
+            confining_stress_pa,
             stress_unit: StressUnit::Kpa,
-            steps: 100,
+            steps,
             axial_strain_per_step: 0.002,
             masked_steps: vec![],
             ..Experiment::default()
-        };
+        }
+    }
+
+    #[test]
+    fn dobrany_deviator_with_row_selection() {
+        let e = dobrany("CID-REC-2", 1e5, 100);
         let r = load(&data("dobrany_sand_CID_drained_triaxial.csv"), &e).unwrap();
         let peak = r.stress_ratio.iter().cloned().fold(0.0, f64::max);
         // Peak q = 468.9 kPa at 100 kPa: ratio 5.69 (SOURCES.md).
@@ -391,12 +396,13 @@ mod tests {
         dir
     }
 
+    /// Everything but the file's hash (the bytes differ) is the same.
     fn same_observations(a: &Recording, b: &Recording) {
-        assert_eq!(a.axial_strain, b.axial_strain);
-        assert_eq!(a.stress_ratio, b.stress_ratio);
-        assert_eq!(a.volumetric_strain, b.volumetric_strain);
-        assert_eq!(a.radial_strain, b.radial_strain);
-        assert_eq!(a.grid, b.grid);
+        let unhashed = |r: &Recording| Recording {
+            sha256: String::new(),
+            ..r.clone()
+        };
+        assert_eq!(unhashed(a), unhashed(b));
     }
 
     #[test]
@@ -410,25 +416,7 @@ mod tests {
         same_observations(&plain, &marked);
         // And a header line after the mark still names its columns.
         let csv = "dobrany_sand_CID_drained_triaxial.csv";
-        let e = Experiment {
-            columns: Columns {
-                axial_strain: Some(ColumnRef::Name("axial_strain_pct".into())),
-                deviator_stress: Some(ColumnRef::Name("q_kPa".into())),
-                volumetric_strain: Some(ColumnRef::Name("vol_strain_pct_dilation_negative".into())),
-                stress_ratio: None,
-                radial_strain: None,
-            },
-            select: Some(RowSelect {
-                column: ColumnRef::Name("test_id".into()),
-                equals: "CID-REC-1".into(),
-            }),
-            confining_stress_pa: 5e4,
-            stress_unit: StressUnit::Kpa,
-            steps: 20,
-            axial_strain_per_step: 0.002,
-            masked_steps: vec![],
-            ..Experiment::default()
-        };
+        let e = dobrany("CID-REC-1", 5e4, 20);
         let plain = load(&data(csv), &e).unwrap();
         let dir = edited_copy(csv, bom);
         same_observations(&plain, &load(&dir.path().join(csv), &e).unwrap());

@@ -5,8 +5,7 @@
 
 mod common;
 use common::*;
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The small run every case starts from: 200 grains, 4 particles, 2 loading steps.
 const SMALL: &[&str] = &[
@@ -267,28 +266,8 @@ fn cases() -> Vec<Case> {
     ]
 }
 
-/// Every file under `dir` with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                out.insert(
-                    p.strip_prefix(dir).unwrap().to_path_buf(),
-                    std::fs::read(&p).unwrap(),
-                );
-            }
-        }
-    }
-    out
-}
-
 fn copy_tree(from: &Path, to: &Path) {
-    for (rel, bytes) in snapshot(from) {
+    for (rel, bytes) in files(from) {
         let dest = to.join(rel);
         std::fs::create_dir_all(dest.parent().unwrap()).unwrap();
         std::fs::write(dest, bytes).unwrap();
@@ -315,7 +294,7 @@ fn every_malformed_input_exits_2_with_one_located_message_and_changes_nothing() 
         let dir = tempfile::tempdir().unwrap();
         copy_tree(base.path(), dir.path());
         (case.setup)(dir.path());
-        let before = snapshot(dir.path());
+        let before = files(dir.path());
         let args: Vec<&str> = case.args.iter().map(String::as_str).collect();
         let out = demcal(dir.path(), &args);
         let err = stderr(&out);
@@ -337,7 +316,7 @@ fn every_malformed_input_exits_2_with_one_located_message_and_changes_nothing() 
                 wrong.push(format!("does not name {n:?}"));
             }
         }
-        let after = snapshot(dir.path());
+        let after = files(dir.path());
         if after != before {
             let changed: Vec<_> = after
                 .keys()

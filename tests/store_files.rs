@@ -3,7 +3,7 @@
 mod common;
 use common::*;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 #[test]
 fn prepare_is_byte_identical_on_rerun_and_inspect_reports() {
@@ -86,14 +86,10 @@ fn small_run(dir: &Path, cmd: &[&str], env: &[(&str, String)]) -> std::process::
 }
 
 /// Every .h5 file under `dir` with its bytes, by relative path.
-fn h5_bytes(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    walk(dir)
+fn h5_bytes(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    files(dir)
         .into_iter()
-        .filter(|p| p.extension().is_some_and(|e| e == "h5"))
-        .map(|p| {
-            let rel = p.strip_prefix(dir).unwrap().display().to_string();
-            (rel, std::fs::read(&p).unwrap())
-        })
+        .filter(|(p, _)| p.extension().is_some_and(|e| e == "h5"))
         .collect()
 }
 
@@ -118,7 +114,8 @@ fn a_write_killed_right_after_the_rename_leaves_a_complete_file() {
             for (name, bytes) in h5_bytes(&dir.path().join("stages")) {
                 assert!(
                     want.get(&name) == Some(&bytes),
-                    "{cmd:?} killed after rename {n}: {name} is not the complete file ({} bytes, want {})",
+                    "{cmd:?} killed after rename {n}: {} is not the complete file ({} bytes, want {})",
+                    name.display(),
                     bytes.len(),
                     want.get(&name).map(|b| b.len()).unwrap_or(0)
                 );
