@@ -6,7 +6,26 @@ mod report;
 use clap::Parser;
 use cli::{Cli, Command, SlurmCommand};
 use demcal::error::{Error, Result};
+use demcal::store::{Access, RunLock};
 use demcal::{config, stages};
+use std::ops::Range;
+
+/// Take the run directory's lock for a writing command (inspect, status, plot, report and the
+/// other read-only commands never do), recording this command line for a refused writer.
+fn lock(cfg: &config::Resolved, access: Access) -> Result<Option<RunLock>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    stages::lock_run_dir(cfg, access, &format!("demcal {}", args.join(" ")))
+}
+
+/// A part writer (`--particles a..b`) writes only its own part files: it shares the lock with
+/// the other part writers of the run.
+fn part_access(particles: &Option<Range<usize>>) -> Access {
+    if particles.is_some() {
+        Access::Shared
+    } else {
+        Access::Exclusive
+    }
+}
 
 fn run(cli: Cli) -> Result<()> {
     let load = || config::load(&cli.config, &cli.sets, cli.run_dir.as_deref());
@@ -19,6 +38,7 @@ fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Run { json } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for p in stages::prepare::run_missing(&cfg)? {
                 println!(
                     "prepared {}: {} grains, void ratio {:.3}",
@@ -31,6 +51,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Compact { particles, grains } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, part_access(particles))?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let s = match particles {
@@ -52,6 +73,7 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
+            let _lock = lock(&cfg, part_access(particles))?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let s = match particles {
@@ -69,6 +91,7 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let m = stages::parts::merge(&cfg, g, *step)?;
@@ -77,6 +100,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Filter { step, grains } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let f = stages::filter_step::run(&cfg, g, *step)?;
@@ -102,6 +126,7 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(e) = executor {
                 cfg.config.run.executor = (*e).into();
             }
+            let _lock = lock(&cfg, Access::Exclusive)?;
             let from = from_step.map(|step| stages::iterations::FromStep {
                 iteration: iteration.unwrap_or(1),
                 step,
@@ -115,6 +140,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Sample => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             let (path, e) = stages::sample::run(&cfg)?;
             println!(
                 "wrote {}: {} particles x {} parameters",
@@ -129,7 +155,10 @@ fn run(cli: Cli) -> Result<()> {
                 "{}",
                 report::status(&stages::cluster::status::status(&cfg)?)
             );
-            print!("{}", report::iterations(&stages::iterations::progress(&cfg)?));
+            print!(
+                "{}",
+                report::iterations(&stages::iterations::progress(&cfg)?)
+            );
         }
         Command::Slurm {
             command: SlurmCommand::Script { step, grains, out },
@@ -145,6 +174,7 @@ fn run(cli: Cli) -> Result<()> {
                 Some(s) => vec![*s],
                 None => (0..=steps).collect(),
             };
+            let _lock = lock(&cfg, Access::Exclusive)?;
             let grains = stages::select_grains(&cfg, *grains)?;
             let cfg = match iteration {
                 Some(k) if k > 1 => match grains.as_slice() {
@@ -171,6 +201,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Prepare { from_yade } => {
             let cfg = load()?;
+            let _lock = lock(&cfg, Access::Exclusive)?;
             for p in stages::prepare::run(&cfg, from_yade.as_deref())? {
                 println!(
                     "prepared {}: {} grains, porosity {:.3}",
@@ -272,6 +303,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             if !*twin_suite {
                 let cfg = load()?;
+                let _lock = lock(&cfg, Access::Exclusive)?;
                 for &g in &cfg.config.packings.grains {
                     let (dd, files) = stages::diagnose_dem::run_and_write(&cfg, g)?;
                     eprintln!(
@@ -398,7 +430,11 @@ fn calibrate(
 }
 
 /// The configuration of pass `iteration` (default 1) of the `grains`-grain calibration.
-fn pass(cfg: &config::Resolved, grains: usize, iteration: Option<usize>) -> Result<config::Resolved> {
+fn pass(
+    cfg: &config::Resolved,
+    grains: usize,
+    iteration: Option<usize>,
+) -> Result<config::Resolved> {
     stages::iterations::manifest::pass_config(cfg, grains, iteration.unwrap_or(1))
 }
 

@@ -1,9 +1,9 @@
 //! The text the binary prints at the end of a stage (formatting only).
 
 use demcal::config::{Executor, Weighting};
-use demcal::stages::iterations::{CalibrationResult, PassProgress};
 use demcal::stages::cluster::status::{JobLine, Status};
 use demcal::stages::dem_steps::StepSummary;
+use demcal::stages::iterations::{CalibrationResult, PassProgress};
 use demcal::stages::parts::Merged;
 use std::path::{Path, PathBuf};
 
@@ -40,7 +40,16 @@ pub fn calibration_result(c: &CalibrationResult) -> String {
     );
     t += &format!(
         "  {:>4} {:>9} {:>10} {:>8} {:>12} {:>10} {:>10} {:>7} {:>7} {:>8}\n",
-        "pass", "particles", "beta", "ESS", "ln evidence", "RMSE q", "RMSE ev %", "failed", "pruned", "wall s"
+        "pass",
+        "particles",
+        "beta",
+        "ESS",
+        "ln evidence",
+        "RMSE q",
+        "RMSE ev %",
+        "failed",
+        "pruned",
+        "wall s"
     );
     for r in &c.iterations {
         t += &format!(

@@ -115,10 +115,9 @@ fn an_iterative_run_writes_every_pass_its_manifest_and_the_pooled_posterior() {
     ] {
         assert!(want.contains_key(f), "{f} missing: {:?}", want.keys());
     }
-    let s: serde_json::Value = serde_json::from_slice(
-        &std::fs::read(dir.path().join("stages/summary.json")).unwrap(),
-    )
-    .unwrap();
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("stages/summary.json")).unwrap())
+            .unwrap();
     let c = &s["calibrations"][0];
     assert_eq!(c["dem_runs"], 14);
     assert_eq!(c["iterations"].as_array().unwrap().len(), 3);
@@ -242,7 +241,11 @@ fn pruned_particles_are_kept_with_their_step() {
     assert!(!post.is_empty());
     // Some particle of some pass was pruned (status 2) in the shear files, with its step.
     let mut pruned = 0;
-    for pass in ["", "iterations/N200/iteration_02/", "iterations/N200/iteration_03/"] {
+    for pass in [
+        "",
+        "iterations/N200/iteration_02/",
+        "iterations/N200/iteration_03/",
+    ] {
         let f = format!("stages/{pass}shear/N200/step_005.h5");
         let out = demcal(dir.path(), &["inspect", "--json", &f]);
         assert!(out.status.success(), "{f}: {}", stderr(&out));

@@ -275,9 +275,10 @@ fn per_step_commands_give_the_bytes_of_the_in_memory_run() {
             assert!(out.status.success(), "{c} {t}: {}", stderr(&out));
         }
     }
-    // Restored from its file at every step or kept in memory: the same bytes.
+    // Restored from its file at every step or kept in memory: the same bytes (the pooled
+    // posterior under calibration/ is assimilate's own summary of the passes).
     let got = h5_files(&dir.path().join("stages"));
-    for (k, v) in &want {
+    for (k, v) in want.iter().filter(|(k, _)| !k.starts_with("calibration/")) {
         assert!(got.get(k) == Some(v), "{k} differs from the in-memory run");
     }
     assert!(

@@ -371,7 +371,13 @@ mod tests {
         assert!(betas[0] < 1.0 && *betas.last().unwrap() == 1.0, "{betas:?}");
         let post = pooled_posterior(&passes, &samples).unwrap();
         let w: Vec<f64> = post.log_weights.iter().map(|l| l.exp()).collect();
-        let mean = |k: usize| samples.iter().zip(&w).map(|(s, w)| w * s.unit[k]).sum::<f64>();
+        let mean = |k: usize| {
+            samples
+                .iter()
+                .zip(&w)
+                .map(|(s, w)| w * s.unit[k])
+                .sum::<f64>()
+        };
         let sd = |k: usize| {
             let m = mean(k);
             samples

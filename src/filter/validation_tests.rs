@@ -401,6 +401,11 @@ fn interrupted_and_resumed_filtering_is_bit_identical() {
         log_evidence: f64::from_bits(evidence_bits),
         failed_at: first.failed_at.clone(),
         cov_scaled: first.cov_scaled,
+        ln_likelihood: first
+            .ln_likelihood
+            .iter()
+            .map(|x| f64::from_bits(x.to_bits()))
+            .collect(),
     };
     for (t, y) in obs.iter().enumerate().skip(7) {
         resumed.assimilate(&preds(t), y, &cov(t)).unwrap();

@@ -51,6 +51,7 @@ pub fn read_state(
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: &rerun,
+            step: Some(step),
         },
     )?;
     let json = r.str_attr("", "filter_state_json")?;
@@ -77,6 +78,7 @@ pub fn read_pruned(
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: &rerun,
+            step: Some(step),
         },
     )?;
     let flags = r.i64_array("pruned")?.0;
@@ -141,6 +143,7 @@ pub fn is_done(cfg: &Resolved, grains: usize, compact_key: &str, step: usize) ->
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: "",
+            step: Some(step),
         },
     )
     .is_ok()

@@ -327,9 +327,8 @@ fn posterior_summary(r: &Reader) -> Result<Value> {
 
 /// An iteration manifest (`calibration/N<g>/iteration_<k>.json`).
 fn manifest_summary(path: &Path) -> Result<Value> {
-    let bytes = std::fs::read(path).map_err(|e| {
-        crate::error::Error::input(format!("{}: cannot read: {e}", path.display()))
-    })?;
+    let bytes = std::fs::read(path)
+        .map_err(|e| crate::error::Error::input(format!("{}: cannot read: {e}", path.display())))?;
     let m = super::iterations::manifest::read_bytes(path, &bytes)?;
     Ok(json!({
         "file": path.display().to_string(),

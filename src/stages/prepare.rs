@@ -57,7 +57,8 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
             )));
         }
         let hdr = packing_header(cfg, n, Some(&sha256_hex(&bytes)))?;
-        let path = packing_file::write(&packing_file::path(&cfg.root_dir, n), &hdr, &packing, None)?;
+        let path =
+            packing_file::write(&packing_file::path(&cfg.root_dir, n), &hdr, &packing, None)?;
         return Ok(vec![Prepared { path, packing }]);
     }
     let mut out = Vec::new();

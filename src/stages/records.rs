@@ -18,7 +18,10 @@ pub enum Outcome {
     },
     /// Stopped by the pruning rule after loading step `after_step` (its fit had fallen
     /// hopelessly behind): not sheared since, zero weight, its steps up to then kept.
-    Pruned { after_step: usize, reason: String },
+    Pruned {
+        after_step: usize,
+        reason: String,
+    },
 }
 
 impl Outcome {

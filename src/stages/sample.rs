@@ -32,8 +32,9 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
     let steps = cfg.config.experiment.steps;
     let (unit, initial_log_weights, prune_reference) = match &cfg.iteration {
         None => {
-            let unit = crate::filter::sample_unit(setup::sampler(cfg), f.particles, prior.dim(), f.seed)
-                .map_err(|e| cfg.key_error("filter.sampler", &e.to_string()))?;
+            let unit =
+                crate::filter::sample_unit(setup::sampler(cfg), f.particles, prior.dim(), f.seed)
+                    .map_err(|e| cfg.key_error("filter.sampler", &e.to_string()))?;
             let n = unit.len();
             (unit, vec![0.0; n], vec![f64::NEG_INFINITY; steps])
         }
@@ -141,6 +142,7 @@ pub fn load(cfg: &Resolved) -> Result<Ensemble> {
             stage: STAGE,
             inputs_sha256: Some(&key),
             rerun: "demcal sample",
+            step: None,
         },
     )?;
     read(&r)

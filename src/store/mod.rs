@@ -8,12 +8,14 @@
 //! results to one writer.
 
 mod atomic;
+pub mod lock;
 pub mod packing_file;
 mod time;
 
 #[doc(hidden)]
 pub use atomic::crash_hook;
 pub use atomic::write_atomically;
+pub use lock::{Access, RunLock};
 pub use time::run_started_utc;
 
 use crate::error::{Error, Result};
@@ -179,24 +181,36 @@ impl<'a> Node<'a> {
 /// A stage file being written to a temporary name; `commit` renames it into place.
 pub struct Writer {
     file: Option<hdf5::File>,
+    /// The root group opened as a group: a clone of the file's own handle (what
+    /// `File::as_group` gives) would keep the file open past `commit`'s close.
+    root: hdf5::Group,
     tmp: PathBuf,
     dest: PathBuf,
 }
 
 impl Writer {
-    /// Start writing `dest` (through `dest.tmp.<pid>` in the same folder) with the header.
+    /// Start writing `dest` (through `dest.tmp.<pid>.<host>` in the same folder) with the header.
     pub fn create(dest: &Path, header: &Header) -> Result<Writer> {
         let dir = dest.parent().unwrap_or(Path::new("."));
         std::fs::create_dir_all(dir).map_err(|e| {
             Error::failed(format!("{}: cannot create the folder: {e}", dir.display()))
         })?;
         let tmp = atomic::temp_name(dest);
+        // Strong close: when `commit` closes the file's last handle, every group and dataset
+        // still open in it (a caller's `Node` outlives the commit) is closed and written out
+        // first. The default (weak) close keeps the file open, half written, until they are
+        // dropped: after the rename.
         let file = hdf5::File::with_options()
+            .with_fapl(|p| p.fclose_degree(hdf5::file::FileCloseDegree::Strong))
             .with_fcpl(|p| p.obj_track_times(false))
             .create(&tmp)
             .map_err(|e| h5err(&tmp, "creating", e))?;
+        let root = file
+            .group("/")
+            .map_err(|e| h5err(&tmp, "opening the root group", e))?;
         let w = Writer {
             file: Some(file),
+            root,
             tmp,
             dest: dest.to_path_buf(),
         };
@@ -212,24 +226,43 @@ impl Writer {
 
     /// The file's root group.
     pub fn root(&self) -> Node<'_> {
-        let group = match &self.file {
-            Some(f) => f.as_group().expect("an open HDF5 file is a group"),
-            None => unreachable!("Writer used after commit"),
-        };
         Node {
-            group,
+            group: self.root.clone(),
             path: &self.dest,
         }
     }
 
-    /// Close, flush to disk and rename into place: readers see the old file or the new one.
+    /// Close, flush to disk and rename into place: readers see the old file or the new one,
+    /// and the new one only once it is complete.
     pub fn commit(mut self) -> Result<PathBuf> {
         if let Some(f) = self.file.take() {
-            f.close().map_err(|e| h5err(&self.tmp, "closing", e))?;
+            close_fully(&self.tmp, f)?;
         }
+        // Read back under the temporary name: a file that does not open whole never gets the
+        // final name, where a resume or a second process would take it for a finished stage.
+        Reader::open_any(&self.tmp).map_err(|e| {
+            Error::failed(format!(
+                "{}: the file just written does not read back ({e}); nothing was renamed into place",
+                self.dest.display()
+            ))
+        })?;
         atomic::publish(&self.tmp, &self.dest)?;
         Ok(self.dest.clone())
     }
+}
+
+/// Close `f` for good: the last handle of the file, closed strongly (every object inside
+/// closed and written out, the file descriptor released).
+fn close_fully(tmp: &Path, f: hdf5::File) -> Result<()> {
+    // Another `File` of the same file (e.g. from `Group::file`) would keep it open.
+    let handles = f.refcount();
+    if handles != 1 {
+        return Err(Error::failed(format!(
+            "{}: internal: {handles} handles of the file are open at commit; it would stay open",
+            tmp.display()
+        )));
+    }
+    f.close().map_err(|e| h5err(tmp, "closing", e))
 }
 
 impl Drop for Writer {
@@ -257,6 +290,9 @@ pub struct Expect<'a> {
     pub inputs_sha256: Option<&'a str>,
     /// The command that writes this file afresh.
     pub rerun: &'a str,
+    /// The loading step of a step file (its root `step` attribute), to name a file copied
+    /// from another step as such rather than as one of another configuration.
+    pub step: Option<usize>,
 }
 
 impl Reader {
@@ -266,9 +302,10 @@ impl Reader {
         if !path.exists() {
             return Err(bad("no such file".into()));
         }
-        let file = hdf5::File::open(path).map_err(|_| {
-            bad("not a readable HDF5 file (damaged, truncated, or another format)".into())
-        })?;
+        if path.is_dir() {
+            return Err(bad("is a directory, not a demcal file".into()));
+        }
+        let file = hdf5::File::open(path).map_err(|e| bad(unreadable(path, &e)))?;
         let root = file
             .as_group()
             .map_err(|e| h5err(path, "opening the root group", e))?;
@@ -326,6 +363,17 @@ impl Reader {
         }
         if let Some(want) = expect.inputs_sha256 {
             if r.header.inputs_sha256 != want {
+                let got_step = r.u64_attr("", "step").ok();
+                if let (Some(want_step), Some(got)) = (expect.step, got_step) {
+                    if got != want_step as u64 {
+                        return Err(Error::input(format!(
+                            "{}: the `{}` file of loading step {got}, not of step {want_step} (copied or renamed from another step?); rerun `{}`",
+                            path.display(),
+                            r.header.stage,
+                            expect.rerun
+                        )));
+                    }
+                }
                 return Err(Error::input(format!(
                     "{}: made under a different configuration (inputs {} here, {} now); rerun `{}`",
                     path.display(),
@@ -465,6 +513,30 @@ impl Reader {
         m.sort();
         Ok(m)
     }
+}
+
+/// Why `path` does not open as HDF5, in words, with HDF5's own cause kept: a file the OS
+/// refuses, one of another format (no HDF5 signature), or a damaged or truncated HDF5 file.
+fn unreadable(path: &Path, e: &hdf5::Error) -> String {
+    const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+    let mut head = Vec::new();
+    let read = std::fs::File::open(path).and_then(|f| {
+        use std::io::Read;
+        f.take(1 << 16).read_to_end(&mut head)
+    });
+    let what = match read {
+        Err(io) => return format!("cannot read the file: {io}"),
+        // HDF5 looks for its signature at 0, 512, 1024, 2048... (after a user block).
+        Ok(_)
+            if ![0usize, 512, 1024, 2048, 4096, 8192, 16384, 32768]
+                .iter()
+                .any(|&at| head.get(at..at + 8) == Some(&SIGNATURE[..])) =>
+        {
+            "not a readable HDF5 file: no HDF5 signature, so another format"
+        }
+        Ok(_) => "not a readable HDF5 file: an HDF5 file, but damaged or truncated",
+    };
+    format!("{what} (HDF5: {e})")
 }
 
 /// The first 12 hex digits of a hash, for messages.

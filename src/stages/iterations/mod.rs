@@ -210,7 +210,9 @@ fn next_manifest(
         defensive_fraction: f.proposal.defensive_fraction,
     };
     let fail = |e: crate::filter::FilterError| {
-        Error::failed(format!("N{grains} iteration {k}: fitting the proposal: {e}"))
+        Error::failed(format!(
+            "N{grains} iteration {k}: fitting the proposal: {e}"
+        ))
     };
     let (passes, samples) = pool::pooled_inputs(records, manifests)?;
     let (proposal, beta, fit_ess, posterior_ess) = match f.weighting {

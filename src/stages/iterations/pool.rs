@@ -77,7 +77,10 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
     let mut dem = vec![0u64; n];
     let mut cumulative = Vec::with_capacity(last);
     let mut wall = sidecar_wall(&layout::outcomes_file(cfg, grains, 0));
-    for (i, o) in dem_steps::read_outcomes(cfg, grains, &ckey, 0)?.iter().enumerate() {
+    for (i, o) in dem_steps::read_outcomes(cfg, grains, &ckey, 0)?
+        .iter()
+        .enumerate()
+    {
         match o {
             Outcome::Ok(r) => dem[i] = r.total_dem_steps,
             Outcome::Failed { loading_step, .. } => {
@@ -164,18 +167,26 @@ pub fn pooled_inputs(
                 .find(|m| m.iteration == r.iteration)
                 .map(|m| m.proposal.clone())
                 .ok_or_else(|| {
-                    Error::failed(format!("internal: no manifest for iteration {}", r.iteration))
+                    Error::failed(format!(
+                        "internal: no manifest for iteration {}",
+                        r.iteration
+                    ))
                 })?
         };
         passes.push(Pass {
             proposal,
             particles: r.particles(),
         });
-        samples.extend(r.unit.iter().zip(&r.ln_likelihood).map(|(u, l)| PooledSample {
-            pass: k,
-            unit: u.clone(),
-            ln_likelihood: *l,
-        }));
+        samples.extend(
+            r.unit
+                .iter()
+                .zip(&r.ln_likelihood)
+                .map(|(u, l)| PooledSample {
+                    pass: k,
+                    unit: u.clone(),
+                    ln_likelihood: *l,
+                }),
+        );
     }
     Ok((passes, samples))
 }
@@ -380,12 +391,20 @@ pub fn write_posterior(
     root.i64_array(
         "iteration_particles",
         &[k],
-        &records.iter().map(|r| r.particles() as i64).collect::<Vec<_>>(),
+        &records
+            .iter()
+            .map(|r| r.particles() as i64)
+            .collect::<Vec<_>>(),
         "1",
         "particles of each pass",
     )?;
     let betas: Vec<f64> = std::iter::once(f64::NAN)
-        .chain(manifests.iter().filter(|m| m.iteration >= 2).map(|m| m.beta))
+        .chain(
+            manifests
+                .iter()
+                .filter(|m| m.iteration >= 2)
+                .map(|m| m.beta),
+        )
         .take(k)
         .collect();
     root.f64_array(
