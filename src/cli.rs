@@ -192,8 +192,12 @@ pub enum Command {
         #[arg(long, value_parser = ["standin", "dem"], default_value = "standin")]
         model: String,
         /// With --model dem: the ensemble particle whose parameters make the twin.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "params")]
         particle: Option<usize>,
+        /// With --model dem: a parameter of the twin, as for `triax` (repeatable; unset ones:
+        /// the authors' set of the law), e.g. --param Ec=3e9 --param mu=27.
+        #[arg(long = "param", value_name = "NAME=VALUE")]
+        params: Vec<String>,
         /// With --model dem: the packing's grain count (default: the first of packings.grains).
         #[arg(long)]
         grains: Option<usize>,

@@ -336,6 +336,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Synth {
             model,
             particle,
+            params,
             grains,
             mechanisms,
             noise,
@@ -344,19 +345,25 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let cfg = load()?;
             if model == "dem" {
-                let particle = particle.ok_or_else(|| {
-                    Error::input("synth --model dem: expected --particle I (an ensemble particle)")
-                })?;
+                let source = match (particle, params.is_empty()) {
+                    (Some(i), _) => stages::diagnose_cli::TwinSource::Particle(*i),
+                    (None, false) => stages::diagnose_cli::TwinSource::Params(params),
+                    (None, true) => {
+                        return Err(Error::input(
+                            "synth --model dem: expected --particle I (an ensemble particle) or --param NAME=VALUE ...",
+                        ))
+                    }
+                };
                 let g = grains.unwrap_or(cfg.config.packings.grains[0]);
                 let msg = stages::diagnose_cli::synth_dem(
-                    &cfg, g, particle, mechanisms, noise, *seed, out,
+                    &cfg, g, source, mechanisms, noise, *seed, out,
                 )?;
                 println!("{msg}");
                 return Ok(());
             }
-            if particle.is_some() || grains.is_some() {
+            if particle.is_some() || grains.is_some() || !params.is_empty() {
                 return Err(Error::input(
-                    "synth: --particle and --grains go with --model dem",
+                    "synth: --particle, --param and --grains go with --model dem",
                 ));
             }
             let e = &cfg.config.experiment;

@@ -14,12 +14,16 @@
 //! importance weights of the posterior at the stated noise, whatever the proposals were.
 //! The evidence estimate is Z = (1/N) sum_j L_j / sum_k (N_k/N) q_k(u_j).
 //!
-//! A proposal is fitted to a *tempered* version of the pooled posterior, L^beta with the
-//! largest beta in (0, 1] whose effective sample size reaches a target (the annealing of
-//! sequential Monte Carlo samplers: Del Moral, Doucet & Jasra 2006). Tempering only shapes
-//! where the next pass looks; the final weights always use beta = 1. When beta = 1 already
-//! reaches the target, the posterior at the stated noise is resolved by the particles in
-//! hand: the calibration has converged.
+//! A proposal is fitted to the pooled particles weighted by L^beta, with the largest beta in
+//! (0, 1] whose effective sample size reaches a target (likelihood tempering, as in the
+//! annealing of sequential Monte Carlo samplers: Del Moral, Doucet & Jasra 2006). These
+//! weights leave out the mixture correction on purpose: the pooled particles already sit
+//! where earlier proposals looked, so the fit concentrates on the best of them, as the
+//! cross-entropy method's elite set does (Rubinstein 1999) and as GrainLearning's
+//! resampling does; their ESS also falls monotonically with beta, so the target is always
+//! met. (With the correction, the few draws from the defensive prior share carry the
+//! largest weights and hold the proposal wide.) Tempering only shapes where the next pass
+//! looks; the final weights are always the corrected ones at beta = 1.
 //!
 //! Pruning ([`PruneRule`]) stops a particle whose cumulative log-likelihood after step t is
 //! more than a gap G below the best reference at t; its weight is then zero. The bound: a
@@ -180,7 +184,8 @@ pub fn pooled_posterior(
 }
 
 /// Normalised log weights beta ln L_j - ln_mixture_j at the largest beta in (0, 1] whose
-/// ESS reaches `target_ess` (bisection on ln beta down to 1e-8), and that beta.
+/// ESS reaches `target_ess` (bisection on ln beta down to 1e-8), and that beta. With
+/// `ln_mixture` all zero the ESS falls monotonically with beta, so the bisection is exact.
 pub fn tempered(
     ln_likelihood: &[f64],
     ln_mixture: &[f64],
@@ -267,7 +272,7 @@ pub fn next_proposal(
     let post = pooled_posterior(passes, samples)?;
     let ln_l: Vec<f64> = samples.iter().map(|s| s.ln_likelihood).collect();
     let target = (rule.ess_fraction * particles as f64).max(1.0);
-    let (beta, lw) = tempered(&ln_l, &post.ln_mixture, target)?;
+    let (beta, lw) = tempered(&ln_l, &vec![0.0; ln_l.len()], target)?;
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
     let kde = KdeProposal::fit(&unit, &lw, &rule.kde)?;
     Ok(ProposalFit {

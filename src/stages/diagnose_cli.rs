@@ -61,36 +61,81 @@ fn parse_hidden(mechanisms: &[String]) -> Result<Vec<Hidden>> {
 /// A DEM twin: particle `particle` of the run's ensemble on the `grains`-grain packing, the
 /// hidden measurement-level mechanisms applied, noise at the recording's resolution; in the
 /// obs100 format on the experiment's loading steps.
+/// Which parameter set a DEM twin is made of.
+pub enum TwinSource<'a> {
+    /// Particle I of the run's (first pass) ensemble.
+    Particle(usize),
+    /// `NAME=VALUE` pairs as `demcal triax --param` takes them (unset: the authors' set).
+    Params(&'a [String]),
+}
+
 pub fn synth_dem(
     cfg: &Resolved,
     grains: usize,
-    particle: usize,
+    source: TwinSource,
     mechanisms: &[String],
     noise: &str,
     seed: u64,
     out: &Path,
 ) -> Result<String> {
-    let samples = super::sample::load(cfg)?;
-    let theta = samples.parameters.get(particle).ok_or_else(|| {
-        Error::input(format!(
-            "--particle {particle}: the ensemble has {} particles",
-            samples.parameters.len()
-        ))
-    })?;
+    let names: Vec<String> = super::setup::PARAM_NAMES
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+    let (theta, what) = match source {
+        TwinSource::Particle(particle) => {
+            let samples = super::sample::load(cfg)?;
+            let theta = samples.parameters.get(particle).cloned().ok_or_else(|| {
+                Error::input(format!(
+                    "--particle {particle}: the ensemble has {} particles",
+                    samples.parameters.len()
+                ))
+            })?;
+            (theta, format!("particle {particle}"))
+        }
+        TwinSource::Params(given) => {
+            let p = super::triax::parse_params(super::setup::law(cfg), given)?;
+            let theta = vec![
+                p.young_pa.log10(),
+                p.poisson,
+                p.rolling_stiffness,
+                p.rolling_strength,
+                p.friction_deg,
+            ];
+            let prior = super::setup::prior(cfg)?;
+            if let Some((n, x)) = prior
+                .params()
+                .iter()
+                .zip(&theta)
+                .find(|(q, x)| !(q.lower..=q.upper).contains(*x))
+            {
+                eprintln!(
+                    "synth: {} = {x} lies outside its prior [{}, {}]: no calibration with this prior can recover it",
+                    n.name, n.lower, n.upper
+                );
+            }
+            let text: Vec<String> = names
+                .iter()
+                .zip(&theta)
+                .map(|(n, v)| format!("{n}={v}"))
+                .collect();
+            (theta, format!("parameters {}", text.join(", ")))
+        }
+    };
     let model = super::diagnose_dem::DemModel {
         layout: super::diagnose_dem::layout(cfg),
-        names: samples.names.clone(),
+        names,
         run: Some((cfg, super::prepare::load(cfg, grains)?)),
     };
     let noise = TwinNoise {
         shape: noise_shape(noise)?,
         ..TwinNoise::recording_gaussian()
     };
-    let twin = make_twin(&model, theta, &parse_hidden(mechanisms)?, &noise, seed).map_err(derr)?;
+    let twin = make_twin(&model, &theta, &parse_hidden(mechanisms)?, &noise, seed).map_err(derr)?;
     let text = twin.to_recording_text(0).map_err(derr)?;
     write_atomically(out, text.as_bytes())?;
     Ok(format!(
-        "wrote {}: DEM twin of particle {particle} (N{grains}), hidden {:?}, noise {noise:?}, seed {seed}",
+        "wrote {}: DEM twin of {what} (N{grains}), hidden {:?}, noise {noise:?}, seed {seed}",
         out.display(),
         mechanisms
     ))
