@@ -127,6 +127,10 @@ pub enum Command {
     },
     /// The paper's figures (and more) as PNG and SVG, from a finished or partial run.
     Plot {
+        /// Points to draw beside an iterative calibration's passes (JSON: label, points of
+        /// wall_s and RMSE), e.g. data/incumbent_grainlearning.json.
+        #[arg(long, value_name = "FILE")]
+        reference: Option<PathBuf>,
         /// Output folder (default: <run>/figures).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -139,6 +143,10 @@ pub enum Command {
     },
     /// One self-contained HTML report of a finished or partial run.
     Report {
+        /// Points to draw beside an iterative calibration's passes (JSON: label, points of
+        /// wall_s and RMSE), e.g. data/incumbent_grainlearning.json.
+        #[arg(long, value_name = "FILE")]
+        reference: Option<PathBuf>,
         /// Output file (default: <run>/report.html).
         #[arg(long)]
         out: Option<PathBuf>,

@@ -245,9 +245,17 @@ fn run(cli: Cli) -> Result<()> {
                 )));
             }
         }
-        Command::Plot { out, steps, with } => {
+        Command::Plot {
+            out,
+            steps,
+            with,
+            reference,
+        } => {
             let cfg = load()?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
+            if let Some(f) = reference {
+                stages::figures_pooled::add_references(&mut runs, f)?;
+            }
             for other in with {
                 runs.extend(stages::figures::read_runs(
                     &config::load(other, &[], None)?,
@@ -259,9 +267,17 @@ fn run(cli: Cli) -> Result<()> {
                 println!("wrote {}", p.display());
             }
         }
-        Command::Report { out, steps, with } => {
+        Command::Report {
+            out,
+            steps,
+            with,
+            reference,
+        } => {
             let cfg = load()?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
+            if let Some(f) = reference {
+                stages::figures_pooled::add_references(&mut runs, f)?;
+            }
             for other in with {
                 runs.extend(stages::figures::read_runs(
                     &config::load(other, &[], None)?,

@@ -127,3 +127,64 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
         c["report"]["summary"]
     );
 }
+
+/// Adequacy before attribution: a single pass of a few particles on a DEM twin with no hidden
+/// physics misfits it, and diagnose must blame the sampler (`not_converged`, with the
+/// refinement pass that fits better), never physics.
+#[test]
+fn an_unconverged_calibration_is_not_read_as_missing_physics() {
+    let dir = scratch(|y| y);
+    let d = dir.path();
+    let few = [
+        "--set",
+        "filter.particles=8",
+        "--set",
+        "diagnose.refine_particles=12",
+    ];
+    let with = |extra: &[&str]| {
+        let mut a: Vec<&str> = few.to_vec();
+        a.extend_from_slice(extra);
+        run(d, &a)
+    };
+    let out = with(&["prepare"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = with(&[
+        "synth",
+        "--model",
+        "dem",
+        "--param",
+        "Ec=2e9",
+        "--param",
+        "nu=0.25",
+        "--param",
+        "beta_m=0.3",
+        "--param",
+        "eta_m=0.4",
+        "--param",
+        "mu=28",
+        "--seed",
+        "3",
+        "--out",
+        "twin.dat",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = with(&["--set", "experiment.recording=twin.dat", "run"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = with(&[
+        "--set",
+        "experiment.recording=twin.dat",
+        "diagnose",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    let r = &v["report"];
+    assert_eq!(r["verdict"], "not_converged", "{:#}", r["summary"]);
+    assert!(r["mechanism_added"].is_null());
+    let a = &v["adequacy"]["refinement"];
+    assert!(
+        a["refined_energy"].as_f64().unwrap() < 0.75 * a["base_energy"].as_f64().unwrap(),
+        "{a:#}"
+    );
+    assert!(r["summary"].as_str().unwrap().contains("iterations"));
+}

@@ -164,15 +164,21 @@ fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
         h5_files(&dir.path().join("stages")) == want,
         "--from-step 5 changed the files"
     );
-    // Step 3's states were pruned (retention every 2): resuming at 4 is refused clearly.
-    let out = demcal_env(dir.path(), &args(&["assimilate", "--from-step", "4"]), &[]);
-    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("states/N200/step_003.h5: missing")
-            && stderr(&out).contains("on disk for steps 0, 2, 4, 5"),
-        "{}",
-        stderr(&out)
-    );
+    // Step 3's states were not kept (retention every 2): --from-step 4 replays step 3 from
+    // the states of step 2 and gives the same bytes, as does --from-step 2 (from step 0).
+    for from in ["4", "2"] {
+        let out = demcal_env(dir.path(), &args(&["assimilate", "--from-step", from]), &[]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        assert!(
+            stderr(&out).contains("replaying from the states of step"),
+            "{}",
+            stderr(&out)
+        );
+        assert!(
+            h5_files(&dir.path().join("stages")) == want,
+            "--from-step {from} changed the files"
+        );
+    }
     // A DEM state made under another configuration is refused, and nothing is overwritten.
     let before = h5_files(&dir.path().join("stages"));
     let mut a = args(&["--set", "dem.damping=0.3", "shear", "--step", "5"]);

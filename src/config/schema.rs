@@ -134,6 +134,9 @@ pub struct Packings {
     /// Densify the cloud with the DEM to `target_void_ratio` (the authors' protocol); false
     /// keeps the loose cloud (for quick tests).
     pub densify: bool,
+    /// A YADE text packing to import instead of making one (relative to the configuration
+    /// file): its grain count must be in `grains`; the other grain counts are made.
+    pub from_yade: Option<String>,
 }
 
 /// A sieve curve: diameters (mm, increasing) and the cumulative mass fraction passing each.
@@ -164,6 +167,7 @@ impl Default for Packings {
             cloud_solid_fraction: 0.30,
             seed: 1,
             densify: true,
+            from_yade: None,
         }
     }
 }
@@ -463,14 +467,14 @@ impl Default for ProposalSettings {
     }
 }
 
-/// Pruning: after `after_step`, a particle whose cumulative ln likelihood at the stated
-/// noise is more than `log_likelihood_gap` below the best at that step (of its pass or the
-/// passes before) stops shearing.
+/// Pruning: after each of `at_steps`, a particle whose cumulative ln likelihood at the
+/// stated noise is below the best at that step (of its pass or the passes before) by more
+/// than `gap_per_step` nats per unmasked step so far stops shearing.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pruning {
-    pub after_step: usize,
-    pub log_likelihood_gap: f64,
+    pub at_steps: Vec<usize>,
+    pub gap_per_step: f64,
 }
 
 /// The final weights of a calibration.
@@ -598,6 +602,12 @@ pub struct Diagnose {
     pub predict: std::collections::BTreeMap<String, Experiment>,
     /// Particles of largest posterior weight run on each `predict` recording.
     pub prediction_particles: usize,
+    /// Particles of the refinement pass that checks the base calibration has converged
+    /// before any physics is named (0: no check).
+    pub refine_particles: usize,
+    /// The base counts as not converged when the refinement lowers the residual energy of
+    /// the flagged blocks by at least this fraction.
+    pub refine_improvement: f64,
 }
 
 impl Default for Diagnose {
@@ -605,6 +615,8 @@ impl Default for Diagnose {
         Diagnose {
             predict: Default::default(),
             prediction_particles: 4,
+            refine_particles: 16,
+            refine_improvement: 0.25,
         }
     }
 }

@@ -307,7 +307,7 @@ pub fn check(c: &Config) -> Problems {
             ),
         ));
     }
-    iterations(&mut p, f);
+    iterations(&mut p, c);
     if f.observables.is_empty() {
         p.push((
             "filter.observables".into(),
@@ -481,6 +481,15 @@ fn diagnose(p: &mut Problems, d: &Diagnose) {
             "expected at least one particle".into(),
         ));
     }
+    if !(d.refine_improvement > 0.0 && d.refine_improvement < 1.0) {
+        p.push((
+            "diagnose.refine_improvement".into(),
+            format!(
+                "expected a fraction in (0, 1) of the flagged residual energy, got {}",
+                d.refine_improvement
+            ),
+        ));
+    }
 }
 
 /// The `run.slurm` options: what sbatch would refuse, or what would break a job script.
@@ -576,7 +585,8 @@ mod tests {
 }
 
 /// The iterative calibration's keys (`filter.iterations` and what goes with it).
-fn iterations(p: &mut Vec<(String, String)>, f: &crate::config::Filter) {
+fn iterations(p: &mut Vec<(String, String)>, c: &crate::config::Config) {
+    let f = &c.filter;
     if f.iterations == 0 || f.iterations > 99 {
         p.push((
             "filter.iterations".into(),
@@ -620,12 +630,22 @@ fn iterations(p: &mut Vec<(String, String)>, f: &crate::config::Filter) {
         }
     }
     if let Some(r) = &f.pruning {
-        if !(r.log_likelihood_gap > 0.0 && r.log_likelihood_gap.is_finite()) {
+        let steps = c.experiment.steps;
+        if r.at_steps.is_empty() || r.at_steps.iter().any(|&t| t == 0 || t >= steps) {
             p.push((
-                "filter.pruning.log_likelihood_gap".into(),
+                "filter.pruning.at_steps".into(),
                 format!(
-                    "expected a positive gap in nats, got {}",
-                    r.log_likelihood_gap
+                    "expected loading steps in 1..{steps} (the last step is never pruned), got {:?}",
+                    r.at_steps
+                ),
+            ));
+        }
+        if !(r.gap_per_step > 0.0 && r.gap_per_step.is_finite()) {
+            p.push((
+                "filter.pruning.gap_per_step".into(),
+                format!(
+                    "expected a positive gap in nats per step, got {}",
+                    r.gap_per_step
                 ),
             ));
         }

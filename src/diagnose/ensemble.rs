@@ -61,8 +61,39 @@ impl Ensemble {
         masked: Vec<bool>,
         noise: &FrozenNoise,
     ) -> Result<Ensemble, DiagnoseError> {
+        let n = params.len();
+        Self::from_samples(
+            param_names,
+            params,
+            unit,
+            histories,
+            (observed, masked),
+            noise,
+            &vec![0.0; n],
+        )
+    }
+
+    /// [`Ensemble::from_prior_samples`] for samples drawn from proposals: `ln_ratio` is
+    /// ln(prior / proposal) of each sample (e.g. minus the deterministic-mixture density of
+    /// an iterative calibration's pooled passes), so the weights are importance weights of
+    /// the posterior and the evidence is (1/N) sum_i L_i prior_i / q_i.
+    pub fn from_samples(
+        param_names: Vec<String>,
+        params: Vec<Vec<f64>>,
+        unit: Vec<Vec<f64>>,
+        histories: Vec<Option<Vec<Vec<f64>>>>,
+        (observed, masked): (&[Vec<f64>], Vec<bool>),
+        noise: &FrozenNoise,
+        ln_ratio: &[f64],
+    ) -> Result<Ensemble, DiagnoseError> {
         noise.validate()?;
         let n = params.len();
+        if ln_ratio.len() != n || ln_ratio.iter().any(|l| !l.is_finite()) {
+            return Err(DiagnoseError::InvalidInput(format!(
+                "ensemble: {} finite prior/proposal ratios expected, one per parameter set",
+                n
+            )));
+        }
         if n == 0 || histories.len() != n || unit.len() != n {
             return Err(DiagnoseError::InvalidInput(format!(
                 "ensemble: {n} parameter sets, {} unit points, {} histories; expected equal and non-zero",
@@ -82,7 +113,7 @@ impl Ensemble {
             params,
             unit,
             histories,
-            initial_log_weights: vec![0.0; n],
+            initial_log_weights: ln_ratio.to_vec(),
             log_weights: vec![f64::NEG_INFINITY; n],
             log_evidence: f64::NEG_INFINITY,
             step_log_evidence: vec![0.0; observed.len()],
@@ -108,8 +139,9 @@ impl Ensemble {
         let mut lw: Vec<f64> = e
             .histories
             .iter()
-            .map(|h| match h {
-                Some(_) => -(n as f64).ln(),
+            .zip(ln_ratio)
+            .map(|(h, r)| match h {
+                Some(_) => r - (n as f64).ln(),
                 None => f64::NEG_INFINITY,
             })
             .collect();

@@ -70,6 +70,9 @@ pub enum Verdict {
     NoDiscrepancy,
     Extended,
     Ambiguous,
+    /// The base calibration can still fit better: a misfit is not yet missing physics
+    /// (set by the caller's adequacy check, never by the loop itself).
+    NotConverged,
 }
 
 impl Verdict {
@@ -79,6 +82,7 @@ impl Verdict {
             Verdict::NoDiscrepancy => "no_discrepancy",
             Verdict::Extended => "extended",
             Verdict::Ambiguous => "ambiguous",
+            Verdict::NotConverged => "not_converged",
         }
     }
 }

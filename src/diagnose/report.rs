@@ -216,7 +216,7 @@ pub fn build(d: &Diagnosis, layout: &TestLayout) -> Report {
                 ));
             }
         }
-        Verdict::Extended | Verdict::Ambiguous => {
+        Verdict::Extended | Verdict::Ambiguous | Verdict::NotConverged => {
             if let Some(m) = mismatch.first() {
                 s.push_str(&format!("Where it differs: {}.", m.text));
                 if mismatch.len() > 1 {

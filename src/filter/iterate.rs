@@ -14,7 +14,9 @@
 //! importance weights of the posterior at the stated noise, whatever the proposals were.
 //! The evidence estimate is Z = (1/N) sum_j L_j / sum_k (N_k/N) q_k(u_j).
 //!
-//! A proposal is fitted to the pooled particles weighted by L^beta, with the largest beta in
+//! A proposal is fitted to the pooled particles weighted by L^beta (each particle's
+//! [`PooledSample::score`]: its ln L, or for a particle stopped early an estimate of it),
+//! with the largest beta in
 //! (0, 1] whose effective sample size reaches a target (likelihood tempering, as in the
 //! annealing of sequential Monte Carlo samplers: Del Moral, Doucet & Jasra 2006). These
 //! weights leave out the mixture correction on purpose: the pooled particles already sit
@@ -25,10 +27,12 @@
 //! largest weights and hold the proposal wide.) Tempering only shapes where the next pass
 //! looks; the final weights are always the corrected ones at beta = 1.
 //!
-//! Pruning ([`PruneRule`]) stops a particle whose cumulative log-likelihood after step t is
-//! more than a gap G below the best reference at t; its weight is then zero. The bound: a
+//! Pruning ([`PruneRule`]) stops, at the loading steps it checks, a particle whose
+//! cumulative log-likelihood is below the best reference by more than r nats per unmasked
+//! step so far; its weight is then zero. Early checks save the most DEM work; particles that
+//! pass them run to the end and inform the proposals with their whole curve. The bound: a
 //! pruned particle could only have carried posterior weight if, over the steps it did not
-//! run, it gained more than G nats on the reference (measured in `docs/calibration.md`).
+//! run, it gained more than r n_t nats on the reference (measured in `docs/calibration.md`).
 
 use serde::{Deserialize, Serialize};
 
@@ -81,6 +85,10 @@ pub struct PooledSample {
     /// ln L at the stated noise over every unmasked step; `-inf` when it failed or was pruned.
     #[serde(with = "super::serde_log::scalar")]
     pub ln_likelihood: f64,
+    /// What proposals rank it by: `ln_likelihood` when it finished; for a particle stopped
+    /// early (pruned), an estimate from the steps it ran (see the caller); `-inf` when failed.
+    #[serde(with = "super::serde_log::scalar")]
+    pub score: f64,
 }
 
 /// The posterior at the stated noise over every particle of every pass.
@@ -270,9 +278,9 @@ pub fn next_proposal(
         )));
     }
     let post = pooled_posterior(passes, samples)?;
-    let ln_l: Vec<f64> = samples.iter().map(|s| s.ln_likelihood).collect();
+    let scores: Vec<f64> = samples.iter().map(|s| s.score).collect();
     let target = (rule.ess_fraction * particles as f64).max(1.0);
-    let (beta, lw) = tempered(&ln_l, &vec![0.0; ln_l.len()], target)?;
+    let (beta, lw) = tempered(&scores, &vec![0.0; scores.len()], target)?;
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
     let kde = KdeProposal::fit(&unit, &lw, &rule.kde)?;
     Ok(ProposalFit {
@@ -284,27 +292,34 @@ pub fn next_proposal(
 }
 
 /// When a particle stops shearing because its fit has fallen hopelessly behind.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PruneRule {
-    /// No pruning before this loading step.
-    pub after_step: usize,
-    /// G: prune when the cumulative ln L is more than this below the reference, in nats
-    /// at the stated noise.
-    pub log_likelihood_gap: f64,
+    /// The loading steps after which the rule is checked.
+    pub at_steps: Vec<usize>,
+    /// r: prune when the cumulative ln L is below the reference by more than this many
+    /// nats (at the stated noise) per unmasked step so far.
+    pub gap_per_step: f64,
 }
 
 impl PruneRule {
-    /// The particles to stop after step `step`: alive ones (finite `cumulative`) more than
-    /// the gap below `reference` (the best cumulative ln L at this step, of this pass or
-    /// of the passes before).
-    pub fn select(&self, step: usize, cumulative: &[f64], reference: f64) -> Vec<usize> {
-        if step < self.after_step || !reference.is_finite() {
+    /// The particles to stop after step `step`, `unmasked` steps assimilated so far: alive
+    /// ones (finite `cumulative`) more than r x `unmasked` below `reference` (the best
+    /// cumulative ln L at this step, of this pass or of the passes before).
+    pub fn select(
+        &self,
+        step: usize,
+        unmasked: usize,
+        cumulative: &[f64],
+        reference: f64,
+    ) -> Vec<usize> {
+        if !self.at_steps.contains(&step) || !reference.is_finite() || unmasked == 0 {
             return Vec::new();
         }
+        let gap = self.gap_per_step * unmasked as f64;
         cumulative
             .iter()
             .enumerate()
-            .filter(|(_, c)| c.is_finite() && **c < reference - self.log_likelihood_gap)
+            .filter(|(_, c)| c.is_finite() && **c < reference - gap)
             .map(|(i, _)| i)
             .collect()
     }
@@ -332,6 +347,7 @@ mod tests {
         PooledSample {
             pass,
             ln_likelihood: ln_l(&u),
+            score: ln_l(&u),
             unit: u,
         }
     }
@@ -464,14 +480,21 @@ mod tests {
     #[test]
     fn pruning_stops_only_particles_beyond_the_gap_after_its_step() {
         let rule = PruneRule {
-            after_step: 5,
-            log_likelihood_gap: 100.0,
+            at_steps: vec![5, 7, 9],
+            gap_per_step: 20.0,
         };
         let c = [-10.0, -150.0, f64::NEG_INFINITY, -111.0, -109.0];
-        assert!(rule.select(4, &c, -10.0).is_empty());
-        assert_eq!(rule.select(5, &c, -10.0), vec![1, 3]);
-        assert_eq!(rule.select(5, &c, 95.0), vec![0, 1, 3, 4]);
-        assert!(rule.select(9, &c, f64::NEG_INFINITY).is_empty());
+        assert!(rule.select(4, 5, &c, -10.0).is_empty());
+        // 5 steps: a gap of 100
+        assert_eq!(rule.select(5, 5, &c, -10.0), vec![1, 3]);
+        assert_eq!(rule.select(5, 5, &c, 95.0), vec![0, 1, 3, 4]);
+        // 7 steps: 140
+        assert_eq!(rule.select(7, 7, &c, -10.0), vec![1]);
+        assert!(
+            rule.select(6, 6, &c, -10.0).is_empty(),
+            "not a checked step"
+        );
+        assert!(rule.select(9, 9, &c, f64::NEG_INFINITY).is_empty());
     }
 
     #[test]
@@ -486,6 +509,7 @@ mod tests {
         assert!(pooled_posterior(&passes, &two).is_err());
         two[1].pass = 0;
         two[1].ln_likelihood = f64::NAN;
+        two[1].score = f64::NAN;
         assert!(pooled_posterior(&passes, &two).is_err());
     }
 }

@@ -175,6 +175,7 @@ pub(crate) fn run(name: &str, n: usize, seed: u64, stiff: f64, noise_scale: f64)
         steps,
         snapshots,
         fit: Some(fit),
+        iterations: None,
     }
 }
 

@@ -9,6 +9,7 @@
 
 use super::dem_steps;
 use super::filter_step;
+use super::machine::{Assimilation, LogObserver};
 use super::resident::{self, Resident};
 use super::sample;
 use crate::config::{Executor, Resolved};
@@ -76,65 +77,21 @@ fn one(
     last: usize,
 ) -> Result<Calibration> {
     let started = Instant::now();
-    let ckey = dem_steps::compact_key(cfg, grains)?;
-    let mut ensemble = match start(cfg, grains, &ckey, from_step, last)? {
-        Some(r) => r,
-        None => return calibration(cfg, grains, last, None, started),
+    let Some(mut pass) = Assimilation::start(cfg, grains, from_step, last)? else {
+        return calibration(cfg, grains, last, None, started);
     };
-    let mut done = None;
-    let mut collapse_told = false;
-    while ensemble.next() <= last {
-        let t = ensemble.next();
-        let t0 = Instant::now();
-        // States on disk only where a resume or `--from-step` may need them.
-        let with_states = resident::retained(cfg, t) || t == last;
-        let s = ensemble.advance(cfg, grains, with_states)?;
-        if with_states {
-            resident::prune_below(cfg, grains, t);
-        }
-        if t == 0 {
-            let failed = s.outcomes.iter().filter(|o| o.record().is_none()).count();
-            eprintln!(
-                "N{grains} compaction: {} particles, {failed} failed, {:.1} s",
-                s.outcomes.len(),
-                s.wall_s
-            );
-            report_failures(&s.outcomes, 0);
-            continue;
-        }
-        report_failures(&s.outcomes, t);
-        let f = filter_step::run(cfg, grains, t)?;
-        ensemble.prune(&f.pruned);
-        eprintln!(
-            "N{grains}{} step {t:>3}/{last}: ESS {:.1}{}, ln evidence {:.2}, failed or pruned {}{}, {:.1} s",
-            match cfg.iteration_number() {
-                1 => String::new(),
-                k => format!(" iteration {k}"),
-            },
-            f.report.ess,
-            if f.report.masked { " (masked)" } else { "" },
-            f.report.log_evidence,
-            f.report.n_failed,
-            match f.pruned.len() {
-                0 => String::new(),
-                p => format!(" ({p} pruned now)"),
-            },
-            t0.elapsed().as_secs_f64()
-        );
-        if f.report.ess_collapsed && !collapse_told {
-            collapse_told = true;
-            eprintln!("N{grains} step {t}: the effective sample size collapsed to one particle; later weights rest on it alone");
-        }
-        done = Some(f);
+    let mut log = LogObserver::default();
+    while !pass.done() {
+        pass.step(cfg, &mut log)?;
     }
-    calibration(cfg, grains, last, done.map(|f| f.state), started)
+    calibration(cfg, grains, last, Some(pass.state().clone()), started)
 }
 
 /// Where the calibration of `grains` (re)starts: the particles in memory before the first
 /// step to run, or none when every step up to `last` is done. Without `--from-step`, the
 /// first step whose outcomes or weights are missing decides, and the particles are restored
 /// from the latest states on disk before it (the steps between are recomputed: same bytes).
-fn start(
+pub(crate) fn start(
     cfg: &Resolved,
     grains: usize,
     ckey: &str,
@@ -142,9 +99,31 @@ fn start(
     last: usize,
 ) -> Result<Option<Resident>> {
     if let Some(f) = from_step {
-        dem_steps::open_states(cfg, grains, ckey, f - 1)
-            .map_err(|e| resident::not_kept(cfg, grains, ckey, f, e))?;
-        return Resident::restore(cfg, grains, f - 1).map(Some);
+        // Replay from the latest states kept before f: the steps between are recomputed
+        // (deterministic, the same bytes), so any step can be the first one asked for.
+        let Some(s) = resident::latest_states(cfg, grains, ckey, f - 1) else {
+            if !dem_steps::is_done(cfg, grains, ckey, 0) {
+                return Err(resident::not_kept(
+                    cfg,
+                    grains,
+                    ckey,
+                    f,
+                    Error::input("no DEM states are on disk"),
+                ));
+            }
+            eprintln!("N{grains}: --from-step {f}: no DEM states kept before it: recomputing from the compaction");
+            return Ok(Some(Resident::before_compaction(
+                sample::load(cfg)?.parameters.len(),
+            )));
+        };
+        if s + 1 < f {
+            eprintln!(
+                "N{grains}: --from-step {f}: replaying from the states of step {s} (steps {}..{} recomputed)",
+                s + 1,
+                f - 1
+            );
+        }
+        return Resident::restore(cfg, grains, s).map(Some);
     }
     if !dem_steps::is_done(cfg, grains, ckey, 0) {
         return Ok(Some(Resident::before_compaction(
@@ -213,19 +192,4 @@ pub fn calibration(
         summary,
         wall_s: started.elapsed().as_secs_f64(),
     })
-}
-
-/// Print the particles that failed at `step`.
-pub(crate) fn report_failures(outcomes: &[super::records::Outcome], step: usize) {
-    for (i, o) in outcomes.iter().enumerate() {
-        if let super::records::Outcome::Failed {
-            reason,
-            loading_step,
-        } = o
-        {
-            if *loading_step == step {
-                eprintln!("  particle {i} failed at loading step {step}: {reason}");
-            }
-        }
-    }
 }

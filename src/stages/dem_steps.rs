@@ -115,6 +115,17 @@ pub(crate) fn step_base(
         None => sample::load(cfg)?,
         Some(_) => sample::load_or_run(cfg)?,
     };
+    step_base_of(cfg, grains, step, simulate, ensemble)
+}
+
+/// The base of loading step `step` for an ensemble already in memory.
+pub(crate) fn step_base_of(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    simulate: bool,
+    ensemble: Ensemble,
+) -> Result<StepBase> {
     let ckey = compact_key(cfg, grains)?;
     let packing = if step == 0 && simulate {
         Some(super::prepare::load(cfg, grains)?)

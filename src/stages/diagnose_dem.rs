@@ -186,12 +186,19 @@ pub fn stored_histories(
     Ok((rows, failed))
 }
 
-/// The stored calibration of `grains` grains as a weighted ensemble under the frozen noise.
+/// The stored calibration of `grains` grains as a weighted ensemble under the frozen noise:
+/// pass 1, or every finished pass of an iterative calibration pooled with its
+/// deterministic-mixture weights (`docs/calibration.md`).
 pub fn stored_ensemble(
     cfg: &Resolved,
     grains: usize,
     noise: &FrozenNoise,
 ) -> Result<(Ensemble, Vec<Failure>)> {
+    let last = cfg.config.experiment.steps;
+    let (records, manifests) = super::iterations::read_calibration(cfg, grains, last)?;
+    if records.len() >= 2 {
+        return pooled_ensemble(cfg, grains, noise, &records, &manifests);
+    }
     let samples = sample::load(cfg)?;
     let n = samples.parameters.len();
     let (histories, failed) = stored_histories(cfg, grains, n)?;
@@ -203,6 +210,57 @@ pub fn stored_ensemble(
         &observed(cfg),
         masked(cfg),
         noise,
+    )
+    .map_err(|e| Error::failed(format!("N{grains}: {e}")))?;
+    Ok((e, failed))
+}
+
+fn pooled_ensemble(
+    cfg: &Resolved,
+    grains: usize,
+    noise: &FrozenNoise,
+    records: &[super::iterations::PassRecord],
+    manifests: &[super::iterations::Manifest],
+) -> Result<(Ensemble, Vec<Failure>)> {
+    use super::iterations::pool::{pooled_inputs, Status};
+    let (passes, samples) = pooled_inputs(records, manifests)?;
+    let ln_ratio = samples
+        .iter()
+        .map(|s| crate::filter::iterate::mixture_ln_density(&passes, &s.unit).map(|m| -m))
+        .collect::<std::result::Result<Vec<f64>, _>>()
+        .map_err(|e| Error::failed(e.to_string()))?;
+    let mut params = Vec::new();
+    let mut unit = Vec::new();
+    let mut histories = Vec::new();
+    let mut failed = Vec::new();
+    let mut j = 0;
+    for r in records {
+        for i in 0..r.particles() {
+            params.push(r.parameters[i].clone());
+            unit.push(r.unit[i].clone());
+            histories.push((r.status[i] == Status::Ok).then(|| {
+                r.histories[i]
+                    .iter()
+                    .map(|x| x.to_vec())
+                    .collect::<Vec<_>>()
+            }));
+            if r.status[i] != Status::Ok {
+                failed.push((
+                    j,
+                    format!("iteration {} particle {i}: {:?}", r.iteration, r.status[i]),
+                ));
+            }
+            j += 1;
+        }
+    }
+    let e = Ensemble::from_samples(
+        setup::PARAM_NAMES.iter().map(|n| n.to_string()).collect(),
+        params,
+        unit,
+        histories,
+        (&observed(cfg), masked(cfg)),
+        noise,
+        &ln_ratio,
     )
     .map_err(|e| Error::failed(format!("N{grains}: {e}")))?;
     Ok((e, failed))
@@ -230,6 +288,8 @@ pub struct DemDiagnosis {
     /// Tempering exponent of the base sensitivities' regression (1: the posterior weights;
     /// below 1 when the posterior rests on too few particles for a regression).
     pub sensitivity_tempering: f64,
+    /// Whether the base calibration had converged before physics was named.
+    pub adequacy: super::diagnose_adequacy::Adequacy,
     pub report: Report,
     pub predictions: Vec<Prediction>,
 }
@@ -257,7 +317,8 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let (_, sensitivity_tempering) =
         crate::diagnose::sensitivity::regression_weights(&ensemble, ensemble.param_names.len())
             .map_err(|e| Error::failed(format!("diagnose N{grains}: {e}")))?;
-    let d = diagnose(
+    let base = ensemble.clone();
+    let mut d = diagnose(
         &model,
         &prior,
         &observed(cfg),
@@ -267,7 +328,31 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
         &opts,
     )
     .map_err(|e| Error::failed(format!("diagnose N{grains}: {e}")))?;
-    let rep = report::build(&d, &model.layout);
+    let adequacy = if cfg.config.diagnose.refine_particles == 0 {
+        super::diagnose_adequacy::Adequacy {
+            passes: 1,
+            pooled_ess: base_ess,
+            improvement_threshold: cfg.config.diagnose.refine_improvement,
+            refinement: None,
+            converged: true,
+            reason: "not checked (diagnose.refine_particles = 0)".into(),
+        }
+    } else {
+        super::diagnose_adequacy::check(cfg, grains, &d, &base, &noise)?
+    };
+    if !adequacy.converged {
+        // The sampler, not the physics: nothing is added, no candidate is a finding.
+        d.verdict = crate::diagnose::procedure::Verdict::NotConverged;
+    }
+    let mut rep = report::build(&d, &model.layout);
+    if !adequacy.converged {
+        rep.summary = super::diagnose_adequacy::summary(&adequacy, cfg);
+        rep.mechanism_added = None;
+        rep.mechanisms_added.clear();
+        rep.added_parameters.clear();
+        rep.ln_bayes_factor = None;
+        rep.ambiguous_between = None;
+    }
     let mut predictions = Vec::new();
     for (label, e) in &cfg.config.diagnose.predict {
         let other = cfg.with_experiment(&format!("diagnose.predict.{label}"), e)?;
@@ -287,6 +372,7 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
             base_ess,
             base_log_evidence,
             sensitivity_tempering,
+            adequacy,
             report: rep,
             predictions,
         },
@@ -320,6 +406,13 @@ pub fn text(dd: &DemDiagnosis) -> String {
         } else {
             String::new()
         }
+    ));
+    out.push_str(&format!(
+        "Adequacy of the base calibration ({} passes, pooled ESS {:.1} at the stated noise): {}; {}.\n",
+        dd.adequacy.passes,
+        dd.adequacy.pooled_ess,
+        if dd.adequacy.converged { "converged" } else { "NOT CONVERGED" },
+        dd.adequacy.reason
     ));
     out.push_str(&dd.report.text());
     out.push_str(

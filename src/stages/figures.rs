@@ -326,6 +326,7 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
         steps,
         snapshots,
         fit,
+        iterations: None,
     };
     let prior = setup::prior(cfg)?;
     let lw: Vec<f64> = last_weights.iter().map(|w| w.ln()).collect();
@@ -396,7 +397,11 @@ pub fn read_runs(cfg: &Resolved, density_steps: &[u32]) -> Result<Vec<RunFiles>>
         .packings
         .grains
         .iter()
-        .map(|&g| read_run(cfg, g, density_steps))
+        .map(|&g| {
+            let mut run = read_run(cfg, g, density_steps)?;
+            super::figures_pooled::apply(cfg, g, &mut run)?;
+            Ok(run)
+        })
         .collect()
 }
 

@@ -108,8 +108,8 @@ fn prune(
         return Vec::new();
     }
     let rule = crate::filter::PruneRule {
-        after_step: rule.after_step,
-        log_likelihood_gap: rule.log_likelihood_gap,
+        at_steps: rule.at_steps.clone(),
+        gap_per_step: rule.gap_per_step,
     };
     let alive: Vec<f64> = state
         .ln_likelihood
@@ -122,12 +122,21 @@ fn prune(
         .copied()
         .chain(reference)
         .fold(f64::NEG_INFINITY, f64::max);
-    rule.select(step, &alive, best)
+    // The pass's best live particle always runs on: a pass never prunes itself empty (its
+    // filter would have nothing left to weight).
+    let keep = (0..alive.len())
+        .filter(|&i| alive[i].is_finite())
+        .max_by(|&a, &b| alive[a].total_cmp(&alive[b]));
+    let unmasked = (1..=step)
+        .filter(|t| !cfg.config.experiment.masked_steps.contains(t))
+        .count();
+    rule.select(step, unmasked, &alive, best)
         .into_iter()
+        .filter(|&i| Some(i) != keep)
         .map(|i| {
             let why = format!(
-                "pruned after loading step {step}: ln likelihood {:.1} is more than {} below the best {best:.1}",
-                alive[i], rule.log_likelihood_gap
+                "pruned after loading step {step}: ln likelihood {:.1} is more than {} x {unmasked} below the best {best:.1}",
+                alive[i], rule.gap_per_step
             );
             (i, why)
         })
@@ -149,7 +158,8 @@ pub fn is_done(cfg: &Resolved, grains: usize, compact_key: &str, step: usize) ->
     .is_ok()
 }
 
-fn prediction(cfg: &Resolved, o: &Outcome) -> Option<Vec<f64>> {
+/// The observables of `filter.observables` in an outcome (none when it failed).
+pub(crate) fn prediction(cfg: &Resolved, o: &Outcome) -> Option<Vec<f64>> {
     let r = o.record()?;
     Some(
         cfg.config
@@ -165,9 +175,10 @@ fn prediction(cfg: &Resolved, o: &Outcome) -> Option<Vec<f64>> {
     )
 }
 
-/// Weight the particles at loading step `step` (>= 1) and write `<run>/filter/N<g>/step_<t>.h5`.
+/// Weight the particles at loading step `step` (>= 1) from the files (the ensemble, the
+/// weights at step - 1, the outcomes at step) and write `<run>/filter/N<g>/step_<t>.h5`: the
+/// command `demcal filter --step t` and the Slurm executor's merge job.
 pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
-    let started = std::time::Instant::now();
     if step == 0 || step > cfg.config.experiment.steps {
         return Err(Error::input(format!(
             "--step {step}: expected a loading step in 1..={}",
@@ -177,17 +188,35 @@ pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
     let ensemble = sample::load(cfg)?;
     let ckey = dem_steps::compact_key(cfg, grains)?;
     let n = ensemble.parameters.len();
-    let mut state = read_state(cfg, grains, &ckey, step - 1, n).map_err(|e| {
+    let state = read_state(cfg, grains, &ckey, step - 1, n).map_err(|e| {
         Error::input(format!(
             "{e}\n  the weights at step {step} need those at step {}",
             step - 1
         ))
     })?;
     let outcomes = dem_steps::read_outcomes(cfg, grains, &ckey, step)?;
-    if outcomes.len() != n {
+    weigh(cfg, grains, step, &ensemble, state, &outcomes)
+}
+
+/// Weight the particles at loading step `step` given the weights before it (`state`) and
+/// the step's `outcomes`, decide the pruning, and write the step's filter file: the one
+/// filter update of every path (the in-memory assimilation calls it directly, without
+/// reading back what it has just written).
+pub(crate) fn weigh(
+    cfg: &Resolved,
+    grains: usize,
+    step: usize,
+    ensemble: &sample::Ensemble,
+    mut state: FilterState,
+    outcomes: &[Outcome],
+) -> Result<FilterStep> {
+    let started = std::time::Instant::now();
+    let n = ensemble.parameters.len();
+    if outcomes.len() != n || state.n_particles() != n {
         return Err(Error::input(format!(
-            "step {step}: {} particles observed, the ensemble has {n}",
-            outcomes.len()
+            "step {step}: {} particles observed and {} weighted, the ensemble has {n}",
+            outcomes.len(),
+            state.n_particles()
         )));
     }
     let predictions: Vec<Option<Vec<f64>>> = outcomes.iter().map(|o| prediction(cfg, o)).collect();
@@ -226,6 +255,7 @@ pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
         .copied()
         .filter(|r| r.is_finite());
     let pruned = prune(cfg, step, &state, reference);
+    let ckey = dem_steps::compact_key(cfg, grains)?;
     let key = layout::filter_key(cfg, &ckey, step);
     let path = write(
         cfg,

@@ -22,6 +22,9 @@ pub struct Prepared {
 
 /// Make (or import) every packing of the configuration.
 pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
+    if from_yade.is_none() && cfg.config.packings.from_yade.is_some() {
+        return run_all_configured(cfg);
+    }
     let k = &cfg.config.packings;
     let grading = Some((
         k.grading.sieve_diameters_mm.as_slice(),
@@ -92,6 +95,22 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
     Ok(out)
 }
 
+/// `demcal prepare` with `packings.from_yade`: import that file, make the other grain counts.
+fn run_all_configured(cfg: &Resolved) -> Result<Vec<Prepared>> {
+    let file = cfg
+        .base_dir
+        .join(cfg.config.packings.from_yade.as_deref().unwrap_or_default());
+    let mut out = run(cfg, Some(&file))?;
+    let n = out.first().map(|p| p.packing.grains());
+    let mut rest = cfg.clone();
+    rest.config.packings.from_yade = None;
+    rest.config.packings.grains.retain(|&g| Some(g) != n);
+    if !rest.config.packings.grains.is_empty() {
+        out.extend(run(&rest, None)?);
+    }
+    Ok(out)
+}
+
 /// The packing file `prepare` wrote for `grains`, checked against the configuration.
 pub fn load(cfg: &Resolved, grains: usize) -> Result<Packing> {
     let path = packing_file::path(&cfg.root_dir, grains);
@@ -109,25 +128,51 @@ pub fn load(cfg: &Resolved, grains: usize) -> Result<Packing> {
 }
 
 /// Make the packings that are missing or were made under another `packings` section; keep
-/// the others (densification is expensive). Returns what was made.
+/// the others (densification is expensive). With `packings.from_yade`, its grain count is
+/// imported from that file. Returns what was made.
 pub fn run_missing(cfg: &Resolved) -> Result<Vec<Prepared>> {
+    let mut out = Vec::new();
+    let mut imported = None;
+    if let Some(f) = &cfg.config.packings.from_yade {
+        let file = cfg.base_dir.join(f);
+        let bytes = std::fs::read(&file).map_err(|e| {
+            cfg.key_error(
+                "packings.from_yade",
+                &format!("{}: cannot read the YADE packing: {e}", file.display()),
+            )
+        })?;
+        let n = yade_text::parse(
+            &String::from_utf8_lossy(&bytes),
+            &file.display().to_string(),
+        )
+        .map_err(|e| cfg.key_error("packings.from_yade", &e))?
+        .grains();
+        let key = super::layout::packing_key(cfg, n, Some(&sha256_hex(&bytes)));
+        if packing_file::read(&packing_file::path(&cfg.root_dir, n), Some(&key)).is_err() {
+            out.extend(run(cfg, Some(&file))?);
+        }
+        imported = Some(n);
+    }
     let missing: Vec<usize> = cfg
         .config
         .packings
         .grains
         .iter()
         .cloned()
+        .filter(|&n| Some(n) != imported)
         .filter(|&n| {
             let key = super::layout::packing_key(cfg, n, None);
             packing_file::read(&packing_file::path(&cfg.root_dir, n), Some(&key)).is_err()
         })
         .collect();
     if missing.is_empty() {
-        return Ok(Vec::new());
+        return Ok(out);
     }
     let mut only = cfg.clone();
     only.config.packings.grains = missing;
-    run(&only, None)
+    only.config.packings.from_yade = None;
+    out.extend(run(&only, None)?);
+    Ok(out)
 }
 
 /// The grains renumbered along a space-filling order, so that neighbours sit near each other

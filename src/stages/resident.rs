@@ -60,11 +60,12 @@ impl Resident {
         &mut self,
         cfg: &Resolved,
         grains: usize,
+        ensemble: &super::sample::Ensemble,
         with_states: bool,
     ) -> Result<StepSummary> {
         let started = Instant::now();
         let step = self.next;
-        let base = dem_steps::step_base(cfg, grains, step, step == 0)?;
+        let base = dem_steps::step_base_of(cfg, grains, step, step == 0, ensemble.clone())?;
         let n = base.ensemble.parameters.len();
         if self.starts.len() != n {
             return Err(Error::failed(format!(

@@ -183,6 +183,18 @@ pub fn read(r: &Reader) -> Result<Ensemble> {
 /// The ensemble, drawn now if missing; one drawn under another configuration is refused
 /// (never silently replaced: the runs built on it may have cost hours).
 pub fn load_or_run(cfg: &Resolved) -> Result<Ensemble> {
+    if let (Some(it), true) = (&cfg.iteration, layout::ensemble_file(cfg).exists()) {
+        // A later pass's ensemble is derived: drawn from its manifest, which changes only
+        // when the passes before it were recomputed. Then it is drawn again.
+        if let Ok(e) = load(cfg) {
+            return Ok(e);
+        }
+        eprintln!(
+            "N{} iteration {}: the ensemble on disk was drawn from another manifest (the passes before it changed): drawing it again",
+            it.grains, it.number
+        );
+        return run(cfg).map(|(_, e)| e);
+    }
     if layout::ensemble_file(cfg).exists() {
         return load(cfg).map_err(|e| {
             Error::input(format!(

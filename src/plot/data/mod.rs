@@ -125,6 +125,52 @@ pub struct RunData {
     pub snapshots: Vec<PosteriorSnapshot>,
     /// Figure 3's curves, when the run's trajectories were read.
     pub fit: Option<FitCurves>,
+    /// The passes of an iterative calibration, when it has run more than one.
+    pub iterations: Option<IterationData>,
+}
+
+/// One pass of an iterative calibration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PassPoint {
+    pub iteration: usize,
+    /// Wall seconds of the calibration up to the end of this pass.
+    pub cumulative_wall_s: f64,
+    /// RMSE of the best particle so far: [stress ratio, eps_v in %].
+    pub best_rmse: [f64; 2],
+    /// ESS and ln evidence of the pooled posterior after this pass.
+    pub ess: f64,
+    pub log_evidence: f64,
+}
+
+/// A particle of the pooled posterior.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PooledParticle {
+    pub iteration: usize,
+    /// Its index in its pass.
+    pub index: usize,
+    /// Parameters in the units of [`RunData::params`].
+    pub values: Vec<f64>,
+    /// Final normalised weight.
+    pub weight: f64,
+    /// It ran every loading step (not failed, not pruned).
+    pub finished: bool,
+}
+
+/// A point to draw beside the passes, e.g. the incumbent workflow's result at a budget.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferencePoint {
+    pub label: String,
+    pub wall_s: f64,
+    /// [stress ratio, eps_v in %].
+    pub rmse: [f64; 2],
+}
+
+/// The passes of an iterative calibration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IterationData {
+    pub passes: Vec<PassPoint>,
+    pub particles: Vec<PooledParticle>,
+    pub references: Vec<ReferencePoint>,
 }
 
 /// Before/after overlay of a diagnosis: the recording, the base calibration and the

@@ -10,6 +10,8 @@
 //! | [`fit_curves`] | Figure 3: stress ratio and eps_v vs axial strain, recording, top-k, 5-95 % band |
 //! | [`filter_health`] | ESS, log-evidence increments and cumulative log evidence vs step |
 //! | [`dem_cost`] | DEM time steps and wall time per loading step |
+//! | [`calibration_progress`] | iterative calibration: best RMSE vs wall time (and reference points), pooled ESS and ln evidence per pass |
+//! | [`iteration_proposals`] | iterative calibration: the particles of each pass per parameter, the heavy ones marked |
 //! | [`diagnose_overlay`] | recording vs base model vs extended model |
 //! | [`residual_maps`] | observable x loading regime heat maps of the signed bias |
 //!
@@ -21,6 +23,7 @@ mod diagnose;
 mod evolution;
 mod fit;
 mod health;
+mod iterations;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -81,6 +84,17 @@ pub fn filter_health(runs: &[RunData], format: Format) -> Result<Vec<u8>, PlotEr
 /// DEM cost: time steps (all particles) and wall time per loading step, one curve per run.
 pub fn dem_cost(runs: &[RunData], format: Format) -> Result<Vec<u8>, PlotError> {
     render(&health::Health::new(runs, health::Kind::Cost)?, format)
+}
+
+/// Iterative calibration: the best particle's RMSE against wall time, one point per pass,
+/// beside the run's reference points; the pooled ESS and ln evidence per pass.
+pub fn calibration_progress(run: &RunData, format: Format) -> Result<Vec<u8>, PlotError> {
+    render(&iterations::Progress::new(run)?, format)
+}
+
+/// Iterative calibration: the particles of each pass in every parameter.
+pub fn iteration_proposals(run: &RunData, format: Format) -> Result<Vec<u8>, PlotError> {
+    render(&iterations::Proposals::new(run)?, format)
 }
 
 /// Diagnosis: the recording, the base model and (when present) the extended model, one panel
@@ -152,6 +166,21 @@ pub fn standard_set(runs: &[RunData], density_steps: &[u32], format: Format) -> 
                 file_stem: format!("fig3_fit_{slug}"),
                 title: format!("Figure 3: fit to the recording, {}", run.name),
                 result: fit_curves(run, format),
+            });
+        }
+        if run.iterations.is_some() {
+            out.push(NamedFigure {
+                file_stem: format!("calibration_progress_{slug}"),
+                title: format!("Iterative calibration: fit against wall time, {}", run.name),
+                result: calibration_progress(run, format),
+            });
+            out.push(NamedFigure {
+                file_stem: format!("iteration_proposals_{slug}"),
+                title: format!(
+                    "Iterative calibration: the particles of each pass, {}",
+                    run.name
+                ),
+                result: iteration_proposals(run, format),
             });
         }
     }

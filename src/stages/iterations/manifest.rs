@@ -21,8 +21,8 @@ pub struct Manifest {
     /// The tempering exponent and ESS of the pooled weights the proposal was fitted to, and
     /// the ESS of the pooled posterior at the stated noise before this pass.
     pub beta: f64,
-    pub fit_ess: f64,
-    pub posterior_ess: f64,
+    pub fit_ess: Option<f64>,
+    pub posterior_ess: Option<f64>,
     /// Per loading step (index t-1), the best cumulative ln likelihood of the passes before
     /// among particles that finished (pruning's reference; `-inf`: none).
     #[serde(with = "crate::filter::serde_log")]

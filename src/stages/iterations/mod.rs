@@ -19,8 +19,9 @@ use crate::filter::{
     ProposalRule,
 };
 use crate::stages::{assimilate, setup};
-use manifest::Manifest;
-use pool::{PassRecord, Status};
+pub use manifest::Manifest;
+pub use pool::PassRecord;
+use pool::Status;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -126,17 +127,7 @@ fn calibrate(
     last: usize,
     from_in: &dyn Fn(usize) -> Option<usize>,
 ) -> Result<CalibrationResult> {
-    let first = manifest::Manifest {
-        iteration: 1,
-        grains,
-        particles: cfg.config.filter.particles,
-        proposal: Proposal::Prior,
-        beta: 1.0,
-        fit_ess: f64::NAN,
-        posterior_ess: f64::NAN,
-        prune_reference: vec![f64::NEG_INFINITY; last],
-        inputs: Vec::new(),
-    };
+    let first = first_manifest(cfg, grains, last);
     manifest::write(&cfg.root_dir, &first)?;
     let mut records = vec![pool::read_pass(cfg, grains, last)?];
     let mut manifests = vec![first];
@@ -150,7 +141,10 @@ fn calibrate(
         let m = next_manifest(cfg, grains, k, last, &records, &manifests)?;
         eprintln!(
             "N{grains} iteration {k}: {} particles from a proposal fitted at beta {:.3e} (ESS {:.1}); pooled ESS so far {:.1}",
-            m.particles, m.beta, m.fit_ess, m.posterior_ess
+            m.particles,
+            m.beta,
+            m.fit_ess.unwrap_or(f64::NAN),
+            m.posterior_ess.unwrap_or(f64::NAN)
         );
         let sha = manifest::write(&cfg.root_dir, &m)?;
         let cfg_k = cfg.for_iteration(k, grains, &sha);
@@ -164,8 +158,23 @@ fn calibrate(
     result(cfg, grains, last, records, manifests, rows, converged)
 }
 
+/// The manifest of pass 1: the prior.
+pub(crate) fn first_manifest(cfg: &Resolved, grains: usize, last: usize) -> Manifest {
+    Manifest {
+        iteration: 1,
+        grains,
+        particles: cfg.config.filter.particles,
+        proposal: Proposal::Prior,
+        beta: 1.0,
+        fit_ess: None,
+        posterior_ess: None,
+        prune_reference: vec![f64::NEG_INFINITY; last],
+        inputs: Vec::new(),
+    }
+}
+
 /// One pass after the first, with the configured executor.
-fn run_pass(cfg_k: &Resolved, from_step: Option<usize>, last: usize) -> Result<()> {
+pub(crate) fn run_pass(cfg_k: &Resolved, from_step: Option<usize>, last: usize) -> Result<()> {
     let to = Some(last);
     match cfg_k.config.run.executor {
         Executor::Slurm => crate::stages::cluster::run(cfg_k, from_step, to).map(|_| ()),
@@ -194,7 +203,7 @@ fn log_row(grains: usize, r: &IterationRow) {
 
 /// The manifest of pass `k`: its proposal fitted to the passes before (pooled and
 /// tempered; GrainLearning's way with `weighting: tempered`) and pruning's reference.
-fn next_manifest(
+pub(crate) fn next_manifest(
     cfg: &Resolved,
     grains: usize,
     k: usize,
@@ -226,10 +235,16 @@ fn next_manifest(
         }
         Weighting::Tempered => {
             let prev = records.last().expect("pass 1 is done");
+            let last_pass = passes.len() - 1;
+            let (unit, scores): (Vec<Vec<f64>>, Vec<f64>) = samples
+                .iter()
+                .filter(|s| s.pass == last_pass)
+                .map(|s| (s.unit.clone(), s.score))
+                .unzip();
             let target = f.ess_target.unwrap_or(0.3) * prev.particles() as f64;
-            let zeros = vec![0.0; prev.particles()];
-            let (beta, lw) = tempered(&prev.ln_likelihood, &zeros, target).map_err(fail)?;
-            let q = KdeProposal::fit(&prev.unit, &lw, &kde).map_err(fail)?;
+            let zeros = vec![0.0; scores.len()];
+            let (beta, lw) = tempered(&scores, &zeros, target).map_err(fail)?;
+            let q = KdeProposal::fit(&unit, &lw, &kde).map_err(fail)?;
             let post = crate::filter::pooled_posterior(&passes, &samples).map_err(fail)?;
             (
                 Proposal::Kde(q),
@@ -245,8 +260,8 @@ fn next_manifest(
         particles,
         proposal,
         beta,
-        fit_ess,
-        posterior_ess,
+        fit_ess: Some(fit_ess),
+        posterior_ess: Some(posterior_ess),
         prune_reference: prune_reference(records, last),
         inputs: records.iter().map(|r| r.key.clone()).collect(),
     })
@@ -272,7 +287,7 @@ fn prune_reference(records: &[PassRecord], last: usize) -> Vec<f64> {
 }
 
 /// The best particle (largest likelihood) of `records`: (pass index, particle).
-fn best_of(records: &[PassRecord]) -> Option<(usize, usize)> {
+pub fn best_of(records: &[PassRecord]) -> Option<(usize, usize)> {
     let mut best: Option<(usize, usize, f64)> = None;
     for (k, r) in records.iter().enumerate() {
         for (i, l) in r.ln_likelihood.iter().enumerate() {
@@ -399,4 +414,29 @@ pub fn progress(cfg: &Resolved) -> Result<Vec<PassProgress>> {
         }
     }
     Ok(out)
+}
+
+/// The finished passes of the `grains`-grain calibration on disk with their manifests, in
+/// order; reading stops at the first pass that is not finished.
+pub fn read_calibration(
+    cfg: &Resolved,
+    grains: usize,
+    last: usize,
+) -> Result<(Vec<PassRecord>, Vec<Manifest>)> {
+    let mut records = Vec::new();
+    let mut manifests = Vec::new();
+    for k in 1..=cfg.config.filter.iterations {
+        let p = manifest::path(&cfg.root_dir, grains, k);
+        let Ok(bytes) = std::fs::read(&p) else {
+            break;
+        };
+        let m = manifest::read_bytes(&p, &bytes)?;
+        let c = manifest::pass_config(cfg, grains, k)?;
+        let Ok(r) = pool::read_pass(&c, grains, last) else {
+            break;
+        };
+        records.push(r);
+        manifests.push(m);
+    }
+    Ok((records, manifests))
 }

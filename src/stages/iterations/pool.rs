@@ -45,6 +45,8 @@ pub struct PassRecord {
     pub ln_likelihood: Vec<f64>,
     /// Per loading step (index t-1), each particle's cumulative ln likelihood.
     pub cumulative: Vec<Vec<f64>>,
+    /// Per loading step (index t-1), the unmasked steps up to it.
+    pub unmasked_through: Vec<usize>,
     /// Each particle's [stress ratio, volumetric strain] per loading step it ran.
     pub histories: Vec<Vec<[f64; 2]>>,
     /// DEM steps each particle ran (compaction and shear).
@@ -68,21 +70,27 @@ fn sidecar_wall(path: &Path) -> f64 {
 }
 
 /// Read the pass of `cfg` (its own configuration: `manifest::pass_config`) up to `last`.
+/// The likelihoods are computed here from the outcomes, the recording and the stated noise
+/// of `cfg`, exactly as the filter sums them, so a pass can also be read against another
+/// recording (a twin diagnosed on stored trajectories).
 pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecord> {
     let e = sample::load(cfg)?;
     let n = e.parameters.len();
     let ckey = dem_steps::compact_key(cfg, grains)?;
+    let observed = setup::observed(cfg);
+    let noise = setup::noise_model(cfg)?;
+    let masked = &cfg.config.experiment.masked_steps;
     let mut status = vec![Status::Ok; n];
     let mut histories = vec![Vec::with_capacity(last); n];
     let mut dem = vec![0u64; n];
     let mut cumulative = Vec::with_capacity(last);
+    let mut running = vec![0.0f64; n];
     let mut wall = sidecar_wall(&layout::outcomes_file(cfg, grains, 0));
-    for (i, o) in dem_steps::read_outcomes(cfg, grains, &ckey, 0)?
-        .iter()
-        .enumerate()
-    {
+    let stop = |i: usize, o: &Outcome, status: &mut Vec<Status>| {
+        if status[i] != Status::Ok {
+            return;
+        }
         match o {
-            Outcome::Ok(r) => dem[i] = r.total_dem_steps,
             Outcome::Failed { loading_step, .. } => {
                 status[i] = Status::Failed {
                     at_step: *loading_step,
@@ -93,9 +101,18 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
                     after_step: *after_step,
                 }
             }
+            Outcome::Ok(_) => {}
         }
+    };
+    for (i, o) in dem_steps::read_outcomes(cfg, grains, &ckey, 0)?
+        .iter()
+        .enumerate()
+    {
+        if let Outcome::Ok(r) = o {
+            dem[i] = r.total_dem_steps;
+        }
+        stop(i, o, &mut status);
     }
-    let mut final_ln_l = vec![f64::NEG_INFINITY; n];
     for t in 1..=last {
         let outcomes = dem_steps::read_outcomes(cfg, grains, &ckey, t)?;
         if outcomes.len() != n {
@@ -105,46 +122,73 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
                 outcomes.len()
             )));
         }
+        let factor = if masked.contains(&t) {
+            None
+        } else {
+            let cov = noise
+                .covariance(&observed, t - 1)
+                .map_err(|e| Error::failed(format!("loading step {t}: {e}")))?;
+            Some(
+                cov.factor()
+                    .map_err(|e| Error::failed(format!("loading step {t}: {e}")))?,
+            )
+        };
         for (i, o) in outcomes.iter().enumerate() {
-            match o {
-                Outcome::Ok(r) => {
+            stop(i, o, &mut status);
+            match (o, status[i]) {
+                (Outcome::Ok(r), Status::Ok) => {
                     histories[i].push([r.stress_ratio, r.volumetric_strain]);
                     dem[i] = r.total_dem_steps;
-                }
-                Outcome::Failed { loading_step, .. } if status[i] == Status::Ok => {
-                    status[i] = Status::Failed {
-                        at_step: *loading_step,
+                    if let Some(f) = &factor {
+                        let pred = filter_step::prediction(cfg, o).unwrap_or_default();
+                        let res: Vec<f64> = observed[t - 1]
+                            .iter()
+                            .zip(&pred)
+                            .map(|(y, x)| y - x)
+                            .collect();
+                        running[i] += f.ln_gaussian_scaled(f.mahalanobis_sq(&res), 1.0);
                     }
                 }
-                Outcome::Pruned { after_step, .. } if status[i] == Status::Ok => {
-                    status[i] = Status::Pruned {
-                        after_step: *after_step,
-                    }
-                }
-                _ => {}
+                _ => running[i] = f64::NEG_INFINITY,
             }
         }
-        let state = filter_step::read_state(cfg, grains, &ckey, t, n)?;
-        if t == last {
-            final_ln_l = state.ln_likelihood.clone();
-        }
-        cumulative.push(state.ln_likelihood);
+        cumulative.push(running.clone());
         wall += sidecar_wall(&layout::outcomes_file(cfg, grains, t));
         wall += sidecar_wall(&layout::filter_file(cfg, grains, t));
     }
-    for (l, s) in final_ln_l.iter_mut().zip(&status) {
-        if *s != Status::Ok {
-            *l = f64::NEG_INFINITY;
-        }
-    }
+    let final_ln_l = running
+        .iter()
+        .zip(&status)
+        .map(|(l, s)| {
+            if *s == Status::Ok {
+                *l
+            } else {
+                f64::NEG_INFINITY
+            }
+        })
+        .collect();
+    let key = layout::hash(&[
+        "pass",
+        &dem_steps::step_key(cfg, &ckey, last),
+        &serde_json::to_string(&(&cfg.config.filter.observables, &cfg.config.filter.noise))
+            .unwrap_or_default(),
+        &serde_json::to_string(masked).unwrap_or_default(),
+        &cfg.recording.sha256,
+    ]);
     Ok(PassRecord {
         iteration: cfg.iteration_number(),
-        key: layout::filter_key(cfg, &ckey, last),
+        key,
         unit: e.unit,
         parameters: e.parameters,
         status,
         ln_likelihood: final_ln_l,
         cumulative,
+        unmasked_through: (1..=last)
+            .scan(0, |n, t| {
+                *n += usize::from(!masked.contains(&t));
+                Some(*n)
+            })
+            .collect(),
         histories,
         dem_steps: dem,
         wall_s: wall,
@@ -152,10 +196,34 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
 }
 
 /// The passes as the filter's pooling sees them, and every particle as a pooled sample.
+/// A pruned particle is scored for the proposals by extrapolating its gap to the best
+/// finished particle: behind by g after the n_t unmasked steps it ran, it is scored
+/// g n_T / n_t below that particle's final ln likelihood (a particle that fits badly early
+/// keeps fitting badly), so the proposal still learns where it was without taking it for a
+/// good one.
 pub fn pooled_inputs(
     records: &[PassRecord],
     manifests: &[Manifest],
 ) -> Result<(Vec<Pass>, Vec<PooledSample>)> {
+    let best_finished = |t: usize| {
+        records
+            .iter()
+            .flat_map(|r| {
+                r.status
+                    .iter()
+                    .zip(&r.cumulative[t])
+                    .filter(|(s, _)| **s == Status::Ok)
+                    .map(|(_, c)| *c)
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let last = records.first().map_or(0, |r| r.cumulative.len());
+    let reference_end = last.checked_sub(1).map_or(f64::NEG_INFINITY, best_finished);
+    // Unmasked steps up to each step (index t-1); the caller's masks are the recording's.
+    let unmasked: Vec<usize> = records
+        .first()
+        .map(|r| r.unmasked_through.clone())
+        .unwrap_or_default();
     let mut passes = Vec::new();
     let mut samples = Vec::new();
     for (k, r) in records.iter().enumerate() {
@@ -177,16 +245,28 @@ pub fn pooled_inputs(
             proposal,
             particles: r.particles(),
         });
-        samples.extend(
-            r.unit
-                .iter()
-                .zip(&r.ln_likelihood)
-                .map(|(u, l)| PooledSample {
-                    pass: k,
-                    unit: u.clone(),
-                    ln_likelihood: *l,
-                }),
-        );
+        for i in 0..r.particles() {
+            let score = match r.status[i] {
+                Status::Ok => r.ln_likelihood[i],
+                Status::Pruned { after_step } if after_step >= 1 && reference_end.is_finite() => {
+                    let t = after_step - 1;
+                    let gap = best_finished(t) - r.cumulative[t][i];
+                    let ran = unmasked[t].max(1) as f64;
+                    reference_end - gap.max(0.0) * unmasked[last - 1] as f64 / ran
+                }
+                _ => f64::NEG_INFINITY,
+            };
+            samples.push(PooledSample {
+                pass: k,
+                unit: r.unit[i].clone(),
+                ln_likelihood: r.ln_likelihood[i],
+                score: if score.is_nan() {
+                    f64::NEG_INFINITY
+                } else {
+                    score
+                },
+            });
+        }
     }
     Ok((passes, samples))
 }

@@ -223,7 +223,7 @@ impl Chain {
                 continue;
             }
             let outcomes = dem_steps::read_outcomes(cfg, self.grains, &self.ckey, t)?;
-            super::super::assimilate::report_failures(&outcomes, t);
+            super::super::machine::report_failures(&outcomes, t);
             if t == 0 {
                 let failed = outcomes.iter().filter(|o| o.record().is_none()).count();
                 log(
