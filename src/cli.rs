@@ -12,9 +12,10 @@ use std::path::PathBuf;
     about = "Calibrate DEM micro-parameters against a drained triaxial test with a particle filter"
 )]
 pub struct Cli {
-    /// The configuration file.
-    #[arg(long, global = true, default_value = "pipeline.yaml")]
-    pub config: PathBuf,
+    /// The configuration file (default: pipeline.yaml; for plot, report, status and diagnose:
+    /// the configuration the run recorded in <run>/config/resolved.json).
+    #[arg(long, global = true)]
+    pub config: Option<PathBuf>,
     /// Run directory (overrides run.dir of the configuration).
     #[arg(long, global = true)]
     pub run_dir: Option<PathBuf>,
@@ -26,6 +27,11 @@ pub struct Cli {
     /// the prior, k >= 2 the one in <run>/iterations/N<g>/iteration_<k>.
     #[arg(long, global = true, value_name = "K")]
     pub iteration: Option<usize>,
+    /// Go on in a run directory whose files were made under another configuration (`run`,
+    /// `prepare`, `sample` and the stage commands): record the given one; the files that
+    /// depend on what changed are recomputed and replaced as the stages reach them.
+    #[arg(long, global = true)]
+    pub force: bool,
     #[command(subcommand)]
     pub command: Command,
 }

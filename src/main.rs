@@ -9,12 +9,26 @@ use demcal::error::{Error, Result};
 use demcal::store::{Access, RunLock};
 use demcal::{config, stages};
 use std::ops::Range;
+use std::path::PathBuf;
 
 /// Take the run directory's lock for a writing command (inspect, status, plot, report and the
 /// other read-only commands never do), recording this command line for a refused writer.
 fn lock(cfg: &config::Resolved, access: Access) -> Result<Option<RunLock>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     stages::lock_run_dir(cfg, access, &format!("demcal {}", args.join(" ")))
+}
+
+/// Take the lock for a command that writes stage files, then hold its configuration to the one
+/// the run recorded (another is refused unless `--force`) and record it: the configuration the
+/// command goes on with, `force` set.
+fn claim(
+    cfg: &config::Resolved,
+    access: Access,
+    force: bool,
+) -> Result<(Option<RunLock>, config::Resolved)> {
+    let lock = lock(cfg, access)?;
+    let cfg = stages::recorded::claim(cfg, force)?;
+    Ok((lock, cfg))
 }
 
 /// A part writer (`--particles a..b`) writes only its own part files: it shares the lock with
@@ -28,17 +42,30 @@ fn part_access(particles: &Option<Range<usize>>) -> Access {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let load = || config::load(&cli.config, &cli.sets, cli.run_dir.as_deref());
+    let file = cli
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(stages::recorded::DEFAULT_CONFIG));
+    let load = || config::load(&file, &cli.sets, cli.run_dir.as_deref());
+    // The commands that only read a run take the configuration it recorded when given none.
+    let read = || {
+        stages::recorded::for_reading(cli.config.as_deref(), &cli.sets, cli.run_dir.as_deref())
+    };
     let iteration = cli.iteration;
+    let force = cli.force;
     if iteration.is_some() && !takes_iteration(&cli.command) {
         return Err(Error::input(
             "--iteration goes with compact, shear, merge, filter, assimilate, status and slurm script",
         ));
     }
+    if force && !takes_force(&cli.command) {
+        return Err(Error::input(
+            "--force goes with run, prepare, sample, compact, shear, merge, filter and assimilate (the commands that make a calibration's files)",
+        ));
+    }
     match &cli.command {
         Command::Run { json } => {
-            let cfg = load()?;
-            let _lock = lock(&cfg, Access::Exclusive)?;
+            let (_lock, cfg) = claim(&load()?, Access::Exclusive, force)?;
             for p in stages::prepare::run_missing(&cfg)? {
                 println!(
                     "prepared {}: {} grains, void ratio {:.3}",
@@ -50,8 +77,7 @@ fn run(cli: Cli) -> Result<()> {
             calibrate(&cfg, None, None, *json)?;
         }
         Command::Compact { particles, grains } => {
-            let cfg = load()?;
-            let _lock = lock(&cfg, part_access(particles))?;
+            let (_lock, cfg) = claim(&load()?, part_access(particles), force)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let s = match particles {
@@ -73,7 +99,7 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
-            let _lock = lock(&cfg, part_access(particles))?;
+            let (_lock, cfg) = claim(&cfg, part_access(particles), force)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let s = match particles {
@@ -91,7 +117,7 @@ fn run(cli: Cli) -> Result<()> {
                     cfg.config.experiment.steps
                 )));
             }
-            let _lock = lock(&cfg, Access::Exclusive)?;
+            let (_lock, cfg) = claim(&cfg, Access::Exclusive, force)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let m = stages::parts::merge(&cfg, g, *step)?;
@@ -99,8 +125,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Filter { step, grains } => {
-            let cfg = load()?;
-            let _lock = lock(&cfg, Access::Exclusive)?;
+            let (_lock, cfg) = claim(&load()?, Access::Exclusive, force)?;
             for g in stages::select_grains(&cfg, *grains)? {
                 let cfg = pass(&cfg, g, iteration)?;
                 let f = stages::filter_step::run(&cfg, g, *step)?;
@@ -126,7 +151,6 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(e) = executor {
                 cfg.config.run.executor = (*e).into();
             }
-            let _lock = lock(&cfg, Access::Exclusive)?;
             let from = from_step.map(|step| stages::iterations::FromStep {
                 iteration: iteration.unwrap_or(1),
                 step,
@@ -136,11 +160,11 @@ fn run(cli: Cli) -> Result<()> {
                     "assimilate --iteration K goes with --from-step t (pass K from step t); without it every pass resumes from its files",
                 ));
             }
+            let (_lock, cfg) = claim(&cfg, Access::Exclusive, force)?;
             calibrate(&cfg, from, *to_step, false)?;
         }
         Command::Sample => {
-            let cfg = load()?;
-            let _lock = lock(&cfg, Access::Exclusive)?;
+            let (_lock, cfg) = claim(&load()?, Access::Exclusive, force)?;
             let (path, e) = stages::sample::run(&cfg)?;
             println!(
                 "wrote {}: {} particles x {} parameters",
@@ -150,7 +174,7 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Status => {
-            let cfg = load()?;
+            let cfg = read()?;
             print!(
                 "{}",
                 report::status(&stages::cluster::status::status(&cfg)?)
@@ -200,8 +224,7 @@ fn run(cli: Cli) -> Result<()> {
             print!("{}", report::scripts(&dir, &files));
         }
         Command::Prepare { from_yade } => {
-            let cfg = load()?;
-            let _lock = lock(&cfg, Access::Exclusive)?;
+            let (_lock, cfg) = claim(&load()?, Access::Exclusive, force)?;
             for p in stages::prepare::run(&cfg, from_yade.as_deref())? {
                 println!(
                     "prepared {}: {} grains, porosity {:.3}",
@@ -246,13 +269,10 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Plot { out, steps, with } => {
-            let cfg = load()?;
+            let cfg = read()?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
             for other in with {
-                runs.extend(stages::figures::read_runs(
-                    &config::load(other, &[], None)?,
-                    steps,
-                )?);
+                runs.extend(stages::figures::read_runs(&with_config(other)?, steps)?);
             }
             let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
             for p in stages::figures::plot(&runs, steps, &dir)? {
@@ -260,13 +280,10 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Report { out, steps, with } => {
-            let cfg = load()?;
+            let cfg = read()?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
             for other in with {
-                runs.extend(stages::figures::read_runs(
-                    &config::load(other, &[], None)?,
-                    steps,
-                )?);
+                runs.extend(stages::figures::read_runs(&with_config(other)?, steps)?);
             }
             let html = stages::figures::report(&cfg, runs, steps);
             let dest = out
@@ -302,8 +319,9 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             if !*twin_suite {
-                let cfg = load()?;
-                let _lock = lock(&cfg, Access::Exclusive)?;
+                // The diagnosis reads a finished calibration: the run's recorded configuration
+                // unless another is given (then it must be the recorded one but for `diagnose`).
+                let (_lock, cfg) = claim(&read()?, Access::Exclusive, false)?;
                 for &g in &cfg.config.packings.grains {
                     let (dd, files) = stages::diagnose_dem::run_and_write(&cfg, g)?;
                     eprintln!(
@@ -409,6 +427,19 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
+/// The configuration of a `--with` run of `plot` or `report`, held to the one that run recorded.
+fn with_config(file: &std::path::Path) -> Result<config::Resolved> {
+    let cfg = config::load(file, &[], None)?;
+    stages::recorded::check_given(
+        &cfg,
+        &format!(
+            "--with {}: give the configuration that run was made under",
+            file.display()
+        ),
+    )?;
+    Ok(cfg)
+}
+
 /// Run (or resume) the calibration, print its summary and write `<run>/summary.json`.
 fn calibrate(
     cfg: &config::Resolved,
@@ -458,9 +489,27 @@ fn takes_iteration(c: &Command) -> bool {
     )
 }
 
+/// The commands that make a calibration's files, which `--force` lets go on under another
+/// configuration than the one their run recorded.
+fn takes_force(c: &Command) -> bool {
+    matches!(
+        c,
+        Command::Run { .. }
+            | Command::Prepare { .. }
+            | Command::Sample
+            | Command::Compact { .. }
+            | Command::Shear { .. }
+            | Command::Merge { .. }
+            | Command::Filter { .. }
+            | Command::Assimilate { .. }
+    )
+}
+
 fn main() {
     let cli = Cli::parse();
-    if let Err(e) = run(cli) {
+    // A command that ends well records the configuration it claimed even if it wrote no
+    // stage file (e.g. a finished run resumed with another executor).
+    if let Err(e) = run(cli).and_then(|()| stages::recorded::flush()) {
         eprintln!("demcal: error: {e}");
         std::process::exit(e.exit_code());
     }

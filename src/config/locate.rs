@@ -11,6 +11,10 @@ pub fn describe(path: &Path, text: &str, sets: &[String], key: &str, msg: &str) 
     }) {
         return format!("--set {set}: {key}: {msg}");
     }
+    // A configuration read back from a run's record has no text of its own to point into.
+    if text.is_empty() {
+        return format!("{}: {key}: {msg}", path.display());
+    }
     let parts: Vec<&str> = key.split('.').collect();
     // Point at the deepest part of the key that is written in the file.
     for depth in (1..=parts.len()).rev() {

@@ -3,6 +3,7 @@
 //! Every error names where the bad value came from: `file:line:col` for the file, or the
 //! `--set` argument that supplied it, and says what was expected.
 
+pub mod diff;
 mod locate;
 pub mod schema;
 mod validate;
@@ -31,9 +32,28 @@ pub struct Resolved {
     pub iteration: Option<IterationScope>,
     /// The recording on the loading steps.
     pub recording: crate::experiment::Recording,
+    /// `--force` was given: this command may replace the run's files made under another
+    /// configuration (a stale ensemble is drawn anew rather than refused).
+    pub force: bool,
     /// The file's text and the overrides, to point later errors at where a value came from.
     text: String,
     sets: Vec<String>,
+    origin: Origin,
+}
+
+/// Where a configuration came from, as a run records it: the file, its hash, and every
+/// override applied to it. For a configuration taken from a run's record, the record's
+/// origin with this command's overrides after its own.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Origin {
+    /// The configuration file, absolute.
+    pub file: PathBuf,
+    /// SHA-256 (hex) of the file's bytes as read.
+    pub file_sha256: String,
+    /// The `--set` overrides, in the order applied.
+    pub sets: Vec<String>,
+    /// The folder its relative paths resolve against, absolute.
+    pub base_dir: PathBuf,
 }
 
 impl Resolved {
@@ -48,6 +68,11 @@ impl Resolved {
     /// scheduler are started with the same ones).
     pub fn sets(&self) -> &[String] {
         &self.sets
+    }
+
+    /// Where this configuration came from (what a run's record keeps of it).
+    pub fn origin(&self) -> &Origin {
+        &self.origin
     }
 
     /// SHA-256 (hex) of the sections a stage depends on, in canonical JSON.
@@ -155,6 +180,18 @@ impl Section {
         Section::Filter,
         Section::Retention,
     ];
+
+    /// The section's dotted key in the configuration.
+    pub fn key(self) -> &'static str {
+        match self {
+            Section::Experiment => "experiment",
+            Section::Packings => "packings",
+            Section::Dem => "dem",
+            Section::Priors => "priors",
+            Section::Filter => "filter",
+            Section::Retention => "run.keep_state_every",
+        }
+    }
 }
 
 /// `p` against `base` (kept as written when `base` is the current folder or `p` is absolute).
@@ -173,9 +210,6 @@ pub fn hex(bytes: &[u8]) -> String {
 }
 
 /// Read `path`, apply `--set` overrides in order, validate, and resolve the run directory.
-///
-/// A missing file is an error unless `allow_missing_default` (the default `./pipeline.yaml`
-/// may be absent, in which case the built-in defaults apply).
 pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Resolved> {
     let text = std::fs::read_to_string(path).map_err(|e| {
         Error::input(format!(
@@ -188,12 +222,6 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
     for set in sets {
         config = apply_set(config, set)?;
     }
-    let problems = validate::check(&config);
-    if let Some((key, msg)) = problems.into_iter().next() {
-        return Err(Error::input(locate::describe(
-            path, &text, sets, &key, &msg,
-        )));
-    }
     let base_dir = path
         .parent()
         .map(|p| {
@@ -205,10 +233,62 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
         })
         .unwrap_or(Path::new("."))
         .to_path_buf();
+    let origin = Origin {
+        file: absolute(path),
+        file_sha256: hex(&Sha256::digest(text.as_bytes())),
+        sets: sets.to_vec(),
+        base_dir: absolute(&base_dir),
+    };
     let run_dir = match run_dir {
         Some(d) => d.to_path_buf(),
         None => join_base(&base_dir, &config.run.dir),
     };
+    resolve(config, path, text, sets, base_dir, run_dir, origin)
+}
+
+/// A configuration a run recorded (`stages::recorded`), read back from the record at
+/// `record_path` for the run directory `root`, with this command's `sets` applied after the
+/// record's own. Errors name the record, or the `--set` that gave the value.
+pub fn from_record(
+    config: Config,
+    origin: &Origin,
+    record_path: &Path,
+    sets: &[String],
+    root: &Path,
+) -> Result<Resolved> {
+    let mut config = config;
+    for set in sets {
+        config = apply_set(config, set)?;
+    }
+    let mut origin = origin.clone();
+    origin.sets.extend(sets.iter().cloned());
+    resolve(
+        config,
+        record_path,
+        String::new(),
+        sets,
+        origin.base_dir.clone(),
+        root.to_path_buf(),
+        origin,
+    )
+}
+
+/// Validate `config` and load its recording: the part of `load` shared with `from_record`.
+fn resolve(
+    config: Config,
+    path: &Path,
+    text: String,
+    sets: &[String],
+    base_dir: PathBuf,
+    run_dir: PathBuf,
+    origin: Origin,
+) -> Result<Resolved> {
+    let problems = validate::check(&config);
+    if let Some((key, msg)) = problems.into_iter().next() {
+        return Err(Error::input(locate::describe(
+            path, &text, sets, &key, &msg,
+        )));
+    }
     let rec_path = join_base(&base_dir, &config.experiment.recording);
     let recording = crate::experiment::load(&rec_path, &config.experiment).map_err(|m| {
         let key = if m.contains("experiment.steps") {
@@ -226,9 +306,19 @@ pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Reso
         run_dir,
         iteration: None,
         recording,
+        force: false,
         text,
         sets: sets.to_vec(),
+        origin,
     })
+}
+
+/// `p` made absolute (symbolic links resolved where it exists), for records that must still
+/// point at the same file from another working folder.
+pub fn absolute(p: &Path) -> PathBuf {
+    std::fs::canonicalize(p)
+        .or_else(|_| std::path::absolute(p))
+        .unwrap_or_else(|_| p.to_path_buf())
 }
 
 fn yaml_error(path: &Path, text: &str, e: &serde_saphyr::Error) -> Error {

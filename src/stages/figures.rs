@@ -419,6 +419,15 @@ pub fn plot(runs: &[RunFiles], density_steps: &[u32], out: &Path) -> Result<Vec<
     Ok(written)
 }
 
+/// The configuration file and the overrides the run was made with (those recorded in the
+/// run directory when the report reads its record).
+fn configuration(cfg: &Resolved) -> String {
+    let o = cfg.origin();
+    let mut words = vec![o.file.display().to_string()];
+    words.extend(o.sets.iter().map(|s| format!("--set {s}")));
+    words.join(" ")
+}
+
 /// The self-contained HTML report.
 pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> String {
     let mut sources = Vec::new();
@@ -431,7 +440,7 @@ pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> Str
     let settings = vec![
         Setting {
             key: "configuration".into(),
-            value: cfg.path.display().to_string(),
+            value: configuration(cfg),
         },
         Setting {
             key: "config sha256".into(),

@@ -19,6 +19,7 @@ pub mod parallel;
 pub mod parts;
 pub mod prepare;
 pub mod records;
+pub mod recorded;
 pub mod resident;
 pub mod sample;
 pub mod setup;
@@ -27,13 +28,17 @@ pub mod triax;
 pub mod vtk;
 
 use crate::config::Resolved;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::store::{self, Header};
+use std::path::Path;
 use sha2::{Digest, Sha256};
 
 /// The header of a file written by `stage` whose content is fixed by `inputs_sha256` (the
-/// stage's key from `layout`): one place stamps the configuration hash and the run's start.
+/// stage's key from `layout`): one place stamps the configuration hash and the run's start,
+/// and writes the configuration the command claimed (`recorded::claim`) before its first file.
 pub fn header(cfg: &Resolved, stage: &str, inputs_sha256: &str) -> Result<Header> {
+    // The run's record of its configuration comes before the first file made under it.
+    recorded::flush()?;
     Ok(Header {
         stage: stage.to_string(),
         config_sha256: cfg.config_sha256(),
@@ -82,8 +87,29 @@ pub fn select_grains(cfg: &Resolved, only: Option<usize>) -> Result<Vec<usize>> 
     match only {
         None => Ok(all.clone()),
         Some(g) if all.contains(&g) => Ok(vec![g]),
-        Some(g) => Err(crate::error::Error::input(format!(
+        Some(g) => Err(Error::input(format!(
             "--grains {g}: not one of packings.grains {all:?}"
         ))),
     }
+}
+
+/// Refuse to write `path` over a file made from other inputs than `key` (a `sample` or
+/// `prepare` would orphan the calibration built on it) unless `--force` was given. A missing
+/// or unreadable file is replaced: nothing is lost with it.
+pub fn check_replace(cfg: &Resolved, path: &Path, key: &str, command: &str) -> Result<()> {
+    if cfg.force {
+        return Ok(());
+    }
+    let Ok(r) = store::Reader::open_any(path) else {
+        return Ok(());
+    };
+    if r.header.inputs_sha256 == key {
+        return Ok(());
+    }
+    Err(Error::input(format!(
+        "{}: made under a different configuration (inputs {} here, {} now), and the files made from it would no longer fit: pass --force to `{command}` to replace it, or --run-dir DIR for a separate run",
+        path.display(),
+        store::short(&r.header.inputs_sha256),
+        store::short(key)
+    )))
 }

@@ -56,10 +56,23 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
                 cfg.config.dem.mean_overlap_bound
             )));
         }
-        let hdr = packing_header(cfg, n, Some(&sha256_hex(&bytes)))?;
-        let path =
-            packing_file::write(&packing_file::path(&cfg.root_dir, n), &hdr, &packing, None)?;
+        let imported = sha256_hex(&bytes);
+        let dest = packing_file::path(&cfg.root_dir, n);
+        let key = super::layout::packing_key(cfg, n, Some(&imported));
+        super::check_replace(cfg, &dest, &key, "demcal prepare")?;
+        let hdr = packing_header(cfg, n, Some(&imported))?;
+        let path = packing_file::write(&dest, &hdr, &packing, None)?;
         return Ok(vec![Prepared { path, packing }]);
+    }
+    // Every packing is checked before the first is made: densifying takes minutes.
+    for &n in &k.grains {
+        let key = super::layout::packing_key(cfg, n, None);
+        super::check_replace(
+            cfg,
+            &packing_file::path(&cfg.root_dir, n),
+            &key,
+            "demcal prepare",
+        )?;
     }
     let mut out = Vec::new();
     for &n in &k.grains {

@@ -27,6 +27,8 @@ pub struct Ensemble {
 /// Draw the ensemble and write it: pass 1 from the prior with the low-discrepancy sampler,
 /// a later pass from the proposal of its manifest.
 pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
+    let path = layout::ensemble_file(cfg);
+    super::check_replace(cfg, &path, &layout::ensemble_key(cfg), "demcal sample")?;
     let prior = setup::prior(cfg)?;
     let f = &cfg.config.filter;
     let steps = cfg.config.experiment.steps;
@@ -60,7 +62,6 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         initial_log_weights,
         prune_reference,
     };
-    let path = layout::ensemble_file(cfg);
     let w = Writer::create(
         &path,
         &super::header(cfg, STAGE, &layout::ensemble_key(cfg))?,
@@ -181,14 +182,19 @@ pub fn read(r: &Reader) -> Result<Ensemble> {
 }
 
 /// The ensemble, drawn now if missing; one drawn under another configuration is refused
-/// (never silently replaced: the runs built on it may have cost hours).
+/// (never silently replaced: the runs built on it may have cost hours) unless `--force`,
+/// which draws it anew.
 pub fn load_or_run(cfg: &Resolved) -> Result<Ensemble> {
     if layout::ensemble_file(cfg).exists() {
-        return load(cfg).map_err(|e| {
-            Error::input(format!(
-                "{e}\n  (the run directory holds another calibration: use --run-dir, or delete it)"
-            ))
-        });
+        match load(cfg) {
+            Ok(e) => return Ok(e),
+            Err(e) if !cfg.force => {
+                return Err(Error::input(format!(
+                    "{e}\n  (the run directory holds another calibration: pass --force to draw the ensemble anew under this configuration, or --run-dir DIR for a separate run)"
+                )))
+            }
+            Err(_) => {}
+        }
     }
     run(cfg).map(|(_, e)| e)
 }
