@@ -6,6 +6,7 @@ mod report;
 use clap::Parser;
 use cli::{Cli, Command, SlurmCommand};
 use demcal::error::{Error, Result};
+use demcal::stages::recorded::Scope;
 use demcal::store::{Access, RunLock};
 use demcal::{config, stages};
 use std::ops::Range;
@@ -48,8 +49,13 @@ fn run(cli: Cli) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from(stages::recorded::DEFAULT_CONFIG));
     let load = || config::load(&file, &cli.sets, cli.run_dir.as_deref());
     // The commands that only read a run take the configuration it recorded when given none.
-    let read = || {
-        stages::recorded::for_reading(cli.config.as_deref(), &cli.sets, cli.run_dir.as_deref())
+    let read = |scope| {
+        stages::recorded::for_reading(
+            cli.config.as_deref(),
+            &cli.sets,
+            cli.run_dir.as_deref(),
+            scope,
+        )
     };
     let iteration = cli.iteration;
     let force = cli.force;
@@ -174,7 +180,7 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Status => {
-            let cfg = read()?;
+            let cfg = read(Scope::Files)?;
             print!(
                 "{}",
                 report::status(&stages::cluster::status::status(&cfg)?)
@@ -269,7 +275,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Plot { out, steps, with } => {
-            let cfg = read()?;
+            let cfg = read(Scope::Files)?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
             for other in with {
                 runs.extend(stages::figures::read_runs(&with_config(other)?, steps)?);
@@ -280,7 +286,7 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Command::Report { out, steps, with } => {
-            let cfg = read()?;
+            let cfg = read(Scope::Files)?;
             let mut runs = stages::figures::read_runs(&cfg, steps)?;
             for other in with {
                 runs.extend(stages::figures::read_runs(&with_config(other)?, steps)?);
@@ -319,9 +325,12 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => {
             if !*twin_suite {
-                // The diagnosis reads a finished calibration: the run's recorded configuration
-                // unless another is given (then it must be the recorded one but for `diagnose`).
-                let (_lock, cfg) = claim(&read()?, Access::Exclusive, false)?;
+                // The diagnosis reads a finished calibration's trajectories: the run's recorded
+                // configuration unless another is given (then with the same trajectories; its
+                // recording, noise and `diagnose` section may differ).
+                let cfg = read(Scope::Trajectories)?;
+                let _lock = lock(&cfg, Access::Exclusive)?;
+                stages::recorded::claim_diagnosis(&cfg)?;
                 for &g in &cfg.config.packings.grains {
                     let (dd, files) = stages::diagnose_dem::run_and_write(&cfg, g)?;
                     eprintln!(
@@ -432,6 +441,7 @@ fn with_config(file: &std::path::Path) -> Result<config::Resolved> {
     let cfg = config::load(file, &[], None)?;
     stages::recorded::check_given(
         &cfg,
+        Scope::Files,
         &format!(
             "--with {}: give the configuration that run was made under",
             file.display()

@@ -257,7 +257,15 @@ fn cases() -> Vec<Case> {
         stage("weights as the ensemble (compact)", |d| {
             std::fs::copy(d.join("stages/filter/N200/step_001.h5"), d.join("stages/sample/ensemble.h5")).unwrap();
         }, &["compact"], "stages/sample/ensemble.h5: a `filter` file where a `sample` file was expected", &[]),
-        stage("ensemble of other priors (compact)", |_| {}, &["--set", "filter.seed=2", "compact"], "stages/sample/ensemble.h5: made under a different configuration", &["rerun `demcal sample`"]),
+        // Another configuration than the run recorded: the keys and both values, and the way
+        // on that loses nothing (a writer: --force; a reader: the recorded one).
+        stage("ensemble of other priors (compact)", |_| {}, &["--set", "filter.seed=2", "compact"], "stages/config/resolved.json: the files of this run were made under a different configuration:\n  filter.seed: recorded 1, given 2\n", &["pass --force", "--run-dir DIR"]),
+        stage("another configuration (plot)", |_| {}, &["--set", "filter.seed=2", "plot"], "stages/config/resolved.json: the run was made under another configuration than the one given:\n  filter.seed: recorded 1, given 2\n", &["drop --config/--set to use the recorded one"]),
+        stage("--force with a reader (status)", |_| {}, &["--force", "status"], "--force goes with run, prepare, sample, compact,", &[]),
+        // A run without a record (made before demcal recorded configurations): its files' own
+        // checks refuse, and nothing is recorded.
+        stage("ensemble of other priors, no record (compact)", |d| std::fs::remove_file(d.join("stages/config/resolved.json")).unwrap(), &["--set", "filter.seed=2", "compact"], "stages/sample/ensemble.h5: made under a different configuration", &["rerun `demcal sample`"]),
+        stage("ensemble of other priors, no record (sample)", |d| std::fs::remove_file(d.join("stages/config/resolved.json")).unwrap(), &["--set", "filter.seed=2", "sample"], "stages/sample/ensemble.h5: made under a different configuration", &["pass --force to `demcal sample`"]),
         stage("truncated states (shear)", |d| truncate(&d.join("stages/states/N200/step_001.h5")), &["shear", "--step", "2"], "stages/states/N200/step_001.h5: not a readable HDF5 file", &["rerun `demcal shear --step 1`"]),
         stage("an ensemble as a packing (export)", |_| {}, &["export", "--yade", "stages/sample/ensemble.h5", "--out", "p.txt"], "stages/sample/ensemble.h5: a `sample` file; export --yade takes a packing", &[]),
         stage("YADE text with a word (prepare)", |d| std::fs::write(d.join("p.txt"), "##PERIODIC:: 1 1 1\n0.1 0.2 0.3 0.01\n0.1 zero 0.3 0.01\n").unwrap(), &["prepare", "--from-yade", "p.txt"], "p.txt:3: column 2: expected a number", &["\"zero\""]),

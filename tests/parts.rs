@@ -141,15 +141,33 @@ fn merge_refuses_missing_overlapping_foreign_and_damaged_parts() {
             .unwrap();
     }
 
-    // A part made under another configuration (other DEM damping).
+    // A part made under another configuration (other DEM damping, forced past the run's
+    // record), then merged under the run's own (forced back).
     ok(
         d,
-        &["--set", "dem.damping=0.3", "compact", "--particles", "2..4"],
+        &[
+            "--force",
+            "--set",
+            "dem.damping=0.3",
+            "compact",
+            "--particles",
+            "2..4",
+        ],
     );
-    refused(d, &merge, &["made under a different configuration"]);
+    refused(
+        d,
+        &["merge", "--step", "0"],
+        &["dem.damping: recorded 0.3, given 0.2", "--force"],
+    );
+    refused(
+        d,
+        &["--force", "merge", "--step", "0"],
+        &["step_000.part_00002-00004.h5", "made under a different configuration"],
+    );
 
-    // A damaged (truncated) part.
-    ok(d, &["compact", "--particles", "2..4"]);
+    // A damaged (truncated) part. (The refused merge wrote nothing, so the run's record
+    // still says 0.3: the part is remade under --force.)
+    ok(d, &["--force", "compact", "--particles", "2..4"]);
     let p = d.join("stages/compact/N200/step_000.part_00002-00004.h5");
     let bytes = std::fs::read(&p).unwrap();
     std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();

@@ -40,8 +40,9 @@ fn a_write_killed_before_the_rename_leaves_the_old_file_intact() {
     let before = std::fs::read(&f).unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"))
         .current_dir(dir.path())
-        .args(["--set", "packings.seed=7", "prepare"])
-        .env("DEMCAL_TEST_DIE_BEFORE_RENAME", "1")
+        .args(["--force", "--set", "packings.seed=7", "prepare"])
+        // Rename 1 records the new configuration (config/resolved.json); 2 is the packing.
+        .env("DEMCAL_TEST_DIE_BEFORE_RENAME", "2")
         .output()
         .unwrap();
     assert!(!out.status.success(), "the writer was meant to die");
@@ -305,7 +306,8 @@ fn a_second_writer_on_one_run_directory_is_refused_naming_the_first() {
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
     let second = demcal(dir.path(), &[SMALL, &["run"]].concat());
-    let status = demcal(dir.path(), &[SMALL, &["status"]].concat());
+    // A reader takes the configuration the run recorded (SMALL alone is another: 1 step).
+    let status = demcal(dir.path(), &["status"]);
     let still_running = first.try_wait().unwrap().is_none();
     let err = stderr(&second);
     assert_eq!(second.status.code(), Some(2), "{err}");

@@ -43,6 +43,30 @@ pub fn in_any_but_placement(recorded: &Config, given: &Config) -> Vec<Difference
     out
 }
 
+/// The keys the DEM trajectories depend on (the ensemble's, the compaction's and the loading
+/// steps' input keys in `stages::layout`), whose values differ: what `diagnose` reads of a
+/// calibration, which it may weigh against another recording, mask or noise.
+pub fn in_trajectories(recorded: &Config, given: &Config) -> Vec<Difference> {
+    const KEYS: [&str; 9] = [
+        "experiment.confining_stress_pa",
+        "experiment.axial_strain_per_step",
+        "packings",
+        "dem",
+        "priors",
+        "filter.particles",
+        "filter.sampler",
+        "filter.seed",
+        "filter.pruning",
+    ];
+    let mut out = Vec::new();
+    walk("", &placed(recorded), &placed(given), &mut out);
+    out.retain(|d| {
+        KEYS.iter()
+            .any(|k| d.key == *k || d.key.starts_with(&format!("{k}.")))
+    });
+    out
+}
+
 fn section(c: &Config, s: Section) -> Value {
     let v = match s {
         Section::Experiment => serde_json::to_value(&c.experiment),
@@ -127,5 +151,13 @@ mod tests {
         c.run.executor = crate::config::Executor::Slurm;
         assert_eq!(in_any_but_placement(&a, &c).len(), 1);
         assert!(in_files(&a, &c).is_empty());
+        // Another recording is another calibration, but the same DEM trajectories.
+        c.experiment.recording = "twin.dat".into();
+        assert_eq!(in_files(&a, &c).len(), 1);
+        assert!(in_trajectories(&a, &c).is_empty());
+        c.filter.seed = 2;
+        let d = in_trajectories(&a, &c);
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].to_string(), "filter.seed: recorded 1, given 2");
     }
 }

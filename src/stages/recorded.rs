@@ -1,12 +1,17 @@
 //! `<run>/config/resolved.json`: the configuration a run's files were made under.
 //!
-//! Every command that writes stage files records its resolved configuration there (the whole
-//! `Config`, defaults included, with the file, its hash and the `--set` overrides it came
-//! from), so that the commands that only read a run (`plot`, `report`, `status`, `diagnose`)
-//! need not be given it again: a run made with `--set filter.particles=8` is plotted by
-//! `demcal plot`, not refused because `pipeline.yaml` says 64. A writer given another
-//! configuration than the recorded one is refused, naming the keys, unless `--force`; a reader
-//! given one is refused the same way, and told to drop it. Nothing here deletes a file.
+//! Every command that writes a calibration's stage files records its resolved configuration
+//! there (the whole `Config`, defaults included, with the file, its hash and the `--set`
+//! overrides it came from), so that the commands that only read a run (`plot`, `report`,
+//! `status`, `diagnose`) need not be given it again: a run made with `--set
+//! filter.particles=8` is plotted by `demcal plot`, not refused because `pipeline.yaml` says
+//! 64. A writer given another configuration than the recorded one is refused, naming the keys,
+//! unless `--force`; a reader given one is refused the same way, and told to drop it. Nothing
+//! here deletes a file.
+//!
+//! `diagnose` records the configuration of its diagnosis beside it, in
+//! `<run>/config/diagnose.json`: it may weigh the calibration's trajectories against another
+//! recording, which must not become the calibration's.
 
 use crate::config::{self, diff, Config, Origin, Resolved};
 use crate::error::{Error, Result};
@@ -16,6 +21,9 @@ use std::sync::Mutex;
 
 /// The record's place in the run directory.
 pub const FILE: &str = "config/resolved.json";
+
+/// The record of the latest diagnosis (`demcal diagnose`), in the same format.
+pub const DIAGNOSE_FILE: &str = "config/diagnose.json";
 
 /// The configuration file a command reads when given no `--config`.
 pub const DEFAULT_CONFIG: &str = "pipeline.yaml";
@@ -72,8 +80,11 @@ impl Record {
 
 /// The record of `root`, if it has one. A damaged record is an input error naming it.
 pub fn read(root: &Path) -> Result<Option<Record>> {
-    let p = path(root);
-    let text = match std::fs::read_to_string(&p) {
+    read_at(&path(root))
+}
+
+fn read_at(p: &Path) -> Result<Option<Record>> {
+    let text = match std::fs::read_to_string(p) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => {
@@ -91,13 +102,13 @@ pub fn read(root: &Path) -> Result<Option<Record>> {
     })
 }
 
-/// Write `r` as the record of `root` (atomically: a reader sees the old record or the new).
-fn write(root: &Path, r: &Record) -> Result<()> {
+/// Write `r` to `p` (atomically: a reader sees the old record or the new).
+fn write(p: &Path, r: &Record) -> Result<()> {
     let json = serde_json::to_string_pretty(r).map_err(|e| Error::failed(e.to_string()))?;
-    crate::store::write_atomically(&path(root), format!("{json}\n").as_bytes())
+    crate::store::write_atomically(p, format!("{json}\n").as_bytes())
 }
 
-/// The record this command claimed and has not written yet, with its run directory.
+/// The record this command claimed and has not written yet, with where it goes.
 static PENDING: Mutex<Option<(PathBuf, Record)>> = Mutex::new(None);
 
 /// Write the record this command claimed, if not yet written: just before its first stage
@@ -107,7 +118,7 @@ pub fn flush() -> Result<()> {
     // Held during the write: no stage file is made before the record it belongs to.
     let mut pending = PENDING.lock().unwrap_or_else(|p| p.into_inner());
     match pending.take() {
-        Some((root, r)) => write(&root, &r),
+        Some((p, r)) => write(&p, &r),
         None => Ok(()),
     }
 }
@@ -145,31 +156,67 @@ pub fn claim(cfg: &Resolved, force: bool) -> Result<Resolved> {
             )));
         }
     }
-    let stale = recorded
-        .as_ref()
-        .is_none_or(|r| !diff::in_any_but_placement(&r.config, &cfg.config).is_empty());
-    if stale && !super::cluster::scripts::in_own_job(cfg) {
-        *PENDING.lock().unwrap_or_else(|p| p.into_inner()) =
-            Some((root.clone(), Record::of(cfg)));
+    if !super::cluster::scripts::in_own_job(cfg) {
+        pend(path(root), recorded, cfg);
     }
     let mut out = cfg.clone();
     out.force = force;
     Ok(out)
 }
 
+/// For `diagnose` (holding the run's lock, its configuration from `for_reading`): claim the
+/// record of the diagnosis, `config/diagnose.json`.
+pub fn claim_diagnosis(cfg: &Resolved) -> Result<()> {
+    let p = cfg.root_dir.join(DIAGNOSE_FILE);
+    // A damaged record of an earlier diagnosis is replaced: the diagnosis is made anew.
+    pend(p.clone(), read_at(&p).ok().flatten(), cfg);
+    Ok(())
+}
+
+/// Claim the record `p` for `cfg` unless `recorded` already says the same in every key but
+/// `run.dir`/`run.threads` (a resume with another thread count leaves it alone).
+fn pend(p: PathBuf, recorded: Option<Record>, cfg: &Resolved) {
+    let stale = recorded
+        .as_ref()
+        .is_none_or(|r| !diff::in_any_but_placement(&r.config, &cfg.config).is_empty());
+    if stale {
+        *PENDING.lock().unwrap_or_else(|p| p.into_inner()) = Some((p, Record::of(cfg)));
+    }
+}
+
+/// What a reader's configuration must share with the one its run recorded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scope {
+    /// Every key the stage files depend on (`plot`, `report`, `status`).
+    Files,
+    /// The keys the DEM trajectories depend on (`diagnose`, which may weigh them against
+    /// another recording or noise).
+    Trajectories,
+}
+
+impl Scope {
+    fn differences(self, recorded: &Config, given: &Config) -> Vec<diff::Difference> {
+        match self {
+            Scope::Files => diff::in_files(recorded, given),
+            Scope::Trajectories => diff::in_trajectories(recorded, given),
+        }
+    }
+}
+
 /// The configuration of a command that only reads the run (`plot`, `report`, `status`,
 /// `diagnose`): with no `--config`, the run's recorded one (with `sets` applied after its
 /// own), or `pipeline.yaml` for a run that has no record. A configuration given explicitly
-/// must be the recorded one in every key the files depend on.
+/// must be the recorded one in every key of `scope`.
 pub fn for_reading(
     file: Option<&Path>,
     sets: &[String],
     run_dir: Option<&Path>,
+    scope: Scope,
 ) -> Result<Resolved> {
     let default = Path::new(DEFAULT_CONFIG);
     if let Some(f) = file {
         let cfg = config::load(f, sets, run_dir)?;
-        check_given(&cfg, "drop --config/--set to use the recorded one")?;
+        check_given(&cfg, scope, DROP)?;
         return Ok(cfg);
     }
     let root = match run_dir {
@@ -185,9 +232,12 @@ pub fn for_reading(
         return config::load(default, sets, Some(&root));
     };
     let cfg = config::from_record(r.config.clone(), &r.origin(), &path(&root), sets, &root)?;
-    refuse_other(&root, &r, &cfg, "drop --config/--set to use the recorded one")?;
+    refuse_other(&root, &r, &cfg, scope, DROP)?;
     Ok(cfg)
 }
+
+/// What a reader given another configuration than the recorded one is told to do.
+const DROP: &str = "drop --config/--set to use the recorded one";
 
 /// The run directory of a reader given no `--run-dir`: `run.dir` of `pipeline.yaml`, or, with
 /// no `pipeline.yaml` here, the default run directory when it holds a record (a run copied
@@ -209,15 +259,21 @@ fn default_root(default: &Path, sets: &[String]) -> Result<PathBuf> {
 /// Refuse `cfg`, given explicitly to a command that reads its run, when the run recorded
 /// another configuration; `advice` says what to do instead. A run without a (readable)
 /// record is read under `cfg` as before, the files' own checks refusing what does not fit.
-pub fn check_given(cfg: &Resolved, advice: &str) -> Result<()> {
+pub fn check_given(cfg: &Resolved, scope: Scope, advice: &str) -> Result<()> {
     match read(&cfg.root_dir) {
-        Ok(Some(r)) => refuse_other(&cfg.root_dir, &r, cfg, advice),
+        Ok(Some(r)) => refuse_other(&cfg.root_dir, &r, cfg, scope, advice),
         _ => Ok(()),
     }
 }
 
-fn refuse_other(root: &Path, r: &Record, cfg: &Resolved, advice: &str) -> Result<()> {
-    let differ = diff::in_files(&r.config, &cfg.config);
+fn refuse_other(
+    root: &Path,
+    r: &Record,
+    cfg: &Resolved,
+    scope: Scope,
+    advice: &str,
+) -> Result<()> {
+    let differ = scope.differences(&r.config, &cfg.config);
     if differ.is_empty() {
         return Ok(());
     }
