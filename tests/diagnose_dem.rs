@@ -112,8 +112,30 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
             .unwrap_or(0);
         assert!(len > 100, "{f}: {len} bytes");
     }
-    // The report carries the diagnosis.
+    // The diagnosis recorded its configuration (the twin recording) beside the calibration's,
+    // which stays the real recording's.
+    let recorded = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("stages/config").join(f)).unwrap())
+            .unwrap()
+    };
+    assert_eq!(
+        recorded("diagnose.json")["config"]["experiment"]["recording"],
+        "twin_m.dat"
+    );
+    assert_eq!(
+        recorded("resolved.json")["config"]["experiment"]["recording"],
+        "data/toyoura_dtc_0.2MPa_obs100_HM.dat"
+    );
+    // The report (of the calibration: with the twin recording it is refused, naming the
+    // key) carries the diagnosis, redone under the diagnosis's configuration.
     let out = run(d, &["--set", "experiment.recording=twin_m.dat", "report"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("experiment.recording: recorded data/toyoura_dtc_0.2MPa_obs100_HM.dat, given twin_m.dat"),
+        "{}",
+        stderr(&out)
+    );
+    let out = demcal(d, &["report"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let html = std::fs::read_to_string(d.join("stages/report.html")).unwrap();
     assert!(html.contains("id=\"diagnosis\""));

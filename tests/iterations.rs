@@ -195,10 +195,11 @@ fn the_thread_count_changes_no_byte_and_from_step_in_a_later_pass_recomputes_it(
 fn a_later_pass_by_per_step_commands_gives_the_bytes_of_the_in_memory_run() {
     let (ref_dir, want) = reference();
     let dir = prepared();
-    // Pass 1 and the manifest of pass 2 from the in-memory run; pass 2 by hand.
+    // Pass 1 and the manifest of pass 2 from the in-memory run; pass 2 by hand. (One pass is
+    // another configuration than the three the run recorded: --force, and back again.)
     let out = run_env(
         dir.path(),
-        &args(&["--set", "filter.iterations=1", "assimilate"]),
+        &args(&["--force", "--set", "filter.iterations=1", "assimilate"]),
         &[],
     );
     assert!(out.status.success(), "{}", stderr(&out));
@@ -211,7 +212,7 @@ fn a_later_pass_by_per_step_commands_gives_the_bytes_of_the_in_memory_run() {
         let out = run_env(dir.path(), &args(&a), &[]);
         assert!(out.status.success(), "{cmd:?}: {}", stderr(&out));
     };
-    step(&["compact"]);
+    step(&["--force", "compact"]);
     for t in 1..=5 {
         let t = t.to_string();
         step(&["shear", "--step", &t]);

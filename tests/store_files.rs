@@ -254,10 +254,13 @@ fn yade_text_round_trip_through_export_and_import() {
     ] {
         assert_eq!(a["packing"][k], b["packing"][k], "{k}");
     }
-    // A packing whose grain count is not configured is refused.
+    // A packing whose grain count is not configured is refused (in a run of its own: in
+    // `stages`, 300 grains would first be refused as another configuration than the run's).
     let out = demcal(
         dir.path(),
         &[
+            "--run-dir",
+            "other",
             "--set",
             "packings.grains=[300]",
             "prepare",

@@ -32,8 +32,13 @@ pub struct Resolved {
     pub iteration: Option<IterationScope>,
     /// The recording on the loading steps.
     pub recording: crate::experiment::Recording,
-    /// `--force` was given: this command may replace the run's files made under another
-    /// configuration (a stale ensemble is drawn anew rather than refused).
+    /// This command may replace the run's files made under another configuration (a stale
+    /// ensemble is drawn anew rather than refused): `--force` was given, or the run's record
+    /// already names this configuration (a change forced before). Set by
+    /// `stages::recorded::claim`; never for a command that only reads.
+    pub replace_stale: bool,
+    /// `--force` itself: what replacing a file made from other inputs than the configuration
+    /// (another YADE packing imported) takes.
     pub force: bool,
     /// The file's text and the overrides, to point later errors at where a value came from.
     text: String,
@@ -306,6 +311,7 @@ fn resolve(
         run_dir,
         iteration: None,
         recording,
+        replace_stale: false,
         force: false,
         text,
         sets: sets.to_vec(),

@@ -507,8 +507,15 @@ pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> Str
 
 /// The diagnosis of the first grain count that `demcal diagnose` has run on (its
 /// `diagnosis.json` exists), redone from the stage files (cheap: nothing is rerun; the
-/// predictions' DEM runs are cached) so the section matches the files.
+/// predictions' DEM runs are cached) so the section matches the files: under the
+/// configuration the diagnosis recorded (`config/diagnose.json`; it may have weighed the
+/// trajectories against another recording), else the report's.
 fn diagnosis_section(cfg: &Resolved) -> Option<crate::plot::data::DiagnosisReport> {
+    let recorded = super::recorded::diagnosis(&cfg.root_dir).unwrap_or_else(|e| {
+        eprintln!("report: {e}; the diagnosis is redone under the report's configuration");
+        None
+    });
+    let cfg = recorded.as_ref().unwrap_or(cfg);
     let g = cfg.config.packings.grains.iter().copied().find(|&g| {
         super::diagnose_dem::out_dir(cfg, g)
             .join("diagnosis.json")

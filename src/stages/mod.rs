@@ -94,10 +94,11 @@ pub fn select_grains(cfg: &Resolved, only: Option<usize>) -> Result<Vec<usize>> 
 }
 
 /// Refuse to write `path` over a file made from other inputs than `key` (a `sample` or
-/// `prepare` would orphan the calibration built on it) unless `--force` was given. A missing
-/// or unreadable file is replaced: nothing is lost with it.
-pub fn check_replace(cfg: &Resolved, path: &Path, key: &str, command: &str) -> Result<()> {
-    if cfg.force {
+/// `prepare` would orphan the calibration built on it) unless `licensed` (`--force`, or for
+/// a file of the configuration alone `Resolved::replace_stale`). A missing or unreadable
+/// file is replaced: nothing is lost with it.
+pub fn check_replace(path: &Path, key: &str, licensed: bool, command: &str) -> Result<()> {
+    if licensed {
         return Ok(());
     }
     let Ok(r) = store::Reader::open_any(path) else {

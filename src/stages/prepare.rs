@@ -59,7 +59,8 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
         let imported = sha256_hex(&bytes);
         let dest = packing_file::path(&cfg.root_dir, n);
         let key = super::layout::packing_key(cfg, n, Some(&imported));
-        super::check_replace(cfg, &dest, &key, "demcal prepare")?;
+        // Another file imported under the same configuration is no leftover: --force only.
+        super::check_replace(&dest, &key, cfg.force, "demcal prepare")?;
         let hdr = packing_header(cfg, n, Some(&imported))?;
         let path = packing_file::write(&dest, &hdr, &packing, None)?;
         return Ok(vec![Prepared { path, packing }]);
@@ -68,9 +69,9 @@ pub fn run(cfg: &Resolved, from_yade: Option<&Path>) -> Result<Vec<Prepared>> {
     for &n in &k.grains {
         let key = super::layout::packing_key(cfg, n, None);
         super::check_replace(
-            cfg,
             &packing_file::path(&cfg.root_dir, n),
             &key,
+            cfg.replace_stale,
             "demcal prepare",
         )?;
     }

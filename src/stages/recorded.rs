@@ -125,8 +125,10 @@ pub fn flush() -> Result<()> {
 
 /// For a command about to write stage files into `cfg`'s run directory (holding its lock):
 /// refuse a configuration other than the recorded one unless `force`, then claim the record
-/// for `cfg` (written by `flush`). Returns `cfg` with `force` set, for the stages to replace
-/// the stale files they reach.
+/// for `cfg` (written by `flush`). Returns `cfg` with `replace_stale` set when `force` was
+/// given or the run already recorded this configuration: its files of another are then
+/// leftovers of a change forced before, replaced as the stages reach them. A run with no
+/// record (made before demcal recorded configurations) gets no such licence.
 ///
 /// A record whose run holds no stage file yet (a first command that failed) is no run to
 /// protect. The record is rewritten only when a key other than `run.dir`/`run.threads`
@@ -146,9 +148,11 @@ pub fn claim(cfg: &Resolved, force: bool) -> Result<Resolved> {
             )))
         }
     };
+    let mut agreed = false;
     if let Some(r) = &recorded {
         let differ = diff::in_files(&r.config, &cfg.config);
-        if !differ.is_empty() && !force && holds_stage_files(root) {
+        agreed = differ.is_empty();
+        if !agreed && !force && holds_stage_files(root) {
             return Err(Error::input(format!(
                 "{}: the files of this run were made under a different configuration:\n{}\n  pass --force to go on under the given one (the files that depend on what changed are recomputed and replaced as the stages reach them), or --run-dir DIR for a separate run",
                 path(root).display(),
@@ -160,6 +164,7 @@ pub fn claim(cfg: &Resolved, force: bool) -> Result<Resolved> {
         pend(path(root), recorded, cfg);
     }
     let mut out = cfg.clone();
+    out.replace_stale = force || agreed;
     out.force = force;
     Ok(out)
 }
@@ -181,6 +186,16 @@ fn pend(p: PathBuf, recorded: Option<Record>, cfg: &Resolved) {
         .is_none_or(|r| !diff::in_any_but_placement(&r.config, &cfg.config).is_empty());
     if stale {
         *PENDING.lock().unwrap_or_else(|p| p.into_inner()) = Some((p, Record::of(cfg)));
+    }
+}
+
+/// The configuration of the run's latest diagnosis, if `diagnose` recorded one: what a report
+/// redoes the diagnosis under.
+pub fn diagnosis(root: &Path) -> Result<Option<Resolved>> {
+    let p = root.join(DIAGNOSE_FILE);
+    match read_at(&p)? {
+        Some(r) => config::from_record(r.config.clone(), &r.origin(), &p, &[], root).map(Some),
+        None => Ok(None),
     }
 }
 

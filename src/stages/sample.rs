@@ -28,7 +28,13 @@ pub struct Ensemble {
 /// a later pass from the proposal of its manifest.
 pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
     let path = layout::ensemble_file(cfg);
-    super::check_replace(cfg, &path, &layout::ensemble_key(cfg), "demcal sample")?;
+    // A pass's ensemble is drawn from its manifest; the first's from the configuration alone.
+    super::check_replace(
+        &path,
+        &layout::ensemble_key(cfg),
+        cfg.replace_stale,
+        "demcal sample",
+    )?;
     let prior = setup::prior(cfg)?;
     let f = &cfg.config.filter;
     let steps = cfg.config.experiment.steps;
@@ -182,13 +188,13 @@ pub fn read(r: &Reader) -> Result<Ensemble> {
 }
 
 /// The ensemble, drawn now if missing; one drawn under another configuration is refused
-/// (never silently replaced: the runs built on it may have cost hours) unless `--force`,
-/// which draws it anew.
+/// (never silently replaced: the runs built on it may have cost hours) unless the command
+/// may replace stale files (`--force`, or a run recorded under this configuration since).
 pub fn load_or_run(cfg: &Resolved) -> Result<Ensemble> {
     if layout::ensemble_file(cfg).exists() {
         match load(cfg) {
             Ok(e) => return Ok(e),
-            Err(e) if !cfg.force => {
+            Err(e) if !cfg.replace_stale => {
                 return Err(Error::input(format!(
                     "{e}\n  (the run directory holds another calibration: pass --force to draw the ensemble anew under this configuration, or --run-dir DIR for a separate run)"
                 )))
