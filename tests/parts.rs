@@ -162,7 +162,10 @@ fn merge_refuses_missing_overlapping_foreign_and_damaged_parts() {
     refused(
         d,
         &["--force", "merge", "--step", "0"],
-        &["step_000.part_00002-00004.h5", "made under a different configuration"],
+        &[
+            "step_000.part_00002-00004.h5",
+            "made under a different configuration",
+        ],
     );
 
     // A damaged (truncated) part. (The refused merge wrote nothing, so the run's record

@@ -43,7 +43,10 @@ fn refused(dir: &Path, args: &[&str], want: &[&str]) -> String {
     assert_eq!(out.status.code(), Some(2), "demcal {args:?}: {err}");
     assert_eq!(err.matches("demcal: error: ").count(), 1, "{err}");
     for w in want {
-        assert!(err.contains(w), "demcal {args:?}: stderr lacks {w:?}:\n{err}");
+        assert!(
+            err.contains(w),
+            "demcal {args:?}: stderr lacks {w:?}:\n{err}"
+        );
     }
     assert!(files(dir) == before, "demcal {args:?} changed files");
     err
@@ -83,7 +86,10 @@ fn the_record_holds_the_resolved_configuration_and_where_it_came_from() {
         ])
     );
     let file = Path::new(r["config_file"].as_str().unwrap());
-    assert!(file.is_absolute() && file.ends_with("pipeline.yaml"), "{file:?}");
+    assert!(
+        file.is_absolute() && file.ends_with("pipeline.yaml"),
+        "{file:?}"
+    );
     let bytes = std::fs::read(d.join("pipeline.yaml")).unwrap();
     let sha: String = Sha256::digest(&bytes)
         .iter()
@@ -99,7 +105,10 @@ fn the_record_holds_the_resolved_configuration_and_where_it_came_from() {
         .into_keys()
         .filter(|p| p.to_string_lossy().contains("resolved.json"))
         .collect();
-    assert_eq!(nested, vec![Path::new("config/resolved.json").to_path_buf()]);
+    assert_eq!(
+        nested,
+        vec![Path::new("config/resolved.json").to_path_buf()]
+    );
     // Written atomically: no temporary left beside it.
     let left: Vec<_> = std::fs::read_dir(d.join("stages/config"))
         .unwrap()
@@ -156,7 +165,10 @@ fn a_reader_given_another_configuration_is_refused_naming_the_keys() {
             "drop --config/--set to use the recorded one",
         ],
     );
-    assert!(!err.contains("rerun"), "a reader never advises a rerun: {err}");
+    assert!(
+        !err.contains("rerun"),
+        "a reader never advises a rerun: {err}"
+    );
     // pipeline.yaml, given explicitly, is not what the run was made under.
     let err = refused(
         d,
@@ -185,7 +197,10 @@ fn a_reader_given_another_configuration_is_refused_naming_the_keys() {
     refused(
         d,
         &["--set", "dem.contact_law=cl", "diagnose"],
-        &["dem.contact_law: recorded hm, given cl", "drop --config/--set"],
+        &[
+            "dem.contact_law: recorded hm, given cl",
+            "drop --config/--set",
+        ],
     );
     // --with names the configuration of another run: held to that run's record too.
     refused(
@@ -224,7 +239,10 @@ fn sample_over_a_run_of_another_configuration_needs_force() {
     assert!(std::fs::read(&ensemble).unwrap() != before, "not redrawn");
     let r = record(d);
     assert_eq!(r["config"]["filter"]["seed"], 2);
-    assert_eq!(r["sets"].as_array().unwrap().last().unwrap(), "filter.seed=2");
+    assert_eq!(
+        r["sets"].as_array().unwrap().last().unwrap(),
+        "filter.seed=2"
+    );
     // The run goes on under the new configuration: its stale files are recomputed and
     // replaced as the stages reach them, without --force now.
     let compaction = d.join("stages/compact/N200/step_000.h5");
@@ -233,7 +251,11 @@ fn sample_over_a_run_of_another_configuration_needs_force() {
     assert!(std::fs::read(&compaction).unwrap() != old, "not recomputed");
     ok(d, &["plot", "--steps", "2"]);
     // And the old configuration is now the other one.
-    refused(d, &with(&SETS, &["sample"]), &["filter.seed: recorded 2, given 1"]);
+    refused(
+        d,
+        &with(&SETS, &["sample"]),
+        &["filter.seed: recorded 2, given 1"],
+    );
 }
 
 #[test]

@@ -101,7 +101,12 @@ fn walk(key: &str, a: &Value, b: &Value, out: &mut Vec<Difference>) {
                 format!("{key}.{k}")
             };
             let none = Value::Null;
-            walk(&sub, x.get(k).unwrap_or(&none), y.get(k).unwrap_or(&none), out);
+            walk(
+                &sub,
+                x.get(k).unwrap_or(&none),
+                y.get(k).unwrap_or(&none),
+                out,
+            );
         }
     } else if a != b {
         out.push(Difference {

@@ -560,21 +560,6 @@ fn valid_time_limit(t: &str) -> bool {
     (1..=3).contains(&parts.len())
 }
 
-#[cfg(test)]
-mod tests {
-    use super::valid_time_limit;
-
-    #[test]
-    fn slurm_time_limits() {
-        for ok in ["30", "30:00", "01:00:00", "2-0", "2-12:30", "1-00:00:00"] {
-            assert!(valid_time_limit(ok), "{ok}");
-        }
-        for bad in ["", "1h", "1:2:3:4", "-1", "1-", "a-1", "1:xx", "1 hour"] {
-            assert!(!valid_time_limit(bad), "{bad}");
-        }
-    }
-}
-
 /// The iterative calibration's keys (`filter.iterations` and what goes with it).
 fn iterations(p: &mut Vec<(String, String)>, f: &crate::config::Filter) {
     if f.iterations == 0 || f.iterations > 99 {
@@ -640,6 +625,21 @@ fn iterations(p: &mut Vec<(String, String)>, f: &crate::config::Filter) {
                 format!("filter.noise.{name}.model_error"),
                 format!("expected a standard deviation >= 0, got {}", t.model_error),
             ));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::valid_time_limit;
+
+    #[test]
+    fn slurm_time_limits() {
+        for ok in ["30", "30:00", "01:00:00", "2-0", "2-12:30", "1-00:00:00"] {
+            assert!(valid_time_limit(ok), "{ok}");
+        }
+        for bad in ["", "1h", "1:2:3:4", "-1", "1-", "a-1", "1:xx", "1 hour"] {
+            assert!(!valid_time_limit(bad), "{bad}");
         }
     }
 }

@@ -18,8 +18,8 @@ pub mod layout;
 pub mod parallel;
 pub mod parts;
 pub mod prepare;
-pub mod records;
 pub mod recorded;
+pub mod records;
 pub mod resident;
 pub mod sample;
 pub mod setup;
@@ -30,8 +30,8 @@ pub mod vtk;
 use crate::config::Resolved;
 use crate::error::{Error, Result};
 use crate::store::{self, Header};
-use std::path::Path;
 use sha2::{Digest, Sha256};
+use std::path::Path;
 
 /// The header of a file written by `stage` whose content is fixed by `inputs_sha256` (the
 /// stage's key from `layout`): one place stamps the configuration hash and the run's start,

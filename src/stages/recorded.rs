@@ -281,13 +281,7 @@ pub fn check_given(cfg: &Resolved, scope: Scope, advice: &str) -> Result<()> {
     }
 }
 
-fn refuse_other(
-    root: &Path,
-    r: &Record,
-    cfg: &Resolved,
-    scope: Scope,
-    advice: &str,
-) -> Result<()> {
+fn refuse_other(root: &Path, r: &Record, cfg: &Resolved, scope: Scope, advice: &str) -> Result<()> {
     let differ = scope.differences(&r.config, &cfg.config);
     if differ.is_empty() {
         return Ok(());
