@@ -20,8 +20,9 @@ fn lock(cfg: &config::Resolved, access: Access) -> Result<Option<RunLock>> {
 }
 
 /// Take the lock for a command that writes stage files, then hold its configuration to the one
-/// the run recorded (another is refused unless `--force`) and record it: the configuration the
-/// command goes on with, `force` set.
+/// the run recorded (another is refused unless `--force`) and claim the record for it. Returns
+/// the configuration the command goes on with: `stages::recorded::claim` says what it may
+/// replace.
 fn claim(
     cfg: &config::Resolved,
     access: Access,
