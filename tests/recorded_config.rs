@@ -283,6 +283,15 @@ fn a_run_without_a_record_is_never_replaced_silently() {
     // Resumed under its own configuration, it gets its record.
     ok(d, &with(&SETS, &["assimilate"]));
     assert_eq!(record(d)["config"]["filter"]["particles"], 4);
+    // A damaged record is named, by readers and writers alike; --force records anew.
+    let rec = d.join("stages/config/resolved.json");
+    std::fs::write(&rec, "{\"demcal_version\": ").unwrap();
+    let damaged = "stages/config/resolved.json: not a record of a configuration";
+    refused(d, &["plot"], &[damaged, "with --config/--set"]);
+    refused(d, &with(&SETS, &["assimilate"]), &[damaged, "pass --force"]);
+    ok(d, &with(&SETS, &["--force", "assimilate"]));
+    assert_eq!(record(d)["config"]["filter"]["particles"], 4);
+    ok(d, &["plot", "--steps", "2"]);
 }
 
 #[test]
