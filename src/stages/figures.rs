@@ -424,6 +424,15 @@ pub fn plot(runs: &[RunFiles], density_steps: &[u32], out: &Path) -> Result<Vec<
     Ok(written)
 }
 
+/// The configuration file and the overrides the run was made with (those recorded in the
+/// run directory when the report reads its record).
+fn configuration(cfg: &Resolved) -> String {
+    let o = cfg.origin();
+    let mut words = vec![o.file.display().to_string()];
+    words.extend(o.sets.iter().map(|s| format!("--set {s}")));
+    words.join(" ")
+}
+
 /// The self-contained HTML report.
 pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> String {
     let mut sources = Vec::new();
@@ -436,7 +445,7 @@ pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> Str
     let settings = vec![
         Setting {
             key: "configuration".into(),
-            value: cfg.path.display().to_string(),
+            value: configuration(cfg),
         },
         Setting {
             key: "config sha256".into(),
@@ -503,8 +512,15 @@ pub fn report(cfg: &Resolved, runs: Vec<RunFiles>, density_steps: &[u32]) -> Str
 
 /// The diagnosis of the first grain count that `demcal diagnose` has run on (its
 /// `diagnosis.json` exists), redone from the stage files (cheap: nothing is rerun; the
-/// predictions' DEM runs are cached) so the section matches the files.
+/// predictions' DEM runs are cached) so the section matches the files: under the
+/// configuration the diagnosis recorded (`config/diagnose.json`; it may have weighed the
+/// trajectories against another recording), else the report's.
 fn diagnosis_section(cfg: &Resolved) -> Option<crate::plot::data::DiagnosisReport> {
+    let recorded = super::recorded::diagnosis(&cfg.root_dir).unwrap_or_else(|e| {
+        eprintln!("report: {e}; the diagnosis is redone under the report's configuration");
+        None
+    });
+    let cfg = recorded.as_ref().unwrap_or(cfg);
     let g = cfg.config.packings.grains.iter().copied().find(|&g| {
         super::diagnose_dem::out_dir(cfg, g)
             .join("diagnosis.json")

@@ -27,6 +27,14 @@ pub struct Ensemble {
 /// Draw the ensemble and write it: pass 1 from the prior with the low-discrepancy sampler,
 /// a later pass from the proposal of its manifest.
 pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
+    let path = layout::ensemble_file(cfg);
+    // A pass's ensemble is drawn from its manifest; the first's from the configuration alone.
+    super::check_replace(
+        &path,
+        &layout::ensemble_key(cfg),
+        cfg.replace_stale,
+        "demcal sample",
+    )?;
     let prior = setup::prior(cfg)?;
     let f = &cfg.config.filter;
     let steps = cfg.config.experiment.steps;
@@ -60,7 +68,6 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         initial_log_weights,
         prune_reference,
     };
-    let path = layout::ensemble_file(cfg);
     let w = Writer::create(
         &path,
         &super::header(cfg, STAGE, &layout::ensemble_key(cfg))?,
@@ -181,7 +188,8 @@ pub fn read(r: &Reader) -> Result<Ensemble> {
 }
 
 /// The ensemble, drawn now if missing; one drawn under another configuration is refused
-/// (never silently replaced: the runs built on it may have cost hours).
+/// (never silently replaced: the runs built on it may have cost hours) unless the command
+/// may replace stale files (`--force`, or a run recorded under this configuration since).
 pub fn load_or_run(cfg: &Resolved) -> Result<Ensemble> {
     if let (Some(it), true) = (&cfg.iteration, layout::ensemble_file(cfg).exists()) {
         // A later pass's ensemble is derived: drawn from its manifest, which changes only
@@ -196,11 +204,15 @@ pub fn load_or_run(cfg: &Resolved) -> Result<Ensemble> {
         return run(cfg).map(|(_, e)| e);
     }
     if layout::ensemble_file(cfg).exists() {
-        return load(cfg).map_err(|e| {
-            Error::input(format!(
-                "{e}\n  (the run directory holds another calibration: use --run-dir, or delete it)"
-            ))
-        });
+        match load(cfg) {
+            Ok(e) => return Ok(e),
+            Err(e) if !cfg.replace_stale => {
+                return Err(Error::input(format!(
+                    "{e}\n  (the run directory holds another calibration: pass --force to draw the ensemble anew under this configuration, or --run-dir DIR for a separate run)"
+                )))
+            }
+            Err(_) => {}
+        }
     }
     run(cfg).map(|(_, e)| e)
 }
