@@ -150,19 +150,14 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
     );
 }
 
-/// Adequacy before attribution: a single pass of a few particles on a DEM twin with no hidden
+/// Adequacy before attribution: a single pass of 24 prior particles on a DEM twin with no hidden
 /// physics misfits it, and diagnose must blame the sampler (`not_converged`, with the
 /// refinement pass that fits better), never physics.
 #[test]
 fn an_unconverged_calibration_is_not_read_as_missing_physics() {
     let dir = scratch(|y| y);
     let d = dir.path();
-    let few = [
-        "--set",
-        "filter.particles=8",
-        "--set",
-        "diagnose.refine_particles=12",
-    ];
+    let few = ["--set", "diagnose.refine_particles=12"];
     let with = |extra: &[&str]| {
         let mut a: Vec<&str> = few.to_vec();
         a.extend_from_slice(extra);
@@ -190,7 +185,7 @@ fn an_unconverged_calibration_is_not_read_as_missing_physics() {
         "twin.dat",
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let out = with(&["--set", "experiment.recording=twin.dat", "run"]);
+    let out = with(&["--set", "experiment.recording=twin.dat", "--force", "run"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let out = with(&[
         "--set",

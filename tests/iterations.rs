@@ -22,7 +22,7 @@ const SMALL: &[&str] = &[
     "--set",
     "filter.particles_per_iteration=4",
     "--set",
-    "filter.pruning={at_steps: [2, 3], gap_per_step: 5}",
+    "filter.pruning={at_steps: [2, 3], gap_per_step: 0.5}",
     "--set",
     "filter.noise.stress_ratio.model_error=0.2",
     "--set",

@@ -14,9 +14,7 @@
 //! importance weights of the posterior at the stated noise, whatever the proposals were.
 //! The evidence estimate is Z = (1/N) sum_j L_j / sum_k (N_k/N) q_k(u_j).
 //!
-//! A proposal is fitted to the pooled particles weighted by L^beta (each particle's
-//! [`PooledSample::score`]: its ln L, or for a particle stopped early an estimate of it),
-//! with the largest beta in
+//! A proposal is fitted to the pooled particles weighted by L^beta, with the largest beta in
 //! (0, 1] whose effective sample size reaches a target (likelihood tempering, as in the
 //! annealing of sequential Monte Carlo samplers: Del Moral, Doucet & Jasra 2006). These
 //! weights leave out the mixture correction on purpose: the pooled particles already sit
@@ -85,10 +83,6 @@ pub struct PooledSample {
     /// ln L at the stated noise over every unmasked step; `-inf` when it failed or was pruned.
     #[serde(with = "super::serde_log::scalar")]
     pub ln_likelihood: f64,
-    /// What proposals rank it by: `ln_likelihood` when it finished; for a particle stopped
-    /// early (pruned), an estimate from the steps it ran (see the caller); `-inf` when failed.
-    #[serde(with = "super::serde_log::scalar")]
-    pub score: f64,
 }
 
 /// The posterior at the stated noise over every particle of every pass.
@@ -278,7 +272,7 @@ pub fn next_proposal(
         )));
     }
     let post = pooled_posterior(passes, samples)?;
-    let scores: Vec<f64> = samples.iter().map(|s| s.score).collect();
+    let scores: Vec<f64> = samples.iter().map(|s| s.ln_likelihood).collect();
     let target = (rule.ess_fraction * particles as f64).max(1.0);
     let (beta, lw) = tempered(&scores, &vec![0.0; scores.len()], target)?;
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
@@ -347,7 +341,6 @@ mod tests {
         PooledSample {
             pass,
             ln_likelihood: ln_l(&u),
-            score: ln_l(&u),
             unit: u,
         }
     }
@@ -478,7 +471,7 @@ mod tests {
     }
 
     #[test]
-    fn pruning_stops_only_particles_beyond_the_gap_after_its_step() {
+    fn pruning_stops_only_particles_beyond_the_gap_at_its_steps() {
         let rule = PruneRule {
             at_steps: vec![5, 7, 9],
             gap_per_step: 20.0,
@@ -489,7 +482,7 @@ mod tests {
         assert_eq!(rule.select(5, 5, &c, -10.0), vec![1, 3]);
         assert_eq!(rule.select(5, 5, &c, 95.0), vec![0, 1, 3, 4]);
         // 7 steps: 140
-        assert_eq!(rule.select(7, 7, &c, -10.0), vec![1]);
+        assert_eq!(rule.select(7, 7, &c, 0.0), vec![1]);
         assert!(
             rule.select(6, 6, &c, -10.0).is_empty(),
             "not a checked step"
@@ -509,7 +502,6 @@ mod tests {
         assert!(pooled_posterior(&passes, &two).is_err());
         two[1].pass = 0;
         two[1].ln_likelihood = f64::NAN;
-        two[1].score = f64::NAN;
         assert!(pooled_posterior(&passes, &two).is_err());
     }
 }

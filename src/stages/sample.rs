@@ -28,11 +28,13 @@ pub struct Ensemble {
 /// a later pass from the proposal of its manifest.
 pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
     let path = layout::ensemble_file(cfg);
-    // A pass's ensemble is drawn from its manifest; the first's from the configuration alone.
+    // The first pass's ensemble is drawn from the configuration alone: replacing it orphans
+    // the calibration. A later pass's is derived from its manifest (a function of the passes
+    // before it), so it is replaced whenever they change.
     super::check_replace(
         &path,
         &layout::ensemble_key(cfg),
-        cfg.replace_stale,
+        cfg.replace_stale || cfg.iteration.is_some(),
         "demcal sample",
     )?;
     let prior = setup::prior(cfg)?;

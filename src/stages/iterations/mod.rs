@@ -239,7 +239,7 @@ pub(crate) fn next_manifest(
             let (unit, scores): (Vec<Vec<f64>>, Vec<f64>) = samples
                 .iter()
                 .filter(|s| s.pass == last_pass)
-                .map(|s| (s.unit.clone(), s.score))
+                .map(|s| (s.unit.clone(), s.ln_likelihood))
                 .unzip();
             let target = f.ess_target.unwrap_or(0.3) * prev.particles() as f64;
             let zeros = vec![0.0; scores.len()];

@@ -196,34 +196,14 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
 }
 
 /// The passes as the filter's pooling sees them, and every particle as a pooled sample.
-/// A pruned particle is scored for the proposals by extrapolating its gap to the best
-/// finished particle: behind by g after the n_t unmasked steps it ran, it is scored
-/// g n_T / n_t below that particle's final ln likelihood (a particle that fits badly early
-/// keeps fitting badly), so the proposal still learns where it was without taking it for a
-/// good one.
+/// The proposals learn from the particles that finished: a pruned particle's likelihood
+/// beyond its step is unknown, and the rule found it hopeless (included with a gap
+/// extrapolated from the steps it ran, the pruned ones held the proposals wide: with 15 of
+/// them in a pass of 48 the tempering exponent stayed near 0.005 for three passes).
 pub fn pooled_inputs(
     records: &[PassRecord],
     manifests: &[Manifest],
 ) -> Result<(Vec<Pass>, Vec<PooledSample>)> {
-    let best_finished = |t: usize| {
-        records
-            .iter()
-            .flat_map(|r| {
-                r.status
-                    .iter()
-                    .zip(&r.cumulative[t])
-                    .filter(|(s, _)| **s == Status::Ok)
-                    .map(|(_, c)| *c)
-            })
-            .fold(f64::NEG_INFINITY, f64::max)
-    };
-    let last = records.first().map_or(0, |r| r.cumulative.len());
-    let reference_end = last.checked_sub(1).map_or(f64::NEG_INFINITY, best_finished);
-    // Unmasked steps up to each step (index t-1); the caller's masks are the recording's.
-    let unmasked: Vec<usize> = records
-        .first()
-        .map(|r| r.unmasked_through.clone())
-        .unwrap_or_default();
     let mut passes = Vec::new();
     let mut samples = Vec::new();
     for (k, r) in records.iter().enumerate() {
@@ -246,25 +226,10 @@ pub fn pooled_inputs(
             particles: r.particles(),
         });
         for i in 0..r.particles() {
-            let score = match r.status[i] {
-                Status::Ok => r.ln_likelihood[i],
-                Status::Pruned { after_step } if after_step >= 1 && reference_end.is_finite() => {
-                    let t = after_step - 1;
-                    let gap = best_finished(t) - r.cumulative[t][i];
-                    let ran = unmasked[t].max(1) as f64;
-                    reference_end - gap.max(0.0) * unmasked[last - 1] as f64 / ran
-                }
-                _ => f64::NEG_INFINITY,
-            };
             samples.push(PooledSample {
                 pass: k,
                 unit: r.unit[i].clone(),
                 ln_likelihood: r.ln_likelihood[i],
-                score: if score.is_nan() {
-                    f64::NEG_INFINITY
-                } else {
-                    score
-                },
             });
         }
     }
