@@ -40,8 +40,11 @@ packings:
 
 dem:
   contact_law: hm                       # cl (linear + moments) | hm (Hertz-Mindlin + moments)
-  moment_law: scaled                    # scaled: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn (both laws)
-                                        # yade: YADE's HM meaning (krot = beta_m N m/rad, twist uncapped)
+  moment_law: yade                      # the authors' HM was YADE's MindlinPhys with includeMoment: krot = ktwist
+                                        # = beta_m in N m/rad, rolling capped at eta_m (R1+R2)/2 Fn, twist uncapped,
+                                        # so their beta_m = 0.148 means 0.148 N m/rad (under `scaled`, the authors'
+                                        # set on YADE's packing peaks at 5.48 against YADE's 4.37). For CL the two
+                                        # modes are the same law (their CL: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn)
   boundary: periodic                    # periodic (walls: not available yet)
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0

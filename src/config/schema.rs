@@ -450,6 +450,12 @@ pub struct Filter {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProposalSettings {
+    /// `moved`: the kept particles first moved by one ensemble-smoother update towards the
+    /// recording (ES-MDA), then the kernel density; `kde`: the kernel density on the
+    /// particles where they are.
+    pub kind: ProposalKind,
+    /// The ensemble-smoother update's inflation alpha (1: a full step; larger: shorter).
+    pub update_inflation: f64,
     pub ess_fraction: f64,
     /// Multiplies Scott's kernel bandwidth.
     pub bandwidth_factor: f64,
@@ -460,11 +466,22 @@ pub struct ProposalSettings {
 impl Default for ProposalSettings {
     fn default() -> Self {
         ProposalSettings {
+            kind: ProposalKind::Moved,
+            update_inflation: 1.0,
             ess_fraction: 0.3,
             bandwidth_factor: 1.0,
             defensive_fraction: 0.1,
         }
     }
+}
+
+/// How a pass's proposal is placed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProposalKind {
+    #[default]
+    Moved,
+    Kde,
 }
 
 /// Pruning: after each of `at_steps`, a particle whose cumulative ln likelihood at the

@@ -593,6 +593,12 @@ fn iterations(p: &mut Vec<(String, String)>, c: &crate::config::Config) {
     }
     positive(
         p,
+        "filter.proposal.update_inflation",
+        q.update_inflation,
+        "inflation of the ensemble update",
+    );
+    positive(
+        p,
         "filter.proposal.bandwidth_factor",
         q.bandwidth_factor,
         "bandwidth factor",

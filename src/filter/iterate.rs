@@ -258,6 +258,62 @@ pub struct ProposalFit {
     pub posterior_ess: f64,
 }
 
+/// The proposal of a pass of `particles` particles after `passes` drew `samples`, with the
+/// particles the tempered weights keep first moved by one ensemble-smoother update towards
+/// the recording (`super::kalman`): `predictions[j]` is sample j's prediction of
+/// `observed` (None when it did not finish), `sd` the noise sd of each entry, `alpha` the
+/// update's inflation (1: a full step). Falls back to the unmoved particles when fewer than
+/// two can be moved or the update fails.
+#[allow(clippy::too_many_arguments)]
+pub fn next_proposal_moved(
+    passes: &[Pass],
+    samples: &[PooledSample],
+    particles: usize,
+    rule: &ProposalRule,
+    (predictions, observed, sd): (&[Option<Vec<f64>>], &[f64], &[f64]),
+    alpha: f64,
+    rng: &mut crate::rng::Rng,
+) -> Result<ProposalFit, FilterError> {
+    let fit = next_proposal(passes, samples, particles, rule)?;
+    let post = pooled_posterior(passes, samples)?;
+    let scores: Vec<f64> = samples.iter().map(|s| s.ln_likelihood).collect();
+    let target = (rule.ess_fraction * particles as f64).max(1.0);
+    let (_, lw) = tempered(&scores, &vec![0.0; scores.len()], target)?;
+    let logit = |u: f64| {
+        let u = u.clamp(1e-12, 1.0 - 1e-12);
+        (u / (1.0 - u)).ln()
+    };
+    let mut members = Vec::new();
+    let mut member_lw = Vec::new();
+    for (j, s) in samples.iter().enumerate() {
+        if let (Some(p), true) = (&predictions[j], lw[j] > f64::NEG_INFINITY) {
+            members.push(super::kalman::Member {
+                z: s.unit.iter().map(|&u| logit(u)).collect(),
+                prediction: p.clone(),
+                weight: lw[j].exp(),
+            });
+            member_lw.push(lw[j]);
+        }
+    }
+    if members.len() < 2 {
+        return Ok(fit);
+    }
+    let Ok(moved) = super::kalman::update(&members, observed, sd, alpha, rng) else {
+        return Ok(fit);
+    };
+    let unit: Vec<Vec<f64>> = moved
+        .iter()
+        .map(|z| z.iter().map(|&v| 1.0 / (1.0 + (-v).exp())).collect())
+        .collect();
+    let kde = KdeProposal::fit(&unit, &member_lw, &rule.kde)?;
+    Ok(ProposalFit {
+        proposal: Proposal::Kde(kde),
+        beta: fit.beta,
+        ess: fit.ess,
+        posterior_ess: post.ess,
+    })
+}
+
 /// The proposal of a pass of `particles` particles after `passes` drew `samples`.
 pub fn next_proposal(
     passes: &[Pass],

@@ -15,6 +15,7 @@
 //! - [`update`]: [`FilterState`] and the log-space weight update, ESS, evidence.
 //! - [`summary`]: weighted mean, std, quantiles, marginal densities, top particles.
 //! - [`resample`]: systematic resampling and a weighted-KDE proposal with importance weights.
+//! - [`kalman`]: the ensemble-smoother update that places a pass's proposal where the particles point.
 //! - [`iterate`]: passes pooled by deterministic-mixture weights, tempered proposals, pruning.
 //! - [`model`]: the [`ForwardModel`] trait and [`run_filter`] for models cheap to run whole.
 //!
@@ -23,6 +24,7 @@
 //! as `null` by serde (JSON has no infinity) and read back as `-inf`.
 
 pub mod iterate;
+pub mod kalman;
 pub mod model;
 pub mod noise;
 pub mod prior;

@@ -28,7 +28,10 @@ pub struct Refinement {
     /// RMSE over the unmasked steps [stress ratio, eps_v as a fraction].
     pub base_rmse: [f64; 2],
     pub refined_rmse: [f64; 2],
-    /// The refinement's best particle.
+    /// Residual energy over every unmasked step: the base's best and the refinement's best.
+    pub base_total_energy: f64,
+    pub refined_total_energy: f64,
+    /// The refinement's best particle (least residual energy over the whole record).
     pub refined_parameters: BTreeMap<String, f64>,
 }
 
@@ -43,6 +46,28 @@ pub struct Adequacy {
     pub refinement: Option<Refinement>,
     pub converged: bool,
     pub reason: String,
+}
+
+/// Residual energy of `history` (rows x [ratio, eps_v]) over every unmasked step, under the
+/// measurement noise: a refined particle must fit the whole record better, not trade the
+/// flagged blocks against the rest.
+fn total_energy(
+    observed: &[Vec<f64>],
+    masked: &[bool],
+    noise: &FrozenNoise,
+    history: &[Vec<f64>],
+) -> f64 {
+    let sd = [noise.ratio_sd, noise.eps_v_sd];
+    let mut e = 0.0;
+    for (t, h) in history.iter().enumerate().take(observed.len()) {
+        if masked.get(t).copied().unwrap_or(false) {
+            continue;
+        }
+        for k in 0..2 {
+            e += ((observed[t][k] - h[k]) / sd[k]).powi(2);
+        }
+    }
+    e
 }
 
 /// Residual energy of `history` (rows x [ratio, eps_v]) over the flagged blocks of the
@@ -131,23 +156,26 @@ pub fn check(
     iterations::run_pass(&ck, None, last)?;
     let r = pool::read_pass(&ck, grains, last)?;
     let hist = |h: &Vec<[f64; 2]>| -> Vec<Vec<f64>> { h.iter().map(|x| x.to_vec()).collect() };
+    // The refinement's best is the particle fitting the whole record best.
     let mut refined: Option<(usize, f64)> = None;
     for i in 0..r.particles() {
         if r.status[i] != pool::Status::Ok {
             continue;
         }
-        let e = flagged_energy(d, &observed, &masked, noise, &hist(&r.histories[i]));
+        let e = total_energy(&observed, &masked, noise, &hist(&r.histories[i]));
         if e.is_finite() && refined.is_none_or(|(_, b)| e < b) {
             refined = Some((i, e));
         }
     }
     let finished = r.status.iter().filter(|s| **s == pool::Status::Ok).count();
     let base_rmse = rmse_of(cfg, base_h, last);
-    let Some((i, refined_energy)) = refined else {
+    let Some((i, refined_total_energy)) = refined else {
         a.reason = format!("the refinement pass (iteration {k}) finished no particle");
         return Ok(a);
     };
     let h: Vec<Vec<f64>> = hist(&r.histories[i]);
+    let refined_energy = flagged_energy(d, &observed, &masked, noise, &h);
+    let base_total_energy = total_energy(&observed, &masked, noise, base_h);
     a.refinement = Some(Refinement {
         iteration: k,
         particles: r.particles(),
@@ -156,18 +184,23 @@ pub fn check(
         refined_energy,
         base_rmse,
         refined_rmse: rmse_of(cfg, &h, last),
+        base_total_energy,
+        refined_total_energy,
         refined_parameters: super::setup::PARAM_NAMES
             .iter()
             .map(|n| n.to_string())
             .zip(r.parameters[i].iter().copied())
             .collect(),
     });
+    // Not converged when the base model alone removes a good part of the flagged misfit
+    // while fitting the whole record at least as well.
     let drop = 1.0 - refined_energy / base_energy;
-    a.converged = !(drop >= threshold);
+    let whole_better = refined_total_energy <= base_total_energy;
+    a.converged = !(drop >= threshold && whole_better);
     a.reason = format!(
-        "one more pass of {} particles (iteration {k}) {} the residual energy of the flagged blocks from {base_energy:.0} to {refined_energy:.0} ({:+.0} %); the threshold is -{:.0} %",
+        "one more pass of {} particles (iteration {k}): its best fit of the whole record has residual energy {refined_total_energy:.0} (base {base_total_energy:.0}), and {} the flagged blocks' from {base_energy:.0} to {refined_energy:.0} ({:+.0} %); the threshold is -{:.0} % with the whole record no worse",
         r.particles(),
-        if refined_energy < base_energy { "lowered" } else { "did not lower" },
+        if refined_energy < base_energy { "lowers" } else { "does not lower" },
         -100.0 * drop,
         100.0 * threshold
     );

@@ -12,7 +12,7 @@ pub mod manifest;
 pub mod pool;
 pub mod summary;
 
-use crate::config::{Executor, Resolved, Weighting};
+use crate::config::{Executor, ProposalKind, Resolved, Weighting};
 use crate::error::{Error, Result};
 use crate::filter::{
     iterate::tempered, next_proposal, KdeProposal, PosteriorSummary, Proposal, ProposalOptions,
@@ -230,7 +230,22 @@ pub(crate) fn next_manifest(
                 ess_fraction: f.proposal.ess_fraction,
                 kde,
             };
-            let fit = next_proposal(&passes, &samples, particles, &rule).map_err(fail)?;
+            let fit = match (f.proposal.kind, predictions(cfg, records, last)?) {
+                (ProposalKind::Moved, Some((pred, observed, sd))) => {
+                    let mut rng = crate::rng::Rng::derive(f.seed ^ 0x6b61_6c6d, k as u64);
+                    crate::filter::iterate::next_proposal_moved(
+                        &passes,
+                        &samples,
+                        particles,
+                        &rule,
+                        (&pred, &observed, &sd),
+                        f.proposal.update_inflation,
+                        &mut rng,
+                    )
+                }
+                _ => next_proposal(&passes, &samples, particles, &rule),
+            }
+            .map_err(fail)?;
             (fit.proposal, fit.beta, fit.ess, fit.posterior_ess)
         }
         Weighting::Tempered => {
@@ -265,6 +280,51 @@ pub(crate) fn next_manifest(
         prune_reference: prune_reference(records, last),
         inputs: records.iter().map(|r| r.key.clone()).collect(),
     })
+}
+
+/// Every pooled particle's prediction of the recording over the unmasked steps (stress
+/// ratio, then eps_v, per step; None when it did not finish), the recording and the noise
+/// sd of each entry; None when the observables are not those two.
+#[allow(clippy::type_complexity)]
+fn predictions(
+    cfg: &Resolved,
+    records: &[PassRecord],
+    last: usize,
+) -> Result<Option<(Vec<Option<Vec<f64>>>, Vec<f64>, Vec<f64>)>> {
+    use crate::config::Observable;
+    if cfg.config.filter.observables != [Observable::StressRatio, Observable::VolumetricStrain] {
+        return Ok(None);
+    }
+    let masked = &cfg.config.experiment.masked_steps;
+    let steps: Vec<usize> = (1..=last).filter(|t| !masked.contains(t)).collect();
+    let observed_rows = setup::observed(cfg);
+    let noise = setup::noise_model(cfg)?;
+    let (mut observed, mut sd) = (Vec::new(), Vec::new());
+    for &t in &steps {
+        let var = match noise.covariance(&observed_rows, t - 1) {
+            Ok(crate::filter::Covariance::Diagonal(v)) => v,
+            _ => return Ok(None),
+        };
+        for k in 0..2 {
+            observed.push(observed_rows[t - 1][k]);
+            sd.push(var[k].sqrt());
+        }
+    }
+    let steps = &steps;
+    let pred = records
+        .iter()
+        .flat_map(|r| {
+            (0..r.particles()).map(move |i| {
+                (r.status[i] == Status::Ok).then(|| {
+                    steps
+                        .iter()
+                        .flat_map(|&t| r.histories[i][t - 1])
+                        .collect::<Vec<f64>>()
+                })
+            })
+        })
+        .collect();
+    Ok(Some((pred, observed, sd)))
 }
 
 /// Per loading step, the best cumulative ln likelihood among the particles of `records`
