@@ -20,6 +20,8 @@ experiment:
   axial_strain_per_step: 0.00085        # axial strain per loading step (0.085 %)
   steps: 100                            # loading steps (must be covered by the recording)
   masked_steps: [96, 97, 98, 99, 100]   # left out of the likelihood: interpolation artefact
+  before_first_point: mask              # a curve starting after the first step (digitised): mask the steps
+                                        # before its first point, or anchor (interpolate from 0 %, ratio 1)
 
 packings:
   grains: [1000]                        # one packing per grain count (paper: [1000, 2000, 5000])
@@ -31,11 +33,16 @@ packings:
   cloud_solid_fraction: 0.30            # solid fraction of the loose cloud (0.01-0.45)
   seed: 1
   densify: true                         # densify the cloud to e0 with the DEM (false: keep the loose cloud)
+  # The incumbent's packing (YADE, 1000 grains, e0 0.68; data/SOURCES.md): demcal's own packing
+  # of the same grading and e0 has another fabric and fits the recording far worse (best hand
+  # fit 0.42 in stress ratio, 0.76 % in eps_v; docs/calibration.md). Remove to make one.
+  from_yade: data/yade_pack_N1000_seed1_e0.68.txt
 
 dem:
   contact_law: hm                       # cl (linear + moments) | hm (Hertz-Mindlin + moments)
-  moment_law: scaled                    # scaled: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn (both laws)
-                                        # yade: YADE's HM meaning (krot = beta_m N m/rad, twist uncapped)
+  moment_law: yade                      # scaled: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn (both laws)
+                                        # yade: YADE's HM meaning (krot = beta_m N m/rad, twist uncapped);
+                                        # the default, as the incumbent's prior of beta_m is in YADE's meaning
   boundary: periodic                    # periodic (walls: not available yet)
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0
@@ -68,11 +75,24 @@ filter:
   sampler: halton                       # halton | scrambled_halton | sobol | lhs
   observables: [stress_ratio, volumetric_strain]
   noise:                                # per observable: absolute | relative_to_measurement | relative_to_max
-    stress_ratio: {kind: absolute, value: 0.04}
-    volumetric_strain: {kind: absolute, value: 0.0009}
+    # value: the measurement's noise; model_error: the DEM's own error (its chaos: replicates
+    # a 1e-9 perturbation apart differ by 0.027 in ratio), added in quadrature so that weights
+    # are not decided by chaos (docs/calibration.md, "Noise"). diagnose weighs value alone.
+    stress_ratio: {kind: absolute, value: 0.04, model_error: 0.35}
+    volumetric_strain: {kind: absolute, value: 0.0009, model_error: 0.0035}
     radial_strain: {kind: absolute, value: 0.0009}
     # correlation: [[1, 0], [0, 1]]     # full correlation, in `observables` order
-  iterations: 1                         # resampling iterations (1 = the paper's single pass)
+  iterations: 9                         # passes at most (1 = the paper's single pass)
+  particles_per_iteration: 24           # particles of each pass after the first
+  stop_ess: 20                          # stop once the pooled posterior's ESS at the stated noise reaches this
+  proposal:                             # how a later pass's particles are drawn (docs/calibration.md)
+    kind: moved                         # moved: elites moved by an ensemble-smoother update, then a KDE | kde
+    update_inflation: 1.0               # the smoother's alpha (1: a full step)
+    ess_fraction: 0.1                   # temper the pooled weights until ESS = this x the pass's particles
+    bandwidth_factor: 1.0               # x Scott's rule
+    defensive_fraction: 0.1             # share drawn from the prior
+  pruning: {at_steps: [4, 12], gap_per_step: 5}   # stop particles > 5 nats/step behind the best
+  weighting: posterior                  # posterior (all passes, stated noise) | tempered (GrainLearning's)
   # ess_target: 0.2                     # scale the covariance to this ESS/N (evidences then not comparable)
   seed: 1
 

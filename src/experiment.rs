@@ -2,7 +2,9 @@
 //! the loading steps: axial strain t x (strain per step), observables as fractions, compression
 //! positive.
 
-use crate::config::{ColumnRef, Experiment, StrainUnit, StressUnit, VolumetricSign};
+use crate::config::{
+    BeforeFirstPoint, ColumnRef, Experiment, StrainUnit, StressUnit, VolumetricSign,
+};
 use std::path::Path;
 
 /// The recording at the loading steps 1..=steps.
@@ -18,6 +20,10 @@ pub struct Recording {
     pub radial_strain: Vec<f64>,
     /// How the rows were put on the loading steps, in words (stated in outputs).
     pub grid: String,
+    /// Loading steps (1-based) before the recording's first point, left out of the
+    /// likelihood (`experiment.before_first_point: mask`); the resolved configuration adds
+    /// them to `experiment.masked_steps`.
+    pub uncovered_steps: Vec<usize>,
     /// SHA-256 of the file's bytes, so stages can tell a changed recording.
     pub sha256: String,
 }
@@ -204,6 +210,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
     let targets: Vec<f64> = (1..=steps)
         .map(|t| t as f64 * e.axial_strain_per_step)
         .collect();
+    let mut uncovered_steps = Vec::new();
     let (axial_strain, stress_ratio, volumetric_strain, radial_given, grid) = match &axial {
         None => {
             if rows.len() < steps {
@@ -238,13 +245,41 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
                     100.0 * need
                 ));
             }
+            // A curve starting after the first loading step (digitised curves do).
+            let mut a = a.clone();
+            let (mut ratio, mut eps_v, mut radial) = (ratio.clone(), eps_v.clone(), radial.clone());
+            let mut start = String::new();
             if a[0] > targets[0] {
-                return Err(format!(
-                    "{file}: the recording starts at axial strain {:.4} %, after the first loading step ({:.4} %)",
-                    100.0 * a[0],
-                    100.0 * targets[0]
-                ));
+                let first = 100.0 * a[0];
+                match e.before_first_point {
+                    BeforeFirstPoint::Mask => {
+                        uncovered_steps = (1..=steps).filter(|t| targets[t - 1] < a[0]).collect();
+                        if (1..=steps)
+                            .all(|t| uncovered_steps.contains(&t) || e.masked_steps.contains(&t))
+                        {
+                            return Err(format!(
+                                "{file}: the recording starts at axial strain {first:.4} %, after every loading step not masked; raise experiment.steps or experiment.axial_strain_per_step, or set experiment.before_first_point: anchor"
+                            ));
+                        }
+                        start = format!(
+                            "; steps 1-{} lie before its first point ({first:.4} %) and are masked (experiment.before_first_point: mask)",
+                            uncovered_steps.len()
+                        );
+                    }
+                    BeforeFirstPoint::Anchor => {
+                        a.insert(0, 0.0);
+                        ratio.insert(0, 1.0);
+                        eps_v.insert(0, 0.0);
+                        if let Some(r) = radial.as_mut() {
+                            r.insert(0, 0.0);
+                        }
+                        start = format!(
+                            "; anchored at the isotropic state (0 %, stress ratio 1) before its first point ({first:.4} %) (experiment.before_first_point: anchor)"
+                        );
+                    }
+                }
             }
+            let a = &a;
             let interp = |v: &[f64]| {
                 targets
                     .iter()
@@ -257,8 +292,8 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
                 interp(&eps_v),
                 radial.as_ref().map(|r| interp(r)),
                 format!(
-                    "linearly interpolated from {} recorded points onto {steps} steps",
-                    a.len()
+                    "linearly interpolated from {} recorded points onto {steps} steps{start}",
+                    axial.as_ref().map_or(0, Vec::len)
                 ),
             )
         }
@@ -276,6 +311,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
         volumetric_strain,
         radial_strain,
         grid,
+        uncovered_steps,
         sha256: crate::stages::sha256_hex(&bytes),
     })
 }
@@ -351,6 +387,61 @@ mod tests {
         let e2 = Experiment { steps: 500, ..e };
         let err = load(&data("toyoura_dtc_0.2MPa_digitised.data"), &e2).unwrap_err();
         assert!(err.contains("lower experiment.steps"), "{err}");
+    }
+
+    #[test]
+    fn a_curve_starting_after_zero_strain_is_masked_or_anchored_as_told() {
+        // The digitised curve without its first two points starts at 0.4587 % axial strain.
+        let name = "toyoura_dtc_0.2MPa_digitised.data";
+        let dir = edited_copy(name, |b| {
+            let t = String::from_utf8(b).unwrap();
+            let lines: Vec<&str> = t.lines().collect();
+            let kept: Vec<&str> = [&lines[..1], &lines[3..]].concat();
+            kept.join("\n").into_bytes()
+        });
+        let e = Experiment {
+            recording: String::new(),
+            columns: Columns {
+                axial_strain: Some(ColumnRef::Name("e_z".into())),
+                stress_ratio: Some(ColumnRef::Name("s33_over_s11".into())),
+                volumetric_strain: Some(ColumnRef::Name("e_v".into())),
+                radial_strain: Some(ColumnRef::Name("e_x".into())),
+                deviator_stress: None,
+            },
+            steps: 20,
+            axial_strain_per_step: 0.001,
+            masked_steps: vec![],
+            ..Experiment::default()
+        };
+        let p = dir.path().join(name);
+        // Mask (the default): steps at 0.1-0.4 % lie before the first point.
+        let r = load(&p, &e).unwrap();
+        assert_eq!(r.uncovered_steps, vec![1, 2, 3, 4]);
+        assert!(
+            r.grid.contains("steps 1-4") && r.grid.contains("masked"),
+            "{}",
+            r.grid
+        );
+        assert!((r.stress_ratio[4] - (2.32 + 0.2 * 0.041284404 / 0.091743120)).abs() < 1e-6);
+        // Anchor: step 1 is on the chord from the isotropic state to the first point.
+        let anchored = Experiment {
+            before_first_point: BeforeFirstPoint::Anchor,
+            ..e.clone()
+        };
+        let r = load(&p, &anchored).unwrap();
+        assert!(r.uncovered_steps.is_empty());
+        assert!(r.grid.contains("anchored"), "{}", r.grid);
+        let want = 1.0 + (2.32 - 1.0) * 0.1 / 0.458715596;
+        assert!(
+            (r.stress_ratio[0] - want).abs() < 1e-9,
+            "{}",
+            r.stress_ratio[0]
+        );
+        assert!((r.volumetric_strain[0] - 0.0016 * 0.1 / 0.458715596).abs() < 1e-12);
+        // A curve beginning after every step is an error naming the keys to change.
+        let late = Experiment { steps: 4, ..e };
+        let err = load(&p, &late).unwrap_err();
+        assert!(err.contains("after every loading step"), "{err}");
     }
 
     /// Test `test_id` of the Dobrany file (named columns, deviator in kPa), `steps` of 0.2 %.

@@ -166,3 +166,54 @@ fn the_shipped_configurations_are_valid() {
     assert_eq!(paper.config.filter.particles, 2000);
     assert_eq!(paper.config.packings.grains, vec![1000, 2000, 5000]);
 }
+
+#[test]
+fn a_recording_starting_after_zero_strain_masks_or_anchors_the_steps_before_it() {
+    // The digitised Toyoura curve without its first two points: it starts at 0.4587 %.
+    let dir = tempfile::tempdir().unwrap();
+    let text =
+        std::fs::read_to_string(root().join("data/toyoura_dtc_0.2MPa_digitised.data")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let late = [&lines[..1], &lines[3..]].concat().join("\n");
+    std::fs::write(dir.path().join("late.data"), late).unwrap();
+    std::fs::copy(
+        root().join("pipeline.yaml"),
+        dir.path().join("pipeline.yaml"),
+    )
+    .unwrap();
+    std::fs::create_dir(dir.path().join("data")).unwrap();
+    std::fs::copy(
+        root().join("data/yade_pack_N1000_seed1_e0.68.txt"),
+        dir.path().join("data/yade_pack_N1000_seed1_e0.68.txt"),
+    )
+    .unwrap();
+    let mut sets: Vec<String> = [
+        "experiment.recording=late.data",
+        "experiment.columns={axial_strain: e_z, stress_ratio: s33_over_s11, volumetric_strain: e_v, radial_strain: e_x}",
+        "experiment.steps=20",
+        "experiment.axial_strain_per_step=0.001",
+        "experiment.masked_steps=[7]",
+    ]
+    .map(String::from)
+    .to_vec();
+    let cfg = demcal::config::load(&dir.path().join("pipeline.yaml"), &sets, None).unwrap();
+    assert_eq!(cfg.config.experiment.masked_steps, vec![1, 2, 3, 4, 7]);
+    assert!(
+        cfg.recording.grid.contains("masked"),
+        "{}",
+        cfg.recording.grid
+    );
+    sets.push("experiment.before_first_point=anchor".into());
+    let cfg = demcal::config::load(&dir.path().join("pipeline.yaml"), &sets, None).unwrap();
+    assert_eq!(cfg.config.experiment.masked_steps, vec![7]);
+    assert!(
+        cfg.recording.grid.contains("anchored"),
+        "{}",
+        cfg.recording.grid
+    );
+    // A typo in the rule is an error naming the key.
+    sets.pop();
+    sets.push("experiment.before_first_point=drop".into());
+    let err = demcal::config::load(&dir.path().join("pipeline.yaml"), &sets, None).unwrap_err();
+    assert!(err.to_string().contains("before_first_point"), "{err}");
+}

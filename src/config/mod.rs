@@ -112,6 +112,7 @@ impl Resolved {
             .map_err(|m| self.key_error(&format!("{key}.recording"), &m))?;
         let mut out = self.clone();
         out.config.experiment = e.clone();
+        mask_uncovered(&mut out.config.experiment, &recording);
         out.recording = recording;
         Ok(out)
     }
@@ -120,6 +121,18 @@ impl Resolved {
     pub fn config_sha256(&self) -> String {
         self.sections_sha256(&Section::ALL)
     }
+}
+
+/// The steps before a recording's first point join `masked_steps`
+/// (`experiment.before_first_point: mask`), so every stage's likelihood, key and figure
+/// sees them masked.
+fn mask_uncovered(e: &mut Experiment, recording: &crate::experiment::Recording) {
+    if recording.uncovered_steps.is_empty() {
+        return;
+    }
+    e.masked_steps.extend(&recording.uncovered_steps);
+    e.masked_steps.sort_unstable();
+    e.masked_steps.dedup();
 }
 
 /// A pass after the first of an iterative calibration: its number, its grain count (each
@@ -303,6 +316,8 @@ fn resolve(
         };
         Error::input(locate::describe(path, &text, sets, key, &m))
     })?;
+    let mut config = config;
+    mask_uncovered(&mut config.experiment, &recording);
     Ok(Resolved {
         config,
         path: path.to_path_buf(),
@@ -412,6 +427,29 @@ pub fn apply_set(config: Config, set: &str) -> Result<Config> {
                 "'{here}' is a value, not a section, so it has no key '{part}'"
             ))
         })?;
+        if !obj.contains_key(*part) && i + 1 == parts.len() {
+            // A key the serialised defaults leave out (skip_serializing_if) is still a
+            // field: set it and let the sections' deny_unknown_fields decide.
+            let mut known: Vec<String> = obj.keys().cloned().collect();
+            known.sort();
+            obj.insert(part.to_string(), parsed);
+            return serde_json::from_value(tree).map_err(|e| {
+                let e = e.to_string();
+                if e.contains("unknown field") {
+                    let under = if here.is_empty() {
+                        "the top level".to_string()
+                    } else {
+                        format!("'{here}'")
+                    };
+                    bad(format!(
+                        "unknown key '{part}' under {under}; expected one of: {}",
+                        known.join(", ")
+                    ))
+                } else {
+                    bad(format!("wrong value for {key}: {e}"))
+                }
+            });
+        }
         if !obj.contains_key(*part) {
             let mut known: Vec<&String> = obj.keys().collect();
             known.sort();

@@ -51,6 +51,28 @@ pub struct Experiment {
     pub steps: usize,
     /// Loading steps (1-based) left out of the likelihood (known artefacts of the recording).
     pub masked_steps: Vec<usize>,
+    /// A recording whose first point lies after the first loading step (a digitised curve):
+    /// `mask` the steps before it, or `anchor` the curve at the isotropic state (zero strain,
+    /// stress ratio 1). Absent from the stage keys while `mask`.
+    #[serde(default, skip_serializing_if = "BeforeFirstPoint::is_mask")]
+    pub before_first_point: BeforeFirstPoint,
+}
+
+/// What the loading steps before a recording's first point are given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BeforeFirstPoint {
+    /// Left out of the likelihood (added to the masked steps); nothing is invented.
+    #[default]
+    Mask,
+    /// Interpolated from the isotropic state (0 strain, stress ratio 1, no volume change).
+    Anchor,
+}
+
+impl BeforeFirstPoint {
+    pub fn is_mask(&self) -> bool {
+        *self == BeforeFirstPoint::Mask
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
@@ -111,6 +133,7 @@ impl Default for Experiment {
             axial_strain_per_step: 0.00085,
             steps: 100,
             masked_steps: vec![96, 97, 98, 99, 100],
+            before_first_point: BeforeFirstPoint::Mask,
         }
     }
 }

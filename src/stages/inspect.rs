@@ -7,6 +7,9 @@ use std::path::Path;
 
 /// A summary of any demcal file, as JSON (printed as text unless `--json`).
 pub fn summarize(path: &Path) -> Result<Value> {
+    if path.ends_with(super::recorded::FILE) {
+        return recorded_summary(path);
+    }
     if path.extension().is_some_and(|e| e == "json") {
         return manifest_summary(path);
     }
@@ -172,7 +175,7 @@ fn datasets(r: &Reader, group: &str) -> Result<Vec<Value>> {
 /// The summary as the text a person reads.
 pub fn render_text(s: &Value) -> String {
     let g = |k: &str| s.get(k).and_then(|v| v.as_str()).unwrap_or("").to_string();
-    if g("stage") == "iteration manifest" {
+    if g("stage") == "iteration manifest" || g("stage") == "resolved configuration" {
         let mut t = format!("{}\n", g("file"));
         for (k, v) in s.as_object().into_iter().flatten() {
             if k != "file" {
@@ -322,6 +325,31 @@ fn posterior_summary(r: &Reader) -> Result<Value> {
             "weight": lw[i].exp(),
             "parameters": names.iter().cloned().zip(params[i * d..(i + 1) * d].iter().map(|v| json!(v))).collect::<Map<String, Value>>(),
         })),
+    }))
+}
+
+/// A run's recorded configuration (`config/resolved.json`) and how its recording was put on
+/// the loading steps (interpolated, masked or anchored before its first point).
+fn recorded_summary(path: &Path) -> Result<Value> {
+    let r = super::recorded::read_at(path)?
+        .ok_or_else(|| crate::error::Error::input(format!("{}: no such file", path.display())))?;
+    let e = &r.config.experiment;
+    let rec = r.base_dir.join(&e.recording);
+    let on_steps = match crate::experiment::load(&rec, e) {
+        Ok(x) => x.grid,
+        Err(m) => format!("cannot be read now: {m}"),
+    };
+    Ok(json!({
+        "file": path.display().to_string(),
+        "stage": "resolved configuration",
+        "what": "the configuration every file of the run was made under; read-only commands use it when given none",
+        "config_file": r.config_file.display().to_string(),
+        "sets": r.sets,
+        "config_sha256": r.config_sha256,
+        "recording": rec.display().to_string(),
+        "recording_on_steps": on_steps,
+        "masked_steps": e.masked_steps,
+        "demcal_version": r.demcal_version,
     }))
 }
 

@@ -83,7 +83,7 @@ pub fn read(root: &Path) -> Result<Option<Record>> {
     read_at(&path(root))
 }
 
-fn read_at(p: &Path) -> Result<Option<Record>> {
+pub(crate) fn read_at(p: &Path) -> Result<Option<Record>> {
     let text = match std::fs::read_to_string(p) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),

@@ -106,6 +106,13 @@ pub fn run(
         }
     }
     let from_in = |k: usize| from.filter(|f| f.iteration == k).map(|f| f.step);
+    if !cfg.recording.uncovered_steps.is_empty() || cfg.recording.grid.contains("anchored") {
+        // The recording was changed on its way to the steps: say so before any work.
+        eprintln!(
+            "{}: {}",
+            cfg.config.experiment.recording, cfg.recording.grid
+        );
+    }
     assimilate::run(cfg, from_in(1), to_step)?;
     if last < cfg.config.experiment.steps {
         if k_max > 1 {
