@@ -41,7 +41,7 @@ fn line_of(text: &str, needle: &str) -> usize {
 }
 
 fn default_yaml() -> String {
-    std::fs::read_to_string(root().join("pipeline.yaml")).unwrap()
+    test_default_yaml()
 }
 
 /// `bad.yaml`: the default configuration with `from` replaced by `to`, run with `sample`; the
@@ -197,7 +197,7 @@ fn cases() -> Vec<Case> {
         config("damping above 1", "damping: 0.2 ", "damping: 1.5 ", "damping:", &["dem.damping", "[0, 0.99]"]),
         config("walls", "boundary: periodic", "boundary: walls", "boundary:", &["dem.boundary", "not available"]),
         config("no observable", "observables: [stress_ratio, volumetric_strain]", "observables: []", "observables:", &["filter.observables", "at least one"]),
-        config("negative noise", "stress_ratio: {kind: absolute, value: 0.04}", "stress_ratio: {kind: absolute, value: -0.04}", "stress_ratio: {kind: absolute, value: -", &["filter.noise.stress_ratio.value", "positive noise"]),
+        config("negative noise", "stress_ratio: {kind: absolute, value: 0.04,", "stress_ratio: {kind: absolute, value: -0.04,", "stress_ratio: {kind: absolute, value: -", &["filter.noise.stress_ratio.value", "positive noise"]),
         config("ESS target above 1", "# ess_target: 0.2", "ess_target: 2", "ess_target:", &["filter.ess_target", "(0, 1]"]),
         config("no pass", "iterations: 1 ", "iterations: 0 ", "iterations:", &["filter.iterations", "1..=99"]),
         config("no state kept", "keep_state_every: 10", "keep_state_every: 0", "keep_state_every:", &["run.keep_state_every", "positive"]),

@@ -254,3 +254,56 @@ fn pruned_particles_are_kept_with_their_step() {
     }
     assert!(pruned > 0, "no particle was pruned");
 }
+
+#[test]
+fn diagnose_predicts_another_test_with_particles_of_every_pass() {
+    // The pooled ensemble's particles of largest weight may come from any pass; the
+    // prediction must run their parameters, not pass 1's particle of the same index.
+    let bigger = [
+        "--set",
+        "filter.particles=12",
+        "--set",
+        "filter.particles_per_iteration=8",
+        "--set",
+        "filter.pruning=null",
+    ];
+    let dir = scratch(|y| y);
+    for cmd in ["prepare", "assimilate"] {
+        let out = run_env(dir.path(), &args(&[&bigger[..], &[cmd]].concat()), &[]);
+        assert!(out.status.success(), "{cmd}: {}", stderr(&out));
+    }
+    let predict = "diagnose.predict={p05: {recording: data/toyoura_dtc_0.5MPa_obs100.dat, confining_stress_pa: 5.0e5, axial_strain_per_step: 0.001, steps: 5, masked_steps: []}}";
+    let out = run_env(
+        dir.path(),
+        &args(
+            &[
+                &bigger[..],
+                &[
+                    "--set",
+                    predict,
+                    "--set",
+                    "diagnose.prediction_particles=3",
+                    "--set",
+                    "diagnose.refine_particles=4",
+                    "diagnose",
+                    "--json",
+                ],
+            ]
+            .concat(),
+        ),
+        &[],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    let p = &v["predictions"][0];
+    let run: Vec<u64> = p["particles_run"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert!(!run.is_empty(), "{p:#}");
+    // 12 particles in pass 1, 8 in each later one (and the refinement's 4).
+    assert!(run.iter().all(|&i| i < 12 + 8 + 8 + 4), "{run:?}");
+    eprintln!("particles run: {run:?}");
+}

@@ -306,7 +306,8 @@ fn diagnose_reads_the_recorded_calibration() {
     let err = stderr(&out);
     assert!(!out.status.success(), "{err}");
     assert!(
-        err.contains("needs an ESS") && !err.contains("different configuration"),
+        (err.contains("needs an ESS") || err.contains("too few unmasked rows"))
+            && !err.contains("different configuration"),
         "{err}"
     );
     // Another recording is the diagnosis's own business: no refusal of the configuration,

@@ -621,12 +621,13 @@ fn iterations(p: &mut Vec<(String, String)>, c: &crate::config::Config) {
         }
     }
     if let Some(r) = &f.pruning {
-        let steps = c.experiment.steps;
-        if r.at_steps.is_empty() || r.at_steps.iter().any(|&t| t == 0 || t >= steps) {
+        // Steps at or beyond the last are never reached by the check (the last step is
+        // never pruned), so a shortened experiment keeps the default rule.
+        if r.at_steps.is_empty() || r.at_steps.contains(&0) {
             p.push((
                 "filter.pruning.at_steps".into(),
                 format!(
-                    "expected loading steps in 1..{steps} (the last step is never pruned), got {:?}",
+                    "expected loading steps >= 1 after which to prune (null: no pruning), got {:?}",
                     r.at_steps
                 ),
             ));

@@ -49,6 +49,9 @@ pub fn regression_weights(ensemble: &Ensemble, p: usize) -> Result<(Vec<f64>, f6
     if super::stats::ess(&w) >= target {
         return Ok((w, 1.0));
     }
+    // L^beta without the proposal correction ln(prior/proposal): the regression needs
+    // particles near the posterior, not posterior weights, and for a pooled ensemble the
+    // correction alone is too uneven to leave an ESS (a single pass has no correction).
     let tempered = |beta: f64| {
         let lw: Vec<f64> = ensemble
             .log_weights
@@ -56,7 +59,7 @@ pub fn regression_weights(ensemble: &Ensemble, p: usize) -> Result<(Vec<f64>, f6
             .zip(&ensemble.initial_log_weights)
             .map(|(l, l0)| {
                 if l.is_finite() {
-                    l0 + beta * (l - l0)
+                    beta * (l - l0)
                 } else {
                     f64::NEG_INFINITY
                 }

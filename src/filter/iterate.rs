@@ -265,12 +265,21 @@ pub struct ProposalFit {
 /// update's inflation (1: a full step). Falls back to the unmoved particles when fewer than
 /// two can be moved or the update fails.
 #[allow(clippy::too_many_arguments)]
+/// What the ensemble-smoother step moves the particles by: each pooled particle's predicted
+/// curve (None when it did not finish), the recording and the noise sd of each entry.
+#[derive(Clone, Copy, Debug)]
+pub struct Curves<'a> {
+    pub predictions: &'a [Option<Vec<f64>>],
+    pub observed: &'a [f64],
+    pub sd: &'a [f64],
+}
+
 pub fn next_proposal_moved(
     passes: &[Pass],
     samples: &[PooledSample],
     particles: usize,
     rule: &ProposalRule,
-    (predictions, observed, sd): (&[Option<Vec<f64>>], &[f64], &[f64]),
+    curves: Curves,
     alpha: f64,
     rng: &mut crate::rng::Rng,
 ) -> Result<ProposalFit, FilterError> {
@@ -286,7 +295,7 @@ pub fn next_proposal_moved(
     let mut members = Vec::new();
     let mut member_lw = Vec::new();
     for (j, s) in samples.iter().enumerate() {
-        if let (Some(p), true) = (&predictions[j], lw[j] > f64::NEG_INFINITY) {
+        if let (Some(p), true) = (&curves.predictions[j], lw[j] > f64::NEG_INFINITY) {
             members.push(super::kalman::Member {
                 z: s.unit.iter().map(|&u| logit(u)).collect(),
                 prediction: p.clone(),
@@ -298,7 +307,7 @@ pub fn next_proposal_moved(
     if members.len() < 2 {
         return Ok(fit);
     }
-    let Ok(moved) = super::kalman::update(&members, observed, sd, alpha, rng) else {
+    let Ok(moved) = super::kalman::update(&members, curves.observed, curves.sd, alpha, rng) else {
         return Ok(fit);
     };
     let unit: Vec<Vec<f64>> = moved

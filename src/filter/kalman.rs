@@ -40,7 +40,7 @@ pub fn update(
     let n = members.len();
     let m = observed.len();
     let d = members.first().map_or(0, |x| x.z.len());
-    if n < 2 || d == 0 || m == 0 || sd.len() != m || !(alpha > 0.0) {
+    if n < 2 || d == 0 || m == 0 || sd.len() != m || alpha.is_nan() || alpha <= 0.0 {
         return Err(FilterError::InvalidInput(format!(
             "ensemble update: expected >= 2 members, parameters, one sd per observation and alpha > 0 ({n} members, {m} observations, {} sd, alpha {alpha})",
             sd.len()
@@ -48,7 +48,7 @@ pub fn update(
     }
     if let Some(x) = members
         .iter()
-        .find(|x| x.z.len() != d || x.prediction.len() != m || !(x.weight >= 0.0))
+        .find(|x| x.z.len() != d || x.prediction.len() != m || x.weight.is_nan() || x.weight < 0.0)
     {
         return Err(FilterError::InvalidInput(format!(
             "ensemble update: a member of {} parameters, {} predictions, weight {}",

@@ -179,6 +179,11 @@ pub fn stored_histories(
                     *slot = None;
                     failed.push((i, reason.clone()));
                 }
+                // Stopped by the pruning rule: no whole history, weight zero, as in the filter.
+                (Outcome::Pruned { after_step, reason }, slot @ Some(_)) => {
+                    *slot = None;
+                    failed.push((i, format!("pruned after step {after_step}: {reason}")));
+                }
                 _ => {}
             }
         }

@@ -76,11 +76,21 @@ fn pair_sources(base: &Ensemble, ext: &Ensemble) -> Result<Vec<(usize, Vec<f64>)
         .collect()
 }
 
-/// The cache's key: the compaction key of the calibration, the other test, the particles.
-fn key(cfg: &Resolved, other: &Resolved, grains: usize, particles: &[usize]) -> Result<String> {
+/// The cache's key: the compaction key of the calibration, the other test, the particles
+/// (their pooled indices and parameters: a later pass may add particles to the pool).
+fn key(
+    cfg: &Resolved,
+    other: &Resolved,
+    grains: usize,
+    particles: &[usize],
+    params: &[Vec<f64>],
+) -> Result<String> {
     let e = &other.config.experiment;
     let test = serde_json::json!([e.confining_stress_pa, e.axial_strain_per_step, e.steps]);
-    let ids = serde_json::json!(particles);
+    let ids = serde_json::json!(particles
+        .iter()
+        .map(|&i| (i, params.get(i)))
+        .collect::<Vec<_>>());
     Ok(super::layout::hash(&[
         STAGE,
         &dem_steps::compact_key(cfg, grains)?,
@@ -191,21 +201,27 @@ fn write_cache(
     Ok(())
 }
 
-/// Run (or read from the cache) the DEM of `particles` on the other test.
+/// Run (or read from the cache) the DEM of `particles` (indices into the pooled ensemble
+/// whose parameters are `params`, every pass's particles) on the other test.
 fn dem_runs(
     cfg: &Resolved,
     other: &Resolved,
     grains: usize,
     label: &str,
-    particles: &[usize],
+    (particles, params): (&[usize], &[Vec<f64>]),
 ) -> Result<Runs> {
     let steps = other.config.experiment.steps;
-    let key = key(cfg, other, grains, particles)?;
+    if let Some(&i) = particles.iter().find(|&&i| i >= params.len()) {
+        return Err(Error::failed(format!(
+            "predict {label}: particle {i} is not in the pooled ensemble of {}",
+            params.len()
+        )));
+    }
+    let key = key(cfg, other, grains, particles, params)?;
     let path = cache_path(cfg, grains, label);
     if let Some(r) = read_cache(&path, &key, particles, steps) {
         return Ok(r);
     }
-    let samples = super::sample::load(cfg)?;
     let packing = super::prepare::load(cfg, grains)?;
     let (law, mode) = (setup::law(cfg), setup::moment_mode(cfg));
     let pb = progress(
@@ -213,7 +229,7 @@ fn dem_runs(
         &format!("N{grains} predict {label}"),
     );
     let results = map_longest_first(cfg.config.run.threads, particles.to_vec(), &[], &pb, |i| {
-        let params = setup::micro_params(&samples.parameters[i]);
+        let params = setup::micro_params(&params[i]);
         match triax::run(other, &packing, law, mode, &params, steps) {
             Ok(run) => match run.failure {
                 Some((t, reason)) => Err(format!("loading step {t}: {reason}")),
@@ -303,7 +319,7 @@ pub fn predict(
     let mut run_set: Vec<usize> = base_top.iter().chain(&ext_top).copied().collect();
     run_set.sort_unstable();
     run_set.dedup();
-    let runs = dem_runs(cfg, other, grains, label, &run_set)?;
+    let runs = dem_runs(cfg, other, grains, label, (&run_set, &d.base.params))?;
     let e = &other.config.experiment;
     let layout = diagnose_dem::layout(other);
     let observed: Vec<[f64; 2]> = diagnose_dem::observed(other)

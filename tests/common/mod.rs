@@ -10,11 +10,34 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A temporary folder holding `pipeline.yaml` (the default, edited by `edit`) and `data/`.
-pub fn scratch(edit: impl FnOnce(String) -> String) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().expect("temp dir");
+/// The default `pipeline.yaml` as the command-line tests start from it: their small packings
+/// (`--set packings.grains=[200]`) are made, not imported from YADE's 1000-grain file, and
+/// they calibrate in one pass unless they set `filter.iterations` (the iterative
+/// calibration's own tests do).
+pub fn test_default_yaml() -> String {
     let yaml =
         std::fs::read_to_string(root().join("pipeline.yaml")).expect("default pipeline.yaml");
+    let from = yaml
+        .lines()
+        .find(|l| l.trim_start().starts_with("from_yade:"))
+        .expect("pipeline.yaml imports YADE's packing")
+        .to_string();
+    let passes = yaml
+        .lines()
+        .find(|l| l.trim_start().starts_with("iterations:"))
+        .expect("pipeline.yaml sets filter.iterations")
+        .to_string();
+    yaml.replace(&format!("{from}\n"), "").replace(
+        &passes,
+        "  iterations: 1                         # the tests: one pass",
+    )
+}
+
+/// A temporary folder holding `pipeline.yaml` (`test_default_yaml`, edited by `edit`) and
+/// `data/`.
+pub fn scratch(edit: impl FnOnce(String) -> String) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let yaml = test_default_yaml();
     std::fs::write(dir.path().join("pipeline.yaml"), edit(yaml)).expect("write config");
     std::fs::create_dir_all(dir.path().join("data")).expect("data dir");
     for f in std::fs::read_dir(root().join("data")).expect("data") {

@@ -245,7 +245,11 @@ pub(crate) fn next_manifest(
                         &samples,
                         particles,
                         &rule,
-                        (&pred, &observed, &sd),
+                        crate::filter::iterate::Curves {
+                            predictions: &pred,
+                            observed: &observed,
+                            sd: &sd,
+                        },
                         f.proposal.update_inflation,
                         &mut rng,
                     )

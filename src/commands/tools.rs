@@ -1,0 +1,126 @@
+use super::*;
+
+/// `demcal triax`.
+pub fn triax(
+    ctx: &Ctx,
+    law: &Option<String>,
+    params: &[String],
+    packing: &Option<PathBuf>,
+    steps: &Option<usize>,
+    csv: &Option<PathBuf>,
+    json: &bool,
+) -> Result<()> {
+    let cfg = ctx.load()?;
+    let (law, p) = stages::triax::law_and_params(&cfg, law.as_deref(), params)?;
+    let pk = match packing {
+        Some(f) => stages::triax::read_packing(f)?,
+        None => stages::prepare::load(&cfg, cfg.config.packings.grains[0])?,
+    };
+    let n = steps.unwrap_or(cfg.config.experiment.steps);
+    let r = stages::triax::run(&cfg, &pk, law, stages::setup::moment_mode(&cfg), &p, n)?;
+    if let Some(f) = csv {
+        stages::triax::write_csv(f, &r)?;
+    }
+    let s = stages::triax::summary(&r);
+    if *json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&s).map_err(|e| Error::failed(e.to_string()))?
+        );
+    } else {
+        print!("{}", report::triax(&s));
+    }
+    if let Some((t, why)) = &r.failure {
+        return Err(Error::failed(format!(
+            "the simulation failed at loading step {t}: {why}"
+        )));
+    }
+    Ok(())
+}
+
+/// `demcal bench`.
+pub fn bench(
+    ctx: &Ctx,
+    packing: &Option<PathBuf>,
+    law: &Option<String>,
+    params: &[String],
+    grains: &usize,
+    steps: &u64,
+    json: &bool,
+) -> Result<()> {
+    let cfg = ctx.load()?;
+    let (law, p) = stages::triax::law_and_params(&cfg, law.as_deref(), params)?;
+    let pk = match packing {
+        Some(f) => stages::triax::read_packing(f)?,
+        None => stages::bench::fresh_packing(&cfg, *grains)?,
+    };
+    let r = stages::bench::run(&cfg, &pk, law, p, *steps)?;
+    if *json {
+        println!("{}", r.to_json());
+    } else {
+        print!("{}", report::bench(&r));
+    }
+    Ok(())
+}
+
+/// What `demcal synth` is asked to make.
+pub struct TwinRequest<'a> {
+    /// `standin` or `dem`.
+    pub model: &'a str,
+    /// With `dem`: an ensemble particle, or `NAME=VALUE` parameters.
+    pub particle: Option<usize>,
+    pub params: &'a [String],
+    pub grains: Option<usize>,
+    /// Hidden mechanisms, `NAME=VALUE[,VALUE]`.
+    pub mechanisms: &'a [String],
+    pub noise: &'a str,
+    pub seed: u64,
+    pub out: &'a std::path::Path,
+}
+
+/// `demcal synth`.
+pub fn synth(ctx: &Ctx, t: &TwinRequest) -> Result<()> {
+    let TwinRequest {
+        model,
+        particle,
+        params,
+        grains,
+        mechanisms,
+        noise,
+        seed,
+        out,
+    } = *t;
+    let cfg = ctx.load()?;
+    if model == "dem" {
+        let source = match (particle, params.is_empty()) {
+            (Some(i), _) => stages::diagnose_cli::TwinSource::Particle(i),
+            (None, false) => stages::diagnose_cli::TwinSource::Params(params),
+            (None, true) => {
+                return Err(Error::input(
+                    "synth --model dem: expected --particle I (an ensemble particle) or --param NAME=VALUE ...",
+                ))
+            }
+        };
+        let g = grains.unwrap_or(cfg.config.packings.grains[0]);
+        let msg = stages::diagnose_cli::synth_dem(&cfg, g, source, mechanisms, noise, seed, out)?;
+        println!("{msg}");
+        return Ok(());
+    }
+    if particle.is_some() || grains.is_some() || !params.is_empty() {
+        return Err(Error::input(
+            "synth: --particle, --param and --grains go with --model dem",
+        ));
+    }
+    let e = &cfg.config.experiment;
+    let msg = stages::diagnose_cli::synth(
+        mechanisms,
+        noise,
+        seed,
+        e.confining_stress_pa,
+        e.axial_strain_per_step,
+        e.steps,
+        out,
+    )?;
+    println!("{msg}");
+    Ok(())
+}
