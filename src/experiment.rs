@@ -357,9 +357,9 @@ mod tests {
         assert!((r.axial_strain[99] - 0.085).abs() < 1e-12);
     }
 
-    #[test]
-    fn digitised_curve_interpolated_with_named_columns() {
-        let e = Experiment {
+    /// The digitised Toyoura curve's columns, `steps` steps of 0.1 %.
+    fn digitised(steps: usize) -> Experiment {
+        Experiment {
             recording: String::new(),
             columns: Columns {
                 axial_strain: Some(ColumnRef::Name("e_z".into())),
@@ -368,11 +368,16 @@ mod tests {
                 radial_strain: Some(ColumnRef::Name("e_x".into())),
                 deviator_stress: None,
             },
-            steps: 50,
+            steps,
             axial_strain_per_step: 0.001,
             masked_steps: vec![],
             ..Experiment::default()
-        };
+        }
+    }
+
+    #[test]
+    fn digitised_curve_interpolated_with_named_columns() {
+        let e = digitised(50);
         let r = load(&data("toyoura_dtc_0.2MPa_digitised.data"), &e).unwrap();
         assert_eq!(r.stress_ratio.len(), 50);
         assert!(r.grid.contains("interpolated"));
@@ -399,20 +404,7 @@ mod tests {
             let kept: Vec<&str> = [&lines[..1], &lines[3..]].concat();
             kept.join("\n").into_bytes()
         });
-        let e = Experiment {
-            recording: String::new(),
-            columns: Columns {
-                axial_strain: Some(ColumnRef::Name("e_z".into())),
-                stress_ratio: Some(ColumnRef::Name("s33_over_s11".into())),
-                volumetric_strain: Some(ColumnRef::Name("e_v".into())),
-                radial_strain: Some(ColumnRef::Name("e_x".into())),
-                deviator_stress: None,
-            },
-            steps: 20,
-            axial_strain_per_step: 0.001,
-            masked_steps: vec![],
-            ..Experiment::default()
-        };
+        let e = digitised(20);
         let p = dir.path().join(name);
         // Mask (the default): steps at 0.1-0.4 % lie before the first point.
         let r = load(&p, &e).unwrap();

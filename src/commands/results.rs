@@ -1,13 +1,13 @@
 use super::*;
 
-/// `demcal plot`.
-pub fn plot(
+/// The run's files (recorded configuration), the incumbent's points of `--reference` and the
+/// `--with` runs, for `plot` and `report`.
+fn runs_to_show(
     ctx: &Ctx,
-    out: &Option<PathBuf>,
     steps: &[u32],
     with: &[PathBuf],
     reference: &Option<PathBuf>,
-) -> Result<()> {
+) -> Result<(config::Resolved, Vec<stages::figures::RunFiles>)> {
     let cfg = ctx.read(Scope::Files)?;
     let mut runs = stages::figures::read_runs(&cfg, steps)?;
     if let Some(f) = reference {
@@ -16,6 +16,18 @@ pub fn plot(
     for other in with {
         runs.extend(stages::figures::read_runs(&with_config(other)?, steps)?);
     }
+    Ok((cfg, runs))
+}
+
+/// `demcal plot`.
+pub fn plot(
+    ctx: &Ctx,
+    out: &Option<PathBuf>,
+    steps: &[u32],
+    with: &[PathBuf],
+    reference: &Option<PathBuf>,
+) -> Result<()> {
+    let (cfg, runs) = runs_to_show(ctx, steps, with, reference)?;
     let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
     for p in stages::figures::plot(&runs, steps, &dir)? {
         println!("wrote {}", p.display());
@@ -31,14 +43,7 @@ pub fn report(
     with: &[PathBuf],
     reference: &Option<PathBuf>,
 ) -> Result<()> {
-    let cfg = ctx.read(Scope::Files)?;
-    let mut runs = stages::figures::read_runs(&cfg, steps)?;
-    if let Some(f) = reference {
-        stages::figures_pooled::add_references(&mut runs, f)?;
-    }
-    for other in with {
-        runs.extend(stages::figures::read_runs(&with_config(other)?, steps)?);
-    }
+    let (cfg, runs) = runs_to_show(ctx, steps, with, reference)?;
     let html = stages::figures::report(&cfg, runs, steps);
     let dest = out
         .clone()
