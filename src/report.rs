@@ -38,6 +38,15 @@ pub fn calibration_result(c: &CalibrationResult) -> String {
         c.log_evidence,
         if c.converged { "; stop rule met" } else { "" },
     );
+    if !c.converged && c.ess < 20.0 {
+        // Few particles carry the weights: the intervals are not yet a posterior's.
+        t += &format!(
+            "  NOT CONVERGED: the pooled posterior's ESS is {:.1} after {} passes, so its means and intervals rest on a few particles. Raise filter.iterations and go on (`demcal --set filter.iterations={} --force assimilate` reuses every finished pass).\n",
+            c.ess,
+            c.iterations.len(),
+            c.iterations.len() + 4
+        );
+    }
     t += &format!(
         "  {:>4} {:>9} {:>10} {:>8} {:>12} {:>10} {:>10} {:>7} {:>7} {:>8}\n",
         "pass",
