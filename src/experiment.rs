@@ -24,6 +24,9 @@ pub struct Recording {
     /// likelihood (`experiment.before_first_point: mask`); the resolved configuration adds
     /// them to `experiment.masked_steps`.
     pub uncovered_steps: Vec<usize>,
+    /// Whether the recording's first point lies after the first loading step (then
+    /// `grid` says how the steps before it were treated).
+    pub starts_late: bool,
     /// SHA-256 of the file's bytes, so stages can tell a changed recording.
     pub sha256: String,
 }
@@ -211,6 +214,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
         .map(|t| t as f64 * e.axial_strain_per_step)
         .collect();
     let mut uncovered_steps = Vec::new();
+    let mut starts_late = false;
     let (axial_strain, stress_ratio, volumetric_strain, radial_given, grid) = match &axial {
         None => {
             if rows.len() < steps {
@@ -250,6 +254,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
             let (mut ratio, mut eps_v, mut radial) = (ratio.clone(), eps_v.clone(), radial.clone());
             let mut start = String::new();
             if a[0] > targets[0] {
+                starts_late = true;
                 let first = 100.0 * a[0];
                 match e.before_first_point {
                     BeforeFirstPoint::Mask => {
@@ -312,6 +317,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
         radial_strain,
         grid,
         uncovered_steps,
+        starts_late,
         sha256: crate::stages::sha256_hex(&bytes),
     })
 }
@@ -380,7 +386,7 @@ mod tests {
         let e = digitised(50);
         let r = load(&data("toyoura_dtc_0.2MPa_digitised.data"), &e).unwrap();
         assert_eq!(r.stress_ratio.len(), 50);
-        assert!(r.grid.contains("interpolated"));
+        assert!(r.grid.contains("interpolated") && !r.starts_late);
         // Between the origin (0, ratio 1) and (0.367 %, 2.08): at 0.1 % the ratio is on the chord.
         let want = 1.0 + (2.08 - 1.0) * 0.1 / 0.366972477;
         assert!(
@@ -409,6 +415,7 @@ mod tests {
         // Mask (the default): steps at 0.1-0.4 % lie before the first point.
         let r = load(&p, &e).unwrap();
         assert_eq!(r.uncovered_steps, vec![1, 2, 3, 4]);
+        assert!(r.starts_late);
         assert!(
             r.grid.contains("steps 1-4") && r.grid.contains("masked"),
             "{}",
@@ -421,7 +428,7 @@ mod tests {
             ..e.clone()
         };
         let r = load(&p, &anchored).unwrap();
-        assert!(r.uncovered_steps.is_empty());
+        assert!(r.uncovered_steps.is_empty() && r.starts_late);
         assert!(r.grid.contains("anchored"), "{}", r.grid);
         let want = 1.0 + (2.32 - 1.0) * 0.1 / 0.458715596;
         assert!(

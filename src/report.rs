@@ -19,7 +19,7 @@ pub fn step(s: &StepSummary) -> String {
 
 /// The closing summary of an iterative calibration: the passes, the best particle, the
 /// posterior at the stated noise.
-pub fn calibration_result(c: &CalibrationResult) -> String {
+pub fn calibration_result(c: &CalibrationResult, stop_ess: Option<f64>) -> String {
     let tempered = match c.weighting {
         Weighting::Posterior => String::new(),
         Weighting::Tempered => format!(
@@ -38,10 +38,10 @@ pub fn calibration_result(c: &CalibrationResult) -> String {
         c.log_evidence,
         if c.converged { "; stop rule met" } else { "" },
     );
-    if !c.converged && c.ess < 20.0 {
-        // Few particles carry the weights: the intervals are not yet a posterior's.
+    if let (Some(stop), false) = (stop_ess, c.converged) {
+        // The passes ran out before the stop rule: the intervals are not yet a posterior's.
         t += &format!(
-            "  NOT CONVERGED: the pooled posterior's ESS is {:.1} after {} passes, so its means and intervals rest on a few particles. Raise filter.iterations and go on (`demcal --set filter.iterations={} --force assimilate` reuses every finished pass).\n",
+            "  NOT CONVERGED: the pooled posterior's ESS is {:.1} after {} passes, below filter.stop_ess {stop}, so its means and intervals rest on a few particles. Raise filter.iterations and go on (`demcal --set filter.iterations={} --force assimilate` reuses every finished pass).\n",
             c.ess,
             c.iterations.len(),
             c.iterations.len() + 4

@@ -303,7 +303,8 @@ fn diagnose_predicts_another_test_with_particles_of_every_pass() {
         .map(|x| x.as_u64().unwrap())
         .collect();
     assert!(!run.is_empty(), "{p:#}");
-    // 12 particles in pass 1, 8 in each later one (and the refinement's 4).
+    // 12 particles in pass 1, 8 in each later one (and the refinement's 4); on this seed
+    // the best lie in the later passes, the case that once ran pass 1's particles.
     assert!(run.iter().all(|&i| i < 12 + 8 + 8 + 4), "{run:?}");
-    eprintln!("particles run: {run:?}");
+    assert!(run.iter().any(|&i| i >= 12), "{run:?}");
 }

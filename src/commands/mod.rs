@@ -118,7 +118,10 @@ pub fn calibrate(
         );
     } else {
         for c in &results {
-            print!("{}", report::calibration_result(c));
+            print!(
+                "{}",
+                report::calibration_result(c, cfg.config.filter.stop_ess)
+            );
         }
         println!("wrote {}", path.display());
     }

@@ -96,18 +96,18 @@ fn flagged_energy(
     e
 }
 
-/// Check the base calibration behind `d` (whose pooled ensemble is `base`); runs the
-/// refinement pass when the gate flagged the fit.
+/// Check the base calibration behind `d` (whose pooled ensemble is `base`, made of the passes
+/// `(records, manifests)`); runs the refinement pass when the gate flagged the fit.
 pub fn check(
     cfg: &Resolved,
     grains: usize,
     d: &Diagnosis,
     base: &Ensemble,
     noise: &FrozenNoise,
+    (records, manifests): (Vec<iterations::PassRecord>, Vec<manifest::Manifest>),
 ) -> Result<Adequacy> {
     let last = cfg.config.experiment.steps;
     let threshold = cfg.config.diagnose.refine_improvement;
-    let (records, manifests) = iterations::read_calibration(cfg, grains, last)?;
     let pooled_ess = if records.is_empty() {
         base.ess()
     } else {

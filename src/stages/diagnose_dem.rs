@@ -194,15 +194,18 @@ pub fn stored_histories(
 /// The stored calibration of `grains` grains as a weighted ensemble under the frozen noise:
 /// pass 1, or every finished pass of an iterative calibration pooled with its
 /// deterministic-mixture weights (`docs/calibration.md`).
+/// `(records, manifests)` are the passes `iterations::read_calibration` read.
 pub fn stored_ensemble(
     cfg: &Resolved,
     grains: usize,
     noise: &FrozenNoise,
+    (records, manifests): (
+        &[super::iterations::PassRecord],
+        &[super::iterations::Manifest],
+    ),
 ) -> Result<(Ensemble, Vec<Failure>)> {
-    let last = cfg.config.experiment.steps;
-    let (records, manifests) = super::iterations::read_calibration(cfg, grains, last)?;
     if records.len() >= 2 {
-        return pooled_ensemble(cfg, grains, noise, &records, &manifests);
+        return pooled_ensemble(cfg, grains, noise, records, manifests);
     }
     let samples = sample::load(cfg)?;
     let n = samples.parameters.len();
@@ -303,7 +306,10 @@ pub struct DemDiagnosis {
 /// recordings of `diagnose.predict`. Returns the result and the full diagnosis.
 pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let noise = frozen_noise(cfg)?;
-    let (ensemble, failed) = stored_ensemble(cfg, grains, &noise)?;
+    // Every pass's files, read once: the pooled ensemble and the adequacy check use them.
+    let (records, manifests) =
+        super::iterations::read_calibration(cfg, grains, cfg.config.experiment.steps)?;
+    let (ensemble, failed) = stored_ensemble(cfg, grains, &noise, (&records, &manifests))?;
     let names = ensemble.param_names.clone();
     let model = DemModel {
         layout: layout(cfg),
@@ -343,7 +349,7 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
             reason: "not checked (diagnose.refine_particles = 0)".into(),
         }
     } else {
-        super::diagnose_adequacy::check(cfg, grains, &d, &base, &noise)?
+        super::diagnose_adequacy::check(cfg, grains, &d, &base, &noise, (records, manifests))?
     };
     if !adequacy.converged {
         // The sampler, not the physics: nothing is added, no candidate is a finding.

@@ -86,6 +86,44 @@ fn recorded(cfg: &Resolved, o: &Observable, t: usize) -> f64 {
     }
 }
 
+/// The recording of `o` on steps 1..=`last` in plot units, NaN on the masked steps.
+pub(crate) fn recorded_series(cfg: &Resolved, o: &Observable, last: usize) -> Vec<f64> {
+    (0..last)
+        .map(|t| {
+            if cfg.config.experiment.masked_steps.contains(&(t + 1)) {
+                f64::NAN
+            } else {
+                recorded(cfg, o, t)
+            }
+        })
+        .collect()
+}
+
+/// The fit figure's data: `observables` at steps 1..=`last`, the `top` particles with their
+/// `weights`, the 5-95 % band.
+pub(crate) fn fit_curves(
+    cfg: &Resolved,
+    last: usize,
+    (top, weights): (&[usize], &[f64]),
+    observables: Vec<ObservableFit>,
+) -> FitCurves {
+    FitCurves {
+        weights_step: last as u32,
+        axial_strain_pct: (0..last)
+            .map(|t| 100.0 * cfg.recording.axial_strain[t])
+            .collect(),
+        band_levels: (0.05, 0.95),
+        top_particles: top
+            .iter()
+            .map(|&i| RankedParticle {
+                index: i,
+                weight: weights[i],
+            })
+            .collect(),
+        observables,
+    }
+}
+
 fn noise_sigma(cfg: &Resolved, o: &Observable, t: usize) -> f64 {
     let model = setup::noise_model(cfg);
     let k = cfg
@@ -258,15 +296,7 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
         } else {
             (Vec::new(), Vec::new())
         };
-        let rec: Vec<f64> = (0..last)
-            .map(|t| {
-                if cfg.config.experiment.masked_steps.contains(&(t + 1)) {
-                    f64::NAN
-                } else {
-                    recorded(cfg, o, t)
-                }
-            })
-            .collect();
+        let rec = recorded_series(cfg, o, last);
         let (name, unit) = label(o);
         if let Some(&best) = top.first() {
             let scale = if matches!(o, Observable::StressRatio) {
@@ -303,21 +333,7 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
             top: top.iter().map(|&i| curves[i].clone()).collect(),
         });
     }
-    let fit = (last > 0).then(|| FitCurves {
-        weights_step: last as u32,
-        axial_strain_pct: (0..last)
-            .map(|t| 100.0 * cfg.recording.axial_strain[t])
-            .collect(),
-        band_levels: (0.05, 0.95),
-        top_particles: top
-            .iter()
-            .map(|&i| RankedParticle {
-                index: i,
-                weight: last_weights[i],
-            })
-            .collect(),
-        observables: fits,
-    });
+    let fit = (last > 0).then(|| fit_curves(cfg, last, (&top, &last_weights), fits));
     let law = format!("{:?}", cfg.config.dem.contact_law).to_uppercase();
     let data = RunData {
         name: format!("{law}, {grains} grains"),

@@ -86,9 +86,19 @@ fn fit(
     top: &[usize],
 ) -> Result<FitCurves> {
     let mut observables = Vec::new();
-    for (k, (name, unit, scale)) in [
-        ("stress ratio sigma_a/sigma_r", "-", 1.0),
-        ("volumetric strain eps_v", "%", 100.0),
+    for (k, (name, unit, scale, o)) in [
+        (
+            "stress ratio sigma_a/sigma_r",
+            "-",
+            1.0,
+            Observable::StressRatio,
+        ),
+        (
+            "volumetric strain eps_v",
+            "%",
+            100.0,
+            Observable::VolumetricStrain,
+        ),
     ]
     .into_iter()
     .enumerate()
@@ -103,20 +113,7 @@ fn fit(
             .collect();
         let (band_low, band_high) = stats::ensemble_band(&curves, weights, 0.05, 0.95)
             .map_err(|e| Error::failed(e.to_string()))?;
-        let rec = if k == 0 {
-            &cfg.recording.stress_ratio
-        } else {
-            &cfg.recording.volumetric_strain
-        };
-        let recorded = (0..last)
-            .map(|t| {
-                if cfg.config.experiment.masked_steps.contains(&(t + 1)) {
-                    f64::NAN
-                } else {
-                    scale * rec[t]
-                }
-            })
-            .collect();
+        let recorded = super::figures::recorded_series(cfg, &o, last);
         observables.push(ObservableFit {
             name: name.into(),
             unit: unit.into(),
@@ -126,21 +123,12 @@ fn fit(
             top: top.iter().map(|&i| curves[i].clone()).collect(),
         });
     }
-    Ok(FitCurves {
-        weights_step: last as u32,
-        axial_strain_pct: (0..last)
-            .map(|t| 100.0 * cfg.recording.axial_strain[t])
-            .collect(),
-        band_levels: (0.05, 0.95),
-        top_particles: top
-            .iter()
-            .map(|&i| RankedParticle {
-                index: i,
-                weight: weights[i],
-            })
-            .collect(),
+    Ok(super::figures::fit_curves(
+        cfg,
+        last,
+        (top, weights),
         observables,
-    })
+    ))
 }
 
 /// The fit of the best particle in noise units (the noise as stated, model error included).

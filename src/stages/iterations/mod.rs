@@ -106,7 +106,7 @@ pub fn run(
         }
     }
     let from_in = |k: usize| from.filter(|f| f.iteration == k).map(|f| f.step);
-    if !cfg.recording.uncovered_steps.is_empty() || cfg.recording.grid.contains("anchored") {
+    if cfg.recording.starts_late {
         // The recording was changed on its way to the steps: say so before any work.
         eprintln!(
             "{}: {}",
