@@ -85,12 +85,16 @@ filter:
   iterations: 9                         # passes at most (1 = the paper's single pass)
   particles_per_iteration: 24           # particles of each pass after the first
   stop_ess: 20                          # stop once the pooled posterior's ESS at the stated noise reaches this
+  stop_shift: 0.25                      # ... and the last pass moved no mean by > 0.25 sd, no sd by > 28 %
   proposal:                             # how a later pass's particles are drawn (docs/calibration.md)
     kind: moved                         # moved: elites moved by an ensemble-smoother update, then a KDE | kde
     update_inflation: 1.0               # the smoother's alpha (1: a full step)
     ess_fraction: 0.1                   # temper the pooled weights until ESS = this x the pass's particles
     bandwidth_factor: 1.0               # x Scott's rule
     defensive_fraction: 0.1             # share drawn from the prior
+    posterior_share: 0.75               # share drawn from the linearised posterior x spread, once ESS >= from_ess
+    posterior_spread: 1.5
+    posterior_from_ess: 2
   pruning: {at_steps: [4, 12], gap_per_step: 5}   # stop particles > 5 nats/step behind the best
   weighting: posterior                  # posterior (all passes, stated noise) | tempered (GrainLearning's)
   # ess_target: 0.2                     # scale the covariance to this ESS/N (evidences then not comparable)

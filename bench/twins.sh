@@ -42,6 +42,13 @@ for k, n in names.items():
     ok = lo <= v <= hi; inside += ok
     z = (q["mean"] - v) / q["sd"] if q["sd"] > 0 else float("inf")
     print(f"  {n:<18} true {v:.4g}  mean {q['mean']:.4g}  sd {q['sd']:.3g}  90 % [{lo:.4g}, {hi:.4g}]  {'inside' if ok else 'OUTSIDE'}  (mean - true)/sd {z:+.2f}")
-print(f"  {inside} of 5 true values inside their 90 % intervals")
+print(f"  {inside} of 5 true values inside their 90 % intervals; converged: {c['converged']}")
+idn = c.get("identification")
+if idn:
+    print("  linearised sd / prior sd: " + ", ".join(f"{n} {r:.2f}" for n, r in idn["sd_ratio"].items()))
+    print("  weakly identified: " + (", ".join(idn["weak"]) or "none"))
+    for comb in idn["combinations"]:
+        terms = " ".join(f"{v:+.2f} {n}" for n, v in comb["coefficients"].items())
+        print(f"  identified combination (logit units): [{terms}] sd {comb['sd_ratio']:.2f} of the prior's")
 PY
 done

@@ -19,7 +19,11 @@ pub fn step(s: &StepSummary) -> String {
 
 /// The closing summary of an iterative calibration: the passes, the best particle, the
 /// posterior at the stated noise.
-pub fn calibration_result(c: &CalibrationResult, stop_ess: Option<f64>) -> String {
+pub fn calibration_result(
+    c: &CalibrationResult,
+    stop_ess: Option<f64>,
+    stop_shift: Option<f64>,
+) -> String {
     let tempered = match c.weighting {
         Weighting::Posterior => String::new(),
         Weighting::Tempered => format!(
@@ -41,18 +45,21 @@ pub fn calibration_result(c: &CalibrationResult, stop_ess: Option<f64>) -> Strin
     if let (Some(stop), false) = (stop_ess, c.converged) {
         // The passes ran out before the stop rule: the intervals are not yet a posterior's.
         t += &format!(
-            "  NOT CONVERGED: the pooled posterior's ESS is {:.1} after {} passes, below filter.stop_ess {stop}, so its means and intervals rest on a few particles. Raise filter.iterations and go on (`demcal --set filter.iterations={} --force assimilate` reuses every finished pass).\n",
-            c.ess,
+            "  NOT CONVERGED: after {} passes the pooled posterior's ESS is {:.1} (filter.stop_ess {stop}) and the last pass moved it by {} (filter.stop_shift {}), so its means and intervals are not settled. Raise filter.iterations and go on (`demcal --set filter.iterations={} --force assimilate` reuses every finished pass).\n",
             c.iterations.len(),
+            c.ess,
+            c.iterations.last().and_then(|r| r.shift).map_or("-".into(), |s| format!("{s:.2}")),
+            stop_shift.map_or("none".into(), |s| s.to_string()),
             c.iterations.len() + 4
         );
     }
     t += &format!(
-        "  {:>4} {:>9} {:>10} {:>8} {:>12} {:>10} {:>10} {:>7} {:>7} {:>8}\n",
+        "  {:>4} {:>9} {:>10} {:>8} {:>6} {:>12} {:>10} {:>10} {:>7} {:>7} {:>8}\n",
         "pass",
         "particles",
         "beta",
         "ESS",
+        "shift",
         "ln evidence",
         "RMSE q",
         "RMSE ev %",
@@ -62,11 +69,12 @@ pub fn calibration_result(c: &CalibrationResult, stop_ess: Option<f64>) -> Strin
     );
     for r in &c.iterations {
         t += &format!(
-            "  {:>4} {:>9} {:>10.3e} {:>8.1} {:>12.2} {:>10.4} {:>10.4} {:>7} {:>7} {:>8.0}\n",
+            "  {:>4} {:>9} {:>10.3e} {:>8.1} {:>6} {:>12.2} {:>10.4} {:>10.4} {:>7} {:>7} {:>8.0}\n",
             r.iteration,
             r.particles,
             r.proposal_beta,
             r.ess,
+            r.shift.map_or("-".into(), |s| format!("{s:.2}")),
             r.log_evidence,
             r.best_rmse_stress_ratio,
             100.0 * r.best_rmse_volumetric_strain,
@@ -105,6 +113,13 @@ pub fn calibration_result(c: &CalibrationResult, stop_ess: Option<f64>) -> Strin
         100.0 * c.best.rmse_volumetric_strain,
         c.posterior_file.display()
     );
+    if let Some(id) = &c.identification {
+        t += &format!(
+            "  {}
+",
+            id.describe()
+        );
+    }
     t
 }
 

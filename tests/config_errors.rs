@@ -18,7 +18,7 @@ fn cases() -> Vec<Case> {
             "unknown key",
             Box::new(|y: String| y.replace("  particles: 64", "  particels: 64")),
             vec![],
-            "demcal: error: pipeline.yaml:{L:particels:}:3: unknown field `particels`, expected one of particles, sampler, observables, noise, iterations, particles_per_iteration, proposal, stop_ess, pruning, weighting, ess_target, seed",
+            "demcal: error: pipeline.yaml:{L:particels:}:3: unknown field `particels`, expected one of particles, sampler, observables, noise, iterations, particles_per_iteration, proposal, stop_ess, stop_shift, pruning, weighting, ess_target, seed",
         ),
         (
             "wrong type",
@@ -46,8 +46,11 @@ fn cases() -> Vec<Case> {
             vec![],
             "demcal: error: pipeline.yaml:{L:recording:}:3: experiment.recording: data/missing.dat: cannot read the recording: No such file or directory (os error 2)",
         ),
+        ("stop_shift not positive", Box::new(|y| y), vec!["--set", "filter.stop_shift=-1"], "demcal: error: --set filter.stop_shift=-1: filter.stop_shift: expected a positive shift (posterior sds), got -1"),
+        ("stop_shift without stop_ess", Box::new(|y| y), vec!["--set", "filter.stop_ess=null", "--set", "filter.stop_shift=0.3"], "demcal: error: --set filter.stop_shift=0.3: filter.stop_shift: needs filter.stop_ess: the shift is checked once the ESS is reached"),
+        ("posterior share above 1", Box::new(|y| y), vec!["--set", "filter.proposal.posterior_share=1.5"], "demcal: error: --set filter.proposal.posterior_share=1.5: filter.proposal.posterior_share: expected a share of the pass in [0, 1], got 1.5"),
         ("malformed --set", Box::new(|y| y), vec!["--set", "filter.particles"], "demcal: error: --set filter.particles: expected KEY=VALUE, e.g. --set filter.particles=64"),
-        ("unknown --set key", Box::new(|y| y), vec!["--set", "filter.partcles=3"], "demcal: error: --set filter.partcles=3: unknown key 'partcles' under 'filter'; expected one of: ess_target, iterations, noise, observables, particles, particles_per_iteration, proposal, pruning, sampler, seed, stop_ess, weighting"),
+        ("unknown --set key", Box::new(|y| y), vec!["--set", "filter.partcles=3"], "demcal: error: --set filter.partcles=3: unknown key 'partcles' under 'filter'; expected one of: ess_target, iterations, noise, observables, particles, particles_per_iteration, proposal, pruning, sampler, seed, stop_ess, stop_shift, weighting"),
         ("wrong --set type", Box::new(|y| y), vec!["--set", "packings.grains=lots"], "demcal: error: --set packings.grains=lots: wrong value for packings.grains: invalid type: string \"lots\", expected a sequence"),
         (
             "log-uniform prior at zero",

@@ -120,7 +120,11 @@ pub fn calibrate(
         for c in &results {
             print!(
                 "{}",
-                report::calibration_result(c, cfg.config.filter.stop_ess)
+                report::calibration_result(
+                    c,
+                    cfg.config.filter.stop_ess,
+                    cfg.config.filter.stop_shift
+                )
             );
         }
         println!("wrote {}", path.display());

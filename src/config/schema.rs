@@ -458,6 +458,9 @@ pub struct Filter {
     /// Stop before `iterations` once the pooled posterior's ESS at the stated noise reaches
     /// this (absent: run every pass).
     pub stop_ess: Option<f64>,
+    /// With `stop_ess`: stop only once the pass also moved no posterior mean by more than
+    /// this many posterior sds and no sd by more than this in |ln ratio| (absent: ESS alone).
+    pub stop_shift: Option<f64>,
     /// Stop shearing particles whose fit has fallen hopelessly behind (absent: never).
     pub pruning: Option<Pruning>,
     /// The final weights: `posterior` (every pass pooled at the stated noise) or `tempered`
@@ -484,6 +487,13 @@ pub struct ProposalSettings {
     pub bandwidth_factor: f64,
     /// Share of the prior in the proposal (keeps every importance weight bounded).
     pub defensive_fraction: f64,
+    /// Share of a pass drawn from the posterior component (a Gaussian from the particles'
+    /// sensitivities, `filter::mixture`) once the pooled ESS reaches `posterior_from_ess`;
+    /// 0: the search component alone.
+    pub posterior_share: f64,
+    /// The posterior component's sd as a multiple of the linearised posterior's.
+    pub posterior_spread: f64,
+    pub posterior_from_ess: f64,
 }
 
 impl Default for ProposalSettings {
@@ -494,6 +504,9 @@ impl Default for ProposalSettings {
             ess_fraction: 0.3,
             bandwidth_factor: 1.0,
             defensive_fraction: 0.1,
+            posterior_share: 0.5,
+            posterior_spread: 1.5,
+            posterior_from_ess: 2.0,
         }
     }
 }
@@ -539,6 +552,7 @@ impl Default for Filter {
             particles_per_iteration: None,
             proposal: ProposalSettings::default(),
             stop_ess: None,
+            stop_shift: None,
             pruning: None,
             weighting: Weighting::Posterior,
             ess_target: None,

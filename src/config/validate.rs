@@ -612,6 +612,43 @@ fn iterations(p: &mut Vec<(String, String)>, c: &crate::config::Config) {
             ),
         ));
     }
+    if !(0.0..=1.0).contains(&q.posterior_share) {
+        p.push((
+            "filter.proposal.posterior_share".into(),
+            format!(
+                "expected a share of the pass in [0, 1], got {}",
+                q.posterior_share
+            ),
+        ));
+    }
+    positive(
+        p,
+        "filter.proposal.posterior_spread",
+        q.posterior_spread,
+        "multiple of the posterior's sd",
+    );
+    if !(q.posterior_from_ess >= 0.0 && q.posterior_from_ess.is_finite()) {
+        p.push((
+            "filter.proposal.posterior_from_ess".into(),
+            format!(
+                "expected an effective sample size >= 0, got {}",
+                q.posterior_from_ess
+            ),
+        ));
+    }
+    if let Some(s) = f.stop_shift {
+        if !(s > 0.0 && s.is_finite()) {
+            p.push((
+                "filter.stop_shift".into(),
+                format!("expected a positive shift (posterior sds), got {s}"),
+            ));
+        } else if f.stop_ess.is_none() {
+            p.push((
+                "filter.stop_shift".into(),
+                "needs filter.stop_ess: the shift is checked once the ESS is reached".into(),
+            ));
+        }
+    }
     if let Some(e) = f.stop_ess {
         if !(e >= 1.0 && e.is_finite()) {
             p.push((

@@ -35,6 +35,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::linalg::{ess_of_log_weights, log_sum_exp};
+use super::mixture::{posterior_kde, split_particles, Component, Mixture, PosteriorShare};
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
 
@@ -46,6 +47,8 @@ pub enum Proposal {
     Prior,
     /// A weighted kernel density with a defensive share of the prior.
     Kde(KdeProposal),
+    /// Search and posterior components with fixed particle numbers (`super::mixture`).
+    Mixture(Mixture),
 }
 
 impl Proposal {
@@ -54,6 +57,18 @@ impl Proposal {
         match self {
             Proposal::Prior => Ok(0.0),
             Proposal::Kde(k) => k.ln_density(u),
+            Proposal::Mixture(m) => m.ln_density(u),
+        }
+    }
+
+    /// `n` points of the `dim`-dimensional unit cube.
+    pub fn draw(&self, n: usize, dim: usize, rng: &mut crate::rng::Rng) -> Vec<Vec<f64>> {
+        match self {
+            Proposal::Kde(k) => k.draw(n, rng),
+            Proposal::Mixture(m) => m.draw(n, rng),
+            Proposal::Prior => (0..n)
+                .map(|_| (0..dim).map(|_| rng.uniform()).collect())
+                .collect(),
         }
     }
 
@@ -62,6 +77,7 @@ impl Proposal {
         match self {
             Proposal::Prior => "prior",
             Proposal::Kde(_) => "kde",
+            Proposal::Mixture(_) => "mixture",
         }
     }
 }
@@ -244,6 +260,8 @@ pub struct ProposalRule {
     pub ess_fraction: f64,
     /// Kernel bandwidth, floor and defensive share of the prior.
     pub kde: ProposalOptions,
+    /// The share of a pass drawn from the posterior component (None: search only).
+    pub posterior: Option<PosteriorShare>,
 }
 
 /// What fitting a proposal found.
@@ -315,12 +333,88 @@ pub fn next_proposal_moved(
         .map(|z| z.iter().map(|&v| 1.0 / (1.0 + (-v).exp())).collect())
         .collect();
     let kde = KdeProposal::fit(&unit, &member_lw, &rule.kde)?;
+    let lin = linearised_posterior(samples, &scores, curves).ok();
     Ok(ProposalFit {
-        proposal: Proposal::Kde(kde),
+        proposal: with_posterior(kde, lin.as_ref(), &post, samples, particles, rule)?,
         beta: fit.beta,
         ess: fit.ess,
         posterior_ess: post.ess,
     })
+}
+
+/// The Gauss-Newton posterior in logit units from the finished particles, weighted by
+/// L^beta at an ESS of four per parameter (enough spread to regress the sensitivities on;
+/// `super::kalman::linearised`), the logistic prior's precision 3 / pi^2 as its prior.
+pub fn linearised_posterior(
+    samples: &[PooledSample],
+    scores: &[f64],
+    curves: Curves,
+) -> Result<super::kalman::Linearised, FilterError> {
+    let dim = samples.first().map_or(0, |s| s.unit.len());
+    let (_, lw) = tempered(scores, &vec![0.0; scores.len()], 4.0 * dim as f64)?;
+    let members: Vec<super::kalman::Member> = samples
+        .iter()
+        .enumerate()
+        .filter_map(|(j, s)| {
+            let p = curves.predictions[j].as_ref()?;
+            (lw[j] > f64::NEG_INFINITY).then(|| super::kalman::Member {
+                z: s.unit.iter().map(|&u| logit_unit(u)).collect(),
+                prediction: p.clone(),
+                weight: lw[j].exp(),
+            })
+        })
+        .collect();
+    let p0 = 3.0 / (std::f64::consts::PI * std::f64::consts::PI);
+    super::kalman::linearised(&members, curves.observed, curves.sd, p0)
+}
+
+fn logit_unit(u: f64) -> f64 {
+    let u = u.clamp(1e-12, 1.0 - 1e-12);
+    (u / (1.0 - u)).ln()
+}
+
+/// The search kernel density alone, or blended with the posterior component once the
+/// pooled posterior has `rule.posterior.min_ess` effective particles: the Gauss-Newton
+/// Gaussian `lin` with its covariance x spread^2 where there is one, else kernels at the
+/// pooled particles.
+fn with_posterior(
+    search: KdeProposal,
+    lin: Option<&super::kalman::Linearised>,
+    post: &PooledPosterior,
+    samples: &[PooledSample],
+    particles: usize,
+    rule: &ProposalRule,
+) -> Result<Proposal, FilterError> {
+    let Some(p) = rule
+        .posterior
+        .filter(|p| post.ess >= p.min_ess && p.share > 0.0)
+    else {
+        return Ok(Proposal::Kde(search));
+    };
+    let (n_search, n_post) = split_particles(particles, p.share);
+    let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
+    let gaussian = lin.and_then(|l| {
+        let cov: Vec<f64> = l.cov.iter().map(|c| c * p.spread * p.spread).collect();
+        KdeProposal::gaussian(&l.mean, &cov, rule.kde.defensive_fraction).ok()
+    });
+    let wide = match gaussian {
+        Some(g) => g,
+        None => posterior_kde(&unit, &post.log_weights, p.spread, &rule.kde)?,
+    };
+    Ok(Proposal::Mixture(Mixture {
+        components: vec![
+            Component {
+                role: "search".into(),
+                particles: n_search,
+                kde: search,
+            },
+            Component {
+                role: "posterior".into(),
+                particles: n_post,
+                kde: wide,
+            },
+        ],
+    }))
 }
 
 /// The proposal of a pass of `particles` particles after `passes` drew `samples`.
@@ -343,7 +437,7 @@ pub fn next_proposal(
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
     let kde = KdeProposal::fit(&unit, &lw, &rule.kde)?;
     Ok(ProposalFit {
-        proposal: Proposal::Kde(kde),
+        proposal: with_posterior(kde, None, &post, samples, particles, rule)?,
         beta,
         ess: ess_of_log_weights(&lw),
         posterior_ess: post.ess,
@@ -417,6 +511,7 @@ mod tests {
                 min_std: 1e-3,
                 ..ProposalOptions::default()
             },
+            posterior: None,
         }
     }
 

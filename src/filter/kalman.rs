@@ -102,6 +102,83 @@ pub fn update(
     Ok(out)
 }
 
+/// A Gaussian in the members' coordinates: mean, covariance and the Fisher information
+/// of the observations (both d x d, row-major).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Linearised {
+    pub mean: Vec<f64>,
+    pub cov: Vec<f64>,
+    pub fisher: Vec<f64>,
+}
+
+/// The Gauss-Newton (Laplace) posterior of a model taken as linear over the weighted
+/// members: the sensitivities J = A_h A_z^T (A_z A_z^T)^-1 by weighted least squares (the
+/// predictions standardised by `sd`), the Fisher information F = J^T J, the precision
+/// F + P0 with P0 = `prior_precision` x I, and the mean one Gauss-Newton step from the
+/// weighted mean z0: z0 + (F + P0)^-1 (J^T (y - h0) - P0 z0) (the prior's mode at z = 0).
+/// Unlike the importance weights, J uses every member's whole curve, so a direction the
+/// recording barely constrains shows as a small curvature even where few members lie.
+pub fn linearised(
+    members: &[Member],
+    observed: &[f64],
+    sd: &[f64],
+    prior_precision: f64,
+) -> Result<Linearised, FilterError> {
+    let n = members.len();
+    let m = observed.len();
+    let d = members.first().map_or(0, |x| x.z.len());
+    if n <= d || m == 0 || sd.len() != m || prior_precision.is_nan() || prior_precision <= 0.0 {
+        return Err(FilterError::InvalidInput(format!(
+            "linearised posterior: expected more members than parameters, one sd per observation and a positive prior precision ({n} members, {d} parameters, {m} observations, {} sd)",
+            sd.len()
+        )));
+    }
+    let total: f64 = members.iter().map(|x| x.weight).sum();
+    if !(total > 0.0 && total.is_finite()) || sd.iter().any(|s| s.is_nan() || *s <= 0.0) {
+        return Err(FilterError::InvalidInput(
+            "linearised posterior: weights summing to zero or a noise sd <= 0".into(),
+        ));
+    }
+    let w: Vec<f64> = members.iter().map(|x| x.weight / total).collect();
+    let hs: Vec<Vec<f64>> = members
+        .iter()
+        .map(|x| x.prediction.iter().zip(sd).map(|(h, s)| h / s).collect())
+        .collect();
+    let mean_z: Vec<f64> = (0..d)
+        .map(|k| members.iter().zip(&w).map(|(x, w)| w * x.z[k]).sum())
+        .collect();
+    let mean_h: Vec<f64> = (0..m)
+        .map(|k| hs.iter().zip(&w).map(|(h, w)| w * h[k]).sum())
+        .collect();
+    let az = DMatrix::from_fn(d, n, |k, i| w[i].sqrt() * (members[i].z[k] - mean_z[k]));
+    let ah = DMatrix::from_fn(m, n, |k, i| w[i].sqrt() * (hs[i][k] - mean_h[k]));
+    let czz = &az * az.transpose();
+    let singular = || {
+        FilterError::InvalidInput(
+            "linearised posterior: the members span too few directions".into(),
+        )
+    };
+    let j = &ah * az.transpose() * czz.try_inverse().ok_or_else(singular)?;
+    let fisher = j.transpose() * &j;
+    let precision = &fisher + DMatrix::identity(d, d) * prior_precision;
+    let cov = precision.try_inverse().ok_or_else(singular)?;
+    let r = DVector::from_fn(m, |k, _| observed[k] / sd[k] - mean_h[k]);
+    let z0 = DVector::from_column_slice(&mean_z);
+    let step = &cov * (j.transpose() * r - &z0 * prior_precision);
+    let mean: Vec<f64> = (&z0 + step).iter().copied().collect();
+    if mean.iter().chain(cov.iter()).any(|v| !v.is_finite()) {
+        return Err(FilterError::InvalidInput(
+            "linearised posterior: a non-finite mean or covariance".into(),
+        ));
+    }
+    let row_major = |a: &DMatrix<f64>| (0..d * d).map(|i| a[(i / d, i % d)]).collect();
+    Ok(Linearised {
+        mean,
+        cov: row_major(&cov),
+        fisher: row_major(&fisher),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -143,6 +220,45 @@ mod tests {
             (moved.iter().map(|z| (z[0] - m).powi(2)).sum::<f64>() / 200.0).sqrt()
         };
         assert!(sd0 < 0.02, "{sd0}");
+    }
+
+    /// On a linear model the linearisation is exact: the covariance is (G^T G / s^2 + P0)^-1
+    /// and the mean the regularised least-squares answer.
+    #[test]
+    fn the_linearised_posterior_of_a_linear_model_is_exact() {
+        let mut rng = Rng::seed_from(8);
+        let g = [[1.0, 0.5], [0.2, -1.0], [0.7, 0.7]];
+        let h = |z: &[f64]| -> Vec<f64> { g.iter().map(|r| r[0] * z[0] + r[1] * z[1]).collect() };
+        let s = 0.1;
+        let observed = h(&[0.4, -0.3]);
+        let members: Vec<Member> = (0..40)
+            .map(|i| {
+                let z = vec![rng.normal(), rng.normal()];
+                Member {
+                    prediction: h(&z),
+                    z,
+                    weight: 1.0 + (i % 3) as f64,
+                }
+            })
+            .collect();
+        let p0 = 0.3;
+        let lin = linearised(&members, &observed, &[s; 3], p0).unwrap();
+        let gm = DMatrix::from_fn(3, 2, |r, c| g[r][c] / s);
+        let prec = gm.transpose() * &gm + DMatrix::identity(2, 2) * p0;
+        let cov = prec.clone().try_inverse().unwrap();
+        let y = DVector::from_vec(observed.iter().map(|o| o / s).collect());
+        let mean = &cov * (gm.transpose() * y);
+        for k in 0..2 {
+            assert!(
+                (lin.mean[k] - mean[k]).abs() < 1e-9,
+                "{:?} {mean}",
+                lin.mean
+            );
+            for l in 0..2 {
+                assert!((lin.cov[k * 2 + l] - cov[(k, l)]).abs() < 1e-12);
+            }
+        }
+        assert!(linearised(&members[..2], &observed, &[s; 3], p0).is_err());
     }
 
     #[test]

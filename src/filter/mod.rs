@@ -23,8 +23,10 @@
 //! resume it bit-for-bit. Weights of failed particles are `-inf` in log space; they are written
 //! as `null` by serde (JSON has no infinity) and read back as `-inf`.
 
+pub mod identify;
 pub mod iterate;
 pub mod kalman;
+pub mod mixture;
 pub mod model;
 pub mod noise;
 pub mod prior;
@@ -37,6 +39,8 @@ mod linalg;
 pub(crate) mod serde_log;
 mod sobol_table;
 
+#[cfg(test)]
+mod posterior_tests;
 #[cfg(test)]
 mod validation_tests;
 

@@ -182,6 +182,32 @@ impl KdeProposal {
         })
     }
 
+    /// One Gaussian kernel N(`mean`, `cov`) in logit units (`cov` d x d, row-major) with
+    /// the defensive share `defensive_fraction` of the prior.
+    pub fn gaussian(
+        mean: &[f64],
+        cov: &[f64],
+        defensive_fraction: f64,
+    ) -> Result<Self, FilterError> {
+        let dim = mean.len();
+        if dim == 0 || cov.len() != dim * dim || !(0.0..=1.0).contains(&defensive_fraction) {
+            return Err(FilterError::InvalidInput(format!(
+                "Gaussian proposal: a mean of dimension >= 1, a {dim} x {dim} covariance and a defensive fraction in [0, 1] expected"
+            )));
+        }
+        let chol = cholesky(cov, dim).map_err(|e| {
+            FilterError::InvalidInput(format!("Gaussian proposal: the covariance is {e}"))
+        })?;
+        Ok(KdeProposal {
+            dim,
+            centers: vec![mean.to_vec()],
+            log_weights: vec![0.0],
+            ln_det: ln_det_from_cholesky(&chol, dim),
+            chol,
+            defensive_fraction,
+        })
+    }
+
     /// Dimension of the parameter space.
     pub fn dim(&self) -> usize {
         self.dim

@@ -366,6 +366,14 @@ fn manifest_summary(path: &Path) -> Result<Value> {
         "grains": m.grains,
         "particles": m.particles,
         "proposal": m.proposal.kind(),
+        "proposal_components": match &m.proposal {
+            crate::filter::Proposal::Mixture(x) => x
+                .components
+                .iter()
+                .map(|c| json!({"role": c.role, "particles": c.particles}))
+                .collect::<Vec<_>>(),
+            _ => Vec::new(),
+        },
         "proposal_beta": m.beta,
         "proposal_fit_ess": m.fit_ess,
         "posterior_ess_before": m.posterior_ess,

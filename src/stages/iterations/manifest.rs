@@ -34,15 +34,7 @@ pub struct Manifest {
 impl Manifest {
     /// Draw `n` points of the `dim`-dimensional unit cube from the proposal.
     pub fn draw(&self, n: usize, dim: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
-        match &self.proposal {
-            Proposal::Kde(k) => k.draw(n, rng),
-            Proposal::Prior => {
-                let d = dim;
-                (0..n)
-                    .map(|_| (0..d).map(|_| rng.uniform()).collect())
-                    .collect()
-            }
-        }
+        self.proposal.draw(n, dim, rng)
     }
 
     /// The manifest's bytes as written (canonical JSON, a newline at the end).

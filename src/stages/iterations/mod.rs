@@ -30,13 +30,17 @@ use std::collections::BTreeMap;
 pub struct IterationRow {
     pub iteration: usize,
     pub particles: usize,
-    /// `prior` (pass 1) or `kde`.
+    /// `prior` (pass 1), `kde` (search only) or `mixture` (search and posterior).
     pub proposal: String,
     /// Tempering exponent of the weights the proposal was fitted to (1 for pass 1).
     pub proposal_beta: f64,
     /// ESS and ln evidence of the pooled posterior after this pass, at the stated noise.
     pub ess: f64,
     pub log_evidence: f64,
+    /// How far this pass moved the pooled posterior (`filter::mixture::posterior_shift`:
+    /// the largest mean change in posterior sds or |ln sd ratio|; None for pass 1).
+    #[serde(default)]
+    pub shift: Option<f64>,
     /// The best particle so far (largest likelihood): its RMSE over the unmasked steps.
     pub best_rmse_stress_ratio: f64,
     pub best_rmse_volumetric_strain: f64,
@@ -75,8 +79,11 @@ pub struct CalibrationResult {
     pub dem_runs: usize,
     pub dem_steps: u64,
     pub wall_s: f64,
-    /// `filter.stop_ess` was reached (false without a stop rule).
+    /// The stop rule was met (false without one).
     pub converged: bool,
+    /// What the recording identifies, from the particles' sensitivities (None when the
+    /// observables are not stress ratio and eps_v or too few particles finished).
+    pub identification: Option<crate::filter::identify::Identification>,
     pub posterior_file: std::path::PathBuf,
 }
 
@@ -189,16 +196,24 @@ pub(crate) fn run_pass(cfg_k: &Resolved, from_step: Option<usize>, last: usize) 
     }
 }
 
+/// The stop rule: the ESS reached and, with `filter.stop_shift`, the pass moved the
+/// posterior by no more than that.
 fn stop(cfg: &Resolved, r: &IterationRow) -> bool {
-    cfg.config.filter.stop_ess.is_some_and(|s| r.ess >= s)
+    let f = &cfg.config.filter;
+    let settled = match f.stop_shift {
+        None => true,
+        Some(max) => r.shift.is_some_and(|s| s <= max),
+    };
+    f.stop_ess.is_some_and(|s| r.ess >= s) && settled
 }
 
 fn log_row(grains: usize, r: &IterationRow) {
     eprintln!(
-        "N{grains} iteration {}: pooled ESS {:.1}, ln evidence {:.2}; best RMSE {:.4} (stress ratio), {:.4} % (eps_v); {} failed, {} pruned; {:.0} s ({:.0} s in all)",
+        "N{grains} iteration {}: pooled ESS {:.1}, ln evidence {:.2}, shift {}; best RMSE {:.4} (stress ratio), {:.4} % (eps_v); {} failed, {} pruned; {:.0} s ({:.0} s in all)",
         r.iteration,
         r.ess,
         r.log_evidence,
+        r.shift.map_or("-".to_string(), |s| format!("{s:.2}")),
         r.best_rmse_stress_ratio,
         100.0 * r.best_rmse_volumetric_strain,
         r.failed,
@@ -236,6 +251,11 @@ pub(crate) fn next_manifest(
             let rule = ProposalRule {
                 ess_fraction: f.proposal.ess_fraction,
                 kde,
+                posterior: Some(crate::filter::mixture::PosteriorShare {
+                    share: f.proposal.posterior_share,
+                    spread: f.proposal.posterior_spread,
+                    min_ess: f.proposal.posterior_from_ess,
+                }),
             };
             let fit = match (f.proposal.kind, predictions(cfg, records, last)?) {
                 (ProposalKind::Moved, Some((pred, observed, sd))) => {
@@ -378,6 +398,22 @@ fn row(
 ) -> Result<IterationRow> {
     let r = records.last().expect("a pass");
     let (post, _) = pool::final_weights(cfg, records, manifests)?;
+    let shift = match records.len() {
+        1 => None,
+        k => {
+            let unit = |rs: &[PassRecord]| -> Vec<Vec<f64>> {
+                rs.iter().flat_map(|r| r.unit.iter().cloned()).collect()
+            };
+            let before = pool::final_weights(cfg, &records[..k - 1], &manifests[..k - 1]).ok();
+            before.and_then(|(old, _)| {
+                crate::filter::mixture::posterior_shift(
+                    (&unit(&records[..k - 1]), &old.log_weights),
+                    (&unit(records), &post.log_weights),
+                )
+                .map(|s| s.max())
+            })
+        }
+    };
     let rmse = best_of(records)
         .and_then(|(k, i)| pool::rmse(cfg, &records[k].histories[i], last))
         .unwrap_or([f64::NAN; 2]);
@@ -389,6 +425,7 @@ fn row(
         proposal_beta: m.beta,
         ess: post.ess,
         log_evidence: post.log_evidence,
+        shift,
         best_rmse_stress_ratio: rmse[0],
         best_rmse_volumetric_strain: rmse[1],
         failed: r
@@ -445,6 +482,7 @@ fn result(
     };
     let summary = crate::filter::summarize(&setup::prior(cfg)?, &params, &post.log_weights, &opts)
         .map_err(|e| Error::failed(format!("N{grains}: posterior summary: {e}")))?;
+    let identification = identification(cfg, last, &records, &manifests)?;
     Ok(CalibrationResult {
         grains,
         weighting: cfg.config.filter.weighting,
@@ -458,8 +496,33 @@ fn result(
         wall_s: iterations.last().map_or(0.0, |r| r.cumulative_wall_s),
         iterations,
         converged,
+        identification,
         posterior_file,
     })
+}
+
+/// What the pooled particles' curves say the recording identifies (`filter::identify`).
+fn identification(
+    cfg: &Resolved,
+    last: usize,
+    records: &[PassRecord],
+    manifests: &[Manifest],
+) -> Result<Option<crate::filter::identify::Identification>> {
+    let Some((pred, observed, sd)) = predictions(cfg, records, last)? else {
+        return Ok(None);
+    };
+    let (_, samples) = pool::pooled_inputs(records, manifests)?;
+    let scores: Vec<f64> = samples.iter().map(|s| s.ln_likelihood).collect();
+    let curves = crate::filter::iterate::Curves {
+        predictions: &pred,
+        observed: &observed,
+        sd: &sd,
+    };
+    Ok(
+        crate::filter::iterate::linearised_posterior(&samples, &scores, curves)
+            .ok()
+            .map(|lin| crate::filter::identify::identify(&lin, &setup::PARAM_NAMES)),
+    )
 }
 
 /// How far one pass after the first has come (for `demcal status`).

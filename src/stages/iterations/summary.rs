@@ -65,6 +65,7 @@ fn one(c: &CalibrationResult) -> Value {
         "dem_steps": c.dem_steps,
         "wall_s": c.wall_s,
         "converged": c.converged,
+        "identification": c.identification,
         "iterations": c.iterations,
         "posterior_file": c.posterior_file,
     })
