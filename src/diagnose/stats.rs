@@ -136,18 +136,12 @@ pub fn erfc(x: f64) -> f64 {
 
 /// Weighted mean of `xs` with normalised weights.
 pub fn weighted_mean(xs: &[f64], w: &[f64]) -> f64 {
-    xs.iter().zip(w).map(|(x, w)| x * w).sum()
+    crate::filter::summary::weighted_mean_std(xs, w).0
 }
 
 /// Weighted standard deviation (normalised weights).
 pub fn weighted_sd(xs: &[f64], w: &[f64]) -> f64 {
-    let m = weighted_mean(xs, w);
-    xs.iter()
-        .zip(w)
-        .map(|(x, w)| w * (x - m) * (x - m))
-        .sum::<f64>()
-        .max(0.0)
-        .sqrt()
+    crate::filter::summary::weighted_mean_std(xs, w).1
 }
 
 /// Weighted quantile (normalised weights), by the cumulative weight of the sorted values.

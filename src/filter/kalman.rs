@@ -28,6 +28,42 @@ pub struct Member {
     pub weight: f64,
 }
 
+/// The members' predictions standardised by the noise sd, and the weighted means and
+/// anomalies sqrt(w_i) (x_i - mean) of parameters (d x n) and predictions (m x n).
+struct Anomalies {
+    hs: Vec<Vec<f64>>,
+    mean_z: Vec<f64>,
+    mean_h: Vec<f64>,
+    az: DMatrix<f64>,
+    ah: DMatrix<f64>,
+}
+
+fn anomalies(members: &[Member], sd: &[f64], total_weight: f64) -> Anomalies {
+    let n = members.len();
+    let d = members.first().map_or(0, |x| x.z.len());
+    let m = sd.len();
+    let w: Vec<f64> = members.iter().map(|x| x.weight / total_weight).collect();
+    let hs: Vec<Vec<f64>> = members
+        .iter()
+        .map(|x| x.prediction.iter().zip(sd).map(|(h, s)| h / s).collect())
+        .collect();
+    let mean_z: Vec<f64> = (0..d)
+        .map(|k| members.iter().zip(&w).map(|(x, w)| w * x.z[k]).sum())
+        .collect();
+    let mean_h: Vec<f64> = (0..m)
+        .map(|k| hs.iter().zip(&w).map(|(h, w)| w * h[k]).sum())
+        .collect();
+    let az = DMatrix::from_fn(d, n, |k, i| w[i].sqrt() * (members[i].z[k] - mean_z[k]));
+    let ah = DMatrix::from_fn(m, n, |k, i| w[i].sqrt() * (hs[i][k] - mean_h[k]));
+    Anomalies {
+        hs,
+        mean_z,
+        mean_h,
+        az,
+        ah,
+    }
+}
+
 /// The members moved by one update towards `observed` (noise sd `sd` per entry), with the
 /// observation perturbed by sqrt(`alpha`) x noise for each member (`rng`).
 pub fn update(
@@ -68,18 +104,7 @@ pub fn update(
             "ensemble update: the weights sum to zero".into(),
         ));
     }
-    let w: Vec<f64> = members.iter().map(|x| x.weight / total).collect();
-    let std_h =
-        |x: &Member| -> Vec<f64> { x.prediction.iter().zip(sd).map(|(h, s)| h / s).collect() };
-    let hs: Vec<Vec<f64>> = members.iter().map(std_h).collect();
-    let mean_z: Vec<f64> = (0..d)
-        .map(|k| members.iter().zip(&w).map(|(x, w)| w * x.z[k]).sum())
-        .collect();
-    let mean_h: Vec<f64> = (0..m)
-        .map(|k| hs.iter().zip(&w).map(|(h, w)| w * h[k]).sum())
-        .collect();
-    let az = DMatrix::from_fn(d, n, |k, i| w[i].sqrt() * (members[i].z[k] - mean_z[k]));
-    let ah = DMatrix::from_fn(m, n, |k, i| w[i].sqrt() * (hs[i][k] - mean_h[k]));
+    let Anomalies { hs, az, ah, .. } = anomalies(members, sd, total);
     let small = ah.transpose() * &ah + DMatrix::identity(n, n) * alpha;
     let inv = small.try_inverse().ok_or_else(|| {
         FilterError::InvalidInput("ensemble update: a singular ensemble matrix".into())
@@ -139,19 +164,13 @@ pub fn linearised(
             "linearised posterior: weights summing to zero or a noise sd <= 0".into(),
         ));
     }
-    let w: Vec<f64> = members.iter().map(|x| x.weight / total).collect();
-    let hs: Vec<Vec<f64>> = members
-        .iter()
-        .map(|x| x.prediction.iter().zip(sd).map(|(h, s)| h / s).collect())
-        .collect();
-    let mean_z: Vec<f64> = (0..d)
-        .map(|k| members.iter().zip(&w).map(|(x, w)| w * x.z[k]).sum())
-        .collect();
-    let mean_h: Vec<f64> = (0..m)
-        .map(|k| hs.iter().zip(&w).map(|(h, w)| w * h[k]).sum())
-        .collect();
-    let az = DMatrix::from_fn(d, n, |k, i| w[i].sqrt() * (members[i].z[k] - mean_z[k]));
-    let ah = DMatrix::from_fn(m, n, |k, i| w[i].sqrt() * (hs[i][k] - mean_h[k]));
+    let Anomalies {
+        mean_z,
+        mean_h,
+        az,
+        ah,
+        ..
+    } = anomalies(members, sd, total);
     let czz = &az * az.transpose();
     let singular = || {
         FilterError::InvalidInput(

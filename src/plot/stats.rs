@@ -73,10 +73,8 @@ fn valid_pairs(values: &[f64], weights: &[f64]) -> Result<Vec<(f64, f64)>, PlotE
 
 /// Weighted mean and standard deviation (population form, sum w = 1).
 pub fn weighted_mean_std(values: &[f64], weights: &[f64]) -> Result<(f64, f64), PlotError> {
-    let pairs = valid_pairs(values, weights)?;
-    let mean: f64 = pairs.iter().map(|(v, w)| v * w).sum();
-    let var: f64 = pairs.iter().map(|(v, w)| w * (v - mean) * (v - mean)).sum();
-    Ok((mean, var.max(0.0).sqrt()))
+    let (v, w): (Vec<f64>, Vec<f64>) = valid_pairs(values, weights)?.into_iter().unzip();
+    Ok(crate::filter::summary::weighted_mean_std(&v, &w))
 }
 
 /// Weighted quantile: the smallest value whose cumulative weight reaches `q` (0 <= q <= 1).
