@@ -41,6 +41,12 @@ pub struct Adequacy {
     /// Passes of the calibration and the pooled posterior's ESS at the stated noise.
     pub passes: usize,
     pub pooled_ess: f64,
+    /// How far the calibration's last pass moved its posterior, and whether its stop rule
+    /// (`filter.stop_ess`, `filter.stop_shift`) was met (None: no stop rule).
+    #[serde(default)]
+    pub last_shift: Option<f64>,
+    #[serde(default)]
+    pub stop_rule_met: Option<bool>,
     /// Drop of the flagged residual energy from which the base counts as not converged.
     pub improvement_threshold: f64,
     pub refinement: Option<Refinement>,
@@ -113,9 +119,12 @@ pub fn check(
     } else {
         pool::final_weights(cfg, &records, &manifests)?.0.ess
     };
+    let last_shift = iterations::shift_of(cfg, &records, &manifests);
     let mut a = Adequacy {
         passes: records.len().max(1),
         pooled_ess,
+        last_shift,
+        stop_rule_met: iterations::stop_rule_met(cfg, pooled_ess, last_shift),
         improvement_threshold: threshold,
         refinement: None,
         converged: true,
@@ -193,16 +202,26 @@ pub fn check(
             .collect(),
     });
     // Not converged when the base model alone removes a good part of the flagged misfit
-    // while fitting the whole record at least as well.
+    // while fitting the whole record at least as well, or when the calibration's own stop
+    // rule was not met and one more pass still fits the whole record better.
     let drop = 1.0 - refined_energy / base_energy;
     let whole_better = refined_total_energy <= base_total_energy;
-    a.converged = !(drop >= threshold && whole_better);
+    let unsettled = a.stop_rule_met == Some(false);
+    a.converged = !(drop >= threshold && whole_better) && !(unsettled && whole_better);
     a.reason = format!(
-        "one more pass of {} particles (iteration {k}): its best fit of the whole record has residual energy {refined_total_energy:.0} (base {base_total_energy:.0}), and {} the flagged blocks' from {base_energy:.0} to {refined_energy:.0} ({:+.0} %); the threshold is -{:.0} % with the whole record no worse",
+        "one more pass of {} particles (iteration {k}): its best fit of the whole record has residual energy {refined_total_energy:.0} (base {base_total_energy:.0}), and {} the flagged blocks' from {base_energy:.0} to {refined_energy:.0} ({:+.0} %); the threshold is -{:.0} % with the whole record no worse{}",
         r.particles(),
         if refined_energy < base_energy { "lowers" } else { "does not lower" },
         -100.0 * drop,
-        100.0 * threshold
+        100.0 * threshold,
+        if unsettled {
+            format!(
+                "; the calibration's stop rule was not met (ESS {pooled_ess:.1}, last shift {}), so any improvement of the whole record counts",
+                last_shift.map_or("-".into(), |s| format!("{s:.2}"))
+            )
+        } else {
+            String::new()
+        }
     );
     Ok(a)
 }

@@ -343,6 +343,8 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
         super::diagnose_adequacy::Adequacy {
             passes: 1,
             pooled_ess: base_ess,
+            last_shift: None,
+            stop_rule_met: None,
             improvement_threshold: cfg.config.diagnose.refine_improvement,
             refinement: None,
             converged: true,

@@ -199,12 +199,37 @@ pub(crate) fn run_pass(cfg_k: &Resolved, from_step: Option<usize>, last: usize) 
 /// The stop rule: the ESS reached and, with `filter.stop_shift`, the pass moved the
 /// posterior by no more than that.
 fn stop(cfg: &Resolved, r: &IterationRow) -> bool {
+    stop_rule_met(cfg, r.ess, r.shift).unwrap_or(false)
+}
+
+/// Whether a pooled posterior of ESS `ess`, moved by `shift` by its last pass, meets the
+/// stop rule (None: no stop rule is configured).
+pub fn stop_rule_met(cfg: &Resolved, ess: f64, shift: Option<f64>) -> Option<bool> {
     let f = &cfg.config.filter;
     let settled = match f.stop_shift {
         None => true,
-        Some(max) => r.shift.is_some_and(|s| s <= max),
+        Some(max) => shift.is_some_and(|s| s <= max),
     };
-    f.stop_ess.is_some_and(|s| r.ess >= s) && settled
+    f.stop_ess.map(|s| ess >= s && settled)
+}
+
+/// How far the last of `records` moved the pooled posterior (`filter::mixture::
+/// posterior_shift`, its larger component); None for a single pass.
+pub fn shift_of(cfg: &Resolved, records: &[PassRecord], manifests: &[Manifest]) -> Option<f64> {
+    let k = records.len();
+    if k < 2 {
+        return None;
+    }
+    let unit = |rs: &[PassRecord]| -> Vec<Vec<f64>> {
+        rs.iter().flat_map(|r| r.unit.iter().cloned()).collect()
+    };
+    let (old, _) = pool::final_weights(cfg, &records[..k - 1], &manifests[..k - 1]).ok()?;
+    let (new, _) = pool::final_weights(cfg, records, manifests).ok()?;
+    crate::filter::mixture::posterior_shift(
+        (&unit(&records[..k - 1]), &old.log_weights),
+        (&unit(records), &new.log_weights),
+    )
+    .map(|s| s.max())
 }
 
 fn log_row(grains: usize, r: &IterationRow) {
@@ -398,22 +423,7 @@ fn row(
 ) -> Result<IterationRow> {
     let r = records.last().expect("a pass");
     let (post, _) = pool::final_weights(cfg, records, manifests)?;
-    let shift = match records.len() {
-        1 => None,
-        k => {
-            let unit = |rs: &[PassRecord]| -> Vec<Vec<f64>> {
-                rs.iter().flat_map(|r| r.unit.iter().cloned()).collect()
-            };
-            let before = pool::final_weights(cfg, &records[..k - 1], &manifests[..k - 1]).ok();
-            before.and_then(|(old, _)| {
-                crate::filter::mixture::posterior_shift(
-                    (&unit(&records[..k - 1]), &old.log_weights),
-                    (&unit(records), &post.log_weights),
-                )
-                .map(|s| s.max())
-            })
-        }
-    };
+    let shift = shift_of(cfg, records, manifests);
     let rmse = best_of(records)
         .and_then(|(k, i)| pool::rmse(cfg, &records[k].histories[i], last))
         .unwrap_or([f64::NAN; 2]);
