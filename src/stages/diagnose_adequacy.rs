@@ -207,7 +207,7 @@ pub fn check(
     let drop = 1.0 - refined_energy / base_energy;
     let whole_better = refined_total_energy <= base_total_energy;
     let unsettled = a.stop_rule_met == Some(false);
-    a.converged = !(drop >= threshold && whole_better) && !(unsettled && whole_better);
+    a.converged = !(whole_better && (drop >= threshold || unsettled));
     a.reason = format!(
         "one more pass of {} particles (iteration {k}): its best fit of the whole record has residual energy {refined_total_energy:.0} (base {base_total_energy:.0}), and {} the flagged blocks' from {base_energy:.0} to {refined_energy:.0} ({:+.0} %); the threshold is -{:.0} % with the whole record no worse{}",
         r.particles(),
