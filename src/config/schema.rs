@@ -504,7 +504,7 @@ impl Default for ProposalSettings {
             ess_fraction: 0.3,
             bandwidth_factor: 1.0,
             defensive_fraction: 0.1,
-            posterior_share: 0.5,
+            posterior_share: 0.75,
             posterior_spread: 1.5,
             posterior_from_ess: 2.0,
         }

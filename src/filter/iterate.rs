@@ -25,6 +25,10 @@
 //! largest weights and hold the proposal wide.) Tempering only shapes where the next pass
 //! looks; the final weights are always the corrected ones at beta = 1.
 //!
+//! Once the pooled posterior has a few effective particles, a pass also draws a share of its
+//! particles from a *posterior component*, the linearised posterior widened
+//! (`super::mixture`), so the passes sample the posterior and not only the optimum.
+//!
 //! Pruning ([`PruneRule`]) stops, at the loading steps it checks, a particle whose
 //! cumulative log-likelihood is below the best reference by more than r nats per unmasked
 //! step so far; its weight is then zero. Early checks save the most DEM work; particles that
@@ -276,13 +280,6 @@ pub struct ProposalFit {
     pub posterior_ess: f64,
 }
 
-/// The proposal of a pass of `particles` particles after `passes` drew `samples`, with the
-/// particles the tempered weights keep first moved by one ensemble-smoother update towards
-/// the recording (`super::kalman`): `predictions[j]` is sample j's prediction of
-/// `observed` (None when it did not finish), `sd` the noise sd of each entry, `alpha` the
-/// update's inflation (1: a full step). Falls back to the unmoved particles when fewer than
-/// two can be moved or the update fails.
-#[allow(clippy::too_many_arguments)]
 /// What the ensemble-smoother step moves the particles by: each pooled particle's predicted
 /// curve (None when it did not finish), the recording and the noise sd of each entry.
 #[derive(Clone, Copy, Debug)]
@@ -292,6 +289,13 @@ pub struct Curves<'a> {
     pub sd: &'a [f64],
 }
 
+/// The proposal of a pass of `particles` particles after `passes` drew `samples`, with the
+/// particles the tempered weights keep first moved by one ensemble-smoother update towards
+/// the recording (`super::kalman`): `predictions[j]` is sample j's prediction of
+/// `observed` (None when it did not finish), `sd` the noise sd of each entry, `alpha` the
+/// update's inflation (1: a full step). Falls back to the unmoved particles when fewer than
+/// two can be moved or the update fails. Once the pooled ESS allows, a share of the pass comes from the
+/// posterior component (`with_posterior`).
 pub fn next_proposal_moved(
     passes: &[Pass],
     samples: &[PooledSample],
@@ -306,16 +310,12 @@ pub fn next_proposal_moved(
     let scores: Vec<f64> = samples.iter().map(|s| s.ln_likelihood).collect();
     let target = (rule.ess_fraction * particles as f64).max(1.0);
     let (_, lw) = tempered(&scores, &vec![0.0; scores.len()], target)?;
-    let logit = |u: f64| {
-        let u = u.clamp(1e-12, 1.0 - 1e-12);
-        (u / (1.0 - u)).ln()
-    };
     let mut members = Vec::new();
     let mut member_lw = Vec::new();
     for (j, s) in samples.iter().enumerate() {
         if let (Some(p), true) = (&curves.predictions[j], lw[j] > f64::NEG_INFINITY) {
             members.push(super::kalman::Member {
-                z: s.unit.iter().map(|&u| logit(u)).collect(),
+                z: s.unit.iter().map(|&u| logit_unit(u)).collect(),
                 prediction: p.clone(),
                 weight: lw[j].exp(),
             });

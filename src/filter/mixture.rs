@@ -125,8 +125,8 @@ pub fn posterior_kde(
     KdeProposal::fit(unit, log_weights, &opts)
 }
 
-/// Split `particles` between search and posterior: (search, posterior), both >= 1 when the
-/// share allows two components.
+/// Split `particles` between search and posterior: (search, posterior), the posterior's
+/// number rounded to the nearest.
 pub fn split_particles(particles: usize, share: f64) -> (usize, usize) {
     let post = ((share * particles as f64).round() as usize).min(particles);
     (particles - post, post)

@@ -173,7 +173,7 @@ fn coverage(
 /// The settings `pipeline.yaml` uses.
 fn default_share() -> PosteriorShare {
     PosteriorShare {
-        share: 0.5,
+        share: 0.75,
         spread: 1.5,
         min_ess: 2.0,
     }
