@@ -56,13 +56,13 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             with,
             reference,
-        } => results::plot(&ctx, out, steps, with, reference),
+        } => results::show(&ctx, results::Show::Figures, out, steps, with, reference),
         Command::Report {
             out,
             steps,
             with,
             reference,
-        } => results::report(&ctx, out, steps, with, reference),
+        } => results::show(&ctx, results::Show::Report, out, steps, with, reference),
         Command::Bench {
             packing,
             law,

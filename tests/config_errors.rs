@@ -220,3 +220,17 @@ fn a_recording_starting_after_zero_strain_masks_or_anchors_the_steps_before_it()
     let err = demcal::config::load(&dir.path().join("pipeline.yaml"), &sets, None).unwrap_err();
     assert!(err.to_string().contains("before_first_point"), "{err}");
 }
+
+/// Flags named as the user types them (a refactor once printed `--ctx.iteration`).
+#[test]
+fn an_iteration_without_a_step_to_start_from_is_refused_by_its_flag_name() {
+    let dir = scratch(|y| y);
+    let out = demcal(dir.path(), &["--iteration", "2", "assimilate"]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("assimilate --iteration K goes with --from-step t"),
+        "{err}"
+    );
+    assert!(!dir.path().join("stages/prepare").exists(), "wrote output");
+}

@@ -112,7 +112,7 @@ pub fn assimilate(
     });
     if ctx.iteration.is_some() && from.is_none() {
         return Err(Error::input(
-            "assimilate --ctx.iteration K goes with --from-step t (pass K from step t); without it every pass resumes from its files",
+            "assimilate --iteration K goes with --from-step t (pass K from step t); without it every pass resumes from its files",
         ));
     }
     let (_lock, cfg) = claim(&cfg, Access::Exclusive, ctx.force)?;
@@ -172,7 +172,7 @@ pub fn slurm_script(
             [g] => pass(&cfg, *g, Some(k))?,
             _ => {
                 return Err(Error::input(
-                    "--ctx.iteration K with several packings: add --grains G (each grain count iterates on its own)",
+                    "--iteration K with several packings: add --grains G (each grain count iterates on its own)",
                 ))
             }
         },

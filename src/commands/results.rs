@@ -19,37 +19,41 @@ fn runs_to_show(
     Ok((cfg, runs))
 }
 
-/// `demcal plot`.
-pub fn plot(
-    ctx: &Ctx,
-    out: &Option<PathBuf>,
-    steps: &[u32],
-    with: &[PathBuf],
-    reference: &Option<PathBuf>,
-) -> Result<()> {
-    let (cfg, runs) = runs_to_show(ctx, steps, with, reference)?;
-    let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
-    for p in stages::figures::plot(&runs, steps, &dir)? {
-        println!("wrote {}", p.display());
-    }
-    Ok(())
+/// What `plot` and `report` write from the runs they show.
+#[derive(Clone, Copy)]
+pub enum Show {
+    /// `demcal plot`: the figures, in `<run>/figures` unless `--out`.
+    Figures,
+    /// `demcal report`: one HTML page, `<run>/report.html` unless `--out`.
+    Report,
 }
 
-/// `demcal report`.
-pub fn report(
+/// `demcal plot` and `demcal report`.
+pub fn show(
     ctx: &Ctx,
+    what: Show,
     out: &Option<PathBuf>,
     steps: &[u32],
     with: &[PathBuf],
     reference: &Option<PathBuf>,
 ) -> Result<()> {
     let (cfg, runs) = runs_to_show(ctx, steps, with, reference)?;
-    let html = stages::figures::report(&cfg, runs, steps);
-    let dest = out
-        .clone()
-        .unwrap_or_else(|| cfg.run_dir.join("report.html"));
-    demcal::store::write_atomically(&dest, html.as_bytes())?;
-    println!("wrote {}", dest.display());
+    match what {
+        Show::Figures => {
+            let dir = out.clone().unwrap_or_else(|| cfg.run_dir.join("figures"));
+            for p in stages::figures::plot(&runs, steps, &dir)? {
+                println!("wrote {}", p.display());
+            }
+        }
+        Show::Report => {
+            let html = stages::figures::report(&cfg, runs, steps);
+            let dest = out
+                .clone()
+                .unwrap_or_else(|| cfg.run_dir.join("report.html"));
+            demcal::store::write_atomically(&dest, html.as_bytes())?;
+            println!("wrote {}", dest.display());
+        }
+    }
     Ok(())
 }
 

@@ -1,5 +1,25 @@
 use super::*;
 
+/// The law and parameters asked for, and the packing: `--packing FILE`, else `fallback`'s.
+fn law_params_packing(
+    cfg: &config::Resolved,
+    law: &Option<String>,
+    params: &[String],
+    packing: &Option<PathBuf>,
+    fallback: impl FnOnce(&config::Resolved) -> Result<demcal::packing::Packing>,
+) -> Result<(
+    demcal::dem::params::LawKind,
+    demcal::dem::params::MicroParams,
+    demcal::packing::Packing,
+)> {
+    let (law, p) = stages::triax::law_and_params(cfg, law.as_deref(), params)?;
+    let pk = match packing {
+        Some(f) => stages::triax::read_packing(f)?,
+        None => fallback(cfg)?,
+    };
+    Ok((law, p, pk))
+}
+
 /// `demcal triax`.
 pub fn triax(
     ctx: &Ctx,
@@ -11,11 +31,9 @@ pub fn triax(
     json: &bool,
 ) -> Result<()> {
     let cfg = ctx.load()?;
-    let (law, p) = stages::triax::law_and_params(&cfg, law.as_deref(), params)?;
-    let pk = match packing {
-        Some(f) => stages::triax::read_packing(f)?,
-        None => stages::prepare::load(&cfg, cfg.config.packings.grains[0])?,
-    };
+    let (law, p, pk) = law_params_packing(&cfg, law, params, packing, |cfg| {
+        stages::prepare::load(cfg, cfg.config.packings.grains[0])
+    })?;
     let n = steps.unwrap_or(cfg.config.experiment.steps);
     let r = stages::triax::run(&cfg, &pk, law, stages::setup::moment_mode(&cfg), &p, n)?;
     if let Some(f) = csv {
@@ -49,11 +67,9 @@ pub fn bench(
     json: &bool,
 ) -> Result<()> {
     let cfg = ctx.load()?;
-    let (law, p) = stages::triax::law_and_params(&cfg, law.as_deref(), params)?;
-    let pk = match packing {
-        Some(f) => stages::triax::read_packing(f)?,
-        None => stages::bench::fresh_packing(&cfg, *grains)?,
-    };
+    let (law, p, pk) = law_params_packing(&cfg, law, params, packing, |cfg| {
+        stages::bench::fresh_packing(cfg, *grains)
+    })?;
     let r = stages::bench::run(&cfg, &pk, law, p, *steps)?;
     if *json {
         println!("{}", r.to_json());
@@ -80,46 +96,37 @@ pub struct TwinRequest<'a> {
 
 /// `demcal synth`.
 pub fn synth(ctx: &Ctx, t: &TwinRequest) -> Result<()> {
-    let TwinRequest {
-        model,
-        particle,
-        params,
-        grains,
-        mechanisms,
-        noise,
-        seed,
-        out,
-    } = *t;
     let cfg = ctx.load()?;
-    if model == "dem" {
-        let source = match (particle, params.is_empty()) {
+    if t.model == "dem" {
+        let source = match (t.particle, t.params.is_empty()) {
             (Some(i), _) => stages::diagnose_cli::TwinSource::Particle(i),
-            (None, false) => stages::diagnose_cli::TwinSource::Params(params),
+            (None, false) => stages::diagnose_cli::TwinSource::Params(t.params),
             (None, true) => {
                 return Err(Error::input(
                     "synth --model dem: expected --particle I (an ensemble particle) or --param NAME=VALUE ...",
                 ))
             }
         };
-        let g = grains.unwrap_or(cfg.config.packings.grains[0]);
-        let msg = stages::diagnose_cli::synth_dem(&cfg, g, source, mechanisms, noise, seed, out)?;
+        let g = t.grains.unwrap_or(cfg.config.packings.grains[0]);
+        let msg =
+            stages::diagnose_cli::synth_dem(&cfg, g, source, t.mechanisms, t.noise, t.seed, t.out)?;
         println!("{msg}");
         return Ok(());
     }
-    if particle.is_some() || grains.is_some() || !params.is_empty() {
+    if t.particle.is_some() || t.grains.is_some() || !t.params.is_empty() {
         return Err(Error::input(
             "synth: --particle, --param and --grains go with --model dem",
         ));
     }
     let e = &cfg.config.experiment;
     let msg = stages::diagnose_cli::synth(
-        mechanisms,
-        noise,
-        seed,
+        t.mechanisms,
+        t.noise,
+        t.seed,
         e.confining_stress_pa,
         e.axial_strain_per_step,
         e.steps,
-        out,
+        t.out,
     )?;
     println!("{msg}");
     Ok(())

@@ -143,7 +143,6 @@ mod tests {
         let lin = Linearised {
             mean: vec![0.0; 4],
             cov: cov.iter().copied().collect(),
-            fisher: f.iter().copied().collect(),
         };
         let id = identify(&lin, &["a", "b", "c", "d"]);
         assert_eq!(id.weak, vec!["a", "b", "d"]);

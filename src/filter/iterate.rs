@@ -39,7 +39,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::linalg::{ess_of_log_weights, log_sum_exp};
-use super::mixture::{posterior_kde, split_particles, Component, Mixture, PosteriorShare};
+use super::mixture::{posterior_kde, split_particles, Component, Mixture, PosteriorShare, Role};
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
 
@@ -404,12 +404,12 @@ fn with_posterior(
     Ok(Proposal::Mixture(Mixture {
         components: vec![
             Component {
-                role: "search".into(),
+                role: Role::Search,
                 particles: n_search,
                 kde: search,
             },
             Component {
-                role: "posterior".into(),
+                role: Role::Posterior,
                 particles: n_post,
                 kde: wide,
             },

@@ -127,13 +127,11 @@ pub fn update(
     Ok(out)
 }
 
-/// A Gaussian in the members' coordinates: mean, covariance and the Fisher information
-/// of the observations (both d x d, row-major).
+/// A Gaussian in the members' coordinates: its mean and covariance (d x d, row-major).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Linearised {
     pub mean: Vec<f64>,
     pub cov: Vec<f64>,
-    pub fisher: Vec<f64>,
 }
 
 /// The Gauss-Newton (Laplace) posterior of a model taken as linear over the weighted
@@ -194,7 +192,6 @@ pub fn linearised(
     Ok(Linearised {
         mean,
         cov: row_major(&cov),
-        fisher: row_major(&fisher),
     })
 }
 

@@ -30,11 +30,20 @@ use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
 use crate::rng::Rng;
 
+/// What a component of a pass's proposal is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Fitted to the best few particles, moved towards the recording: finds the fit.
+    Search,
+    /// The linearised posterior, widened: samples the posterior.
+    Posterior,
+}
+
 /// One component of a [`Mixture`]: the number of the pass's particles it draws.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Component {
-    /// `search` or `posterior`.
-    pub role: String,
+    pub role: Role,
     pub particles: usize,
     pub kde: KdeProposal,
 }
@@ -209,12 +218,12 @@ mod tests {
         let m = Mixture {
             components: vec![
                 Component {
-                    role: "search".into(),
+                    role: Role::Search,
                     particles: 3,
                     kde: kde_at(0.3, 0.2),
                 },
                 Component {
-                    role: "posterior".into(),
+                    role: Role::Posterior,
                     particles: 1,
                     kde: kde_at(0.7, 0.5),
                 },

@@ -206,7 +206,7 @@ fn compare_proposals_on_a_known_posterior() {
             let ps = share.map(|share| PosteriorShare {
                 share,
                 spread,
-                min_ess: 3.0,
+                min_ess: 2.0,
             });
             let (cov, ratio, ess) = coverage(ps, 8, 20);
             println!(

@@ -114,12 +114,13 @@ pub fn check(
 ) -> Result<Adequacy> {
     let last = cfg.config.experiment.steps;
     let threshold = cfg.config.diagnose.refine_improvement;
-    let pooled_ess = if records.is_empty() {
-        base.ess()
+    let (pooled_ess, last_shift) = if records.is_empty() {
+        (base.ess(), None)
     } else {
-        pool::final_weights(cfg, &records, &manifests)?.0.ess
+        let (post, _) = pool::final_weights(cfg, &records, &manifests)?;
+        let shift = iterations::shift_of(cfg, &records, &manifests, &post);
+        (post.ess, shift)
     };
-    let last_shift = iterations::shift_of(cfg, &records, &manifests);
     let mut a = Adequacy {
         passes: records.len().max(1),
         pooled_ess,

@@ -51,7 +51,7 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         Some(it) => {
             let m = super::iterations::manifest::read(cfg, it)?;
             let mut rng = crate::rng::Rng::derive(f.seed, it.number as u64);
-            let unit = m.draw(f.particles, prior.dim(), &mut rng);
+            let unit = m.proposal.draw(f.particles, prior.dim(), &mut rng);
             let lw = unit
                 .iter()
                 .map(|u| m.proposal.ln_density(u).map(|l| -l))

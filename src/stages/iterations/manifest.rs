@@ -7,7 +7,6 @@
 use crate::config::{IterationScope, Resolved};
 use crate::error::{Error, Result};
 use crate::filter::Proposal;
-use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -32,11 +31,6 @@ pub struct Manifest {
 }
 
 impl Manifest {
-    /// Draw `n` points of the `dim`-dimensional unit cube from the proposal.
-    pub fn draw(&self, n: usize, dim: usize, rng: &mut Rng) -> Vec<Vec<f64>> {
-        self.proposal.draw(n, dim, rng)
-    }
-
     /// The manifest's bytes as written (canonical JSON, a newline at the end).
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let mut s = serde_json::to_string_pretty(self).map_err(|e| Error::failed(e.to_string()))?;

@@ -213,9 +213,14 @@ pub fn stop_rule_met(cfg: &Resolved, ess: f64, shift: Option<f64>) -> Option<boo
     f.stop_ess.map(|s| ess >= s && settled)
 }
 
-/// How far the last of `records` moved the pooled posterior (`filter::mixture::
-/// posterior_shift`, its larger component); None for a single pass.
-pub fn shift_of(cfg: &Resolved, records: &[PassRecord], manifests: &[Manifest]) -> Option<f64> {
+/// How far the last of `records` moved the pooled posterior `post` of them all
+/// (`filter::mixture::posterior_shift`, its larger component); None for a single pass.
+pub fn shift_of(
+    cfg: &Resolved,
+    records: &[PassRecord],
+    manifests: &[Manifest],
+    post: &crate::filter::PooledPosterior,
+) -> Option<f64> {
     let k = records.len();
     if k < 2 {
         return None;
@@ -224,10 +229,9 @@ pub fn shift_of(cfg: &Resolved, records: &[PassRecord], manifests: &[Manifest]) 
         rs.iter().flat_map(|r| r.unit.iter().cloned()).collect()
     };
     let (old, _) = pool::final_weights(cfg, &records[..k - 1], &manifests[..k - 1]).ok()?;
-    let (new, _) = pool::final_weights(cfg, records, manifests).ok()?;
     crate::filter::mixture::posterior_shift(
         (&unit(&records[..k - 1]), &old.log_weights),
-        (&unit(records), &new.log_weights),
+        (&unit(records), &post.log_weights),
     )
     .map(|s| s.max())
 }
@@ -423,7 +427,7 @@ fn row(
 ) -> Result<IterationRow> {
     let r = records.last().expect("a pass");
     let (post, _) = pool::final_weights(cfg, records, manifests)?;
-    let shift = shift_of(cfg, records, manifests);
+    let shift = shift_of(cfg, records, manifests, &post);
     let rmse = best_of(records)
         .and_then(|(k, i)| pool::rmse(cfg, &records[k].histories[i], last))
         .unwrap_or([f64::NAN; 2]);
