@@ -62,6 +62,9 @@ dem:
   mean_overlap_bound: 0.05              # mean overlap / mean pair radius beyond which a particle is invalid
   preparation_friction_factor: 0.75     # densification: friction x this at each equilibrium
   preparation_friction_deg: 29.0        # densification starts from this friction
+  cohesion_pa: 0.0                      # C of fragile bonds on the contacts at the end of the isotropic
+                                        # compaction (YADE CohFrictMat, setCohesionNow): adhesion C min(R1,R2)^2
+                                        # in tension and shear; 0: no bonds (the paper's model)
 
 priors:                                 # uniform | log_uniform on [lower, upper] (METHOD.md Table 1)
   log10_young_pa: {kind: uniform, lower: 7.0, upper: 11.0}
@@ -69,6 +72,7 @@ priors:                                 # uniform | log_uniform on [lower, upper
   rolling_stiffness: {kind: uniform, lower: 0.0, upper: 1.0} # beta_m
   rolling_strength: {kind: uniform, lower: 0.0, upper: 1.0}  # eta_m
   friction_deg: {kind: uniform, lower: 0.0, upper: 60.0}     # mu
+  # cohesion_pa: {kind: uniform, lower: 0.0, upper: 5.0e6}   # given: C is calibrated (a sixth parameter)
 
 filter:
   particles: 64                         # parameter samples, each a whole DEM simulation

@@ -7,15 +7,8 @@ mod common;
 use common::*;
 use std::path::Path;
 
-/// The small run every case starts from: 200 grains, 4 particles, 2 loading steps.
-const SMALL: &[&str] = &[
-    "--set",
-    "packings.grains=[200]",
-    "--set",
-    "filter.particles=4",
-    "--set",
-    "experiment.steps=2",
-];
+// The small run every case starts from.
+use common::SMALL_RUN as SMALL;
 
 /// One malformed input: what it is, what it writes into the run's folder, the arguments, the
 /// start of the message after `demcal: error: ` (the file, line or `--set` at fault) and

@@ -45,6 +45,19 @@ fn synth_writes_a_recording_the_experiment_section_reads() {
         "{}",
         stderr(&out)
     );
+    // A cohesion the configuration neither fixes nor calibrates is refused, not dropped.
+    let out = demcal(
+        dir.path(),
+        &[
+            "synth", "--model", "dem", "--param", "C=1e5", "--out", "x.dat",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("dem.cohesion_pa = 0 Pa"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 #[test]

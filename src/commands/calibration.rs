@@ -5,12 +5,18 @@ use crate::cli::ExecutorArg;
 pub fn run_job(ctx: &Ctx, json: &bool) -> Result<()> {
     let (_lock, cfg) = claim(&ctx.load()?, Access::Exclusive, ctx.force)?;
     for p in stages::prepare::run_missing(&cfg)? {
-        println!(
+        let line = format!(
             "prepared {}: {} grains, void ratio {:.3}",
             p.path.display(),
             p.packing.grains(),
             p.packing.void_ratio()
         );
+        // With --json, stdout is the summary alone.
+        if *json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
     }
     calibrate(&cfg, None, None, *json)?;
     Ok(())

@@ -261,6 +261,18 @@ pub struct Dem {
     pub preparation_friction_factor: f64,
     /// Friction (deg) the densification starts from.
     pub preparation_friction_deg: f64,
+    /// Cohesion C [Pa] of fragile bonds on the contacts present at the end of the isotropic
+    /// compaction (YADE `CohFrictMat` `normalCohesion = shearCohesion`, `setCohesionNow`):
+    /// adhesion `C min(R1, R2)^2` in tension and shear. 0 (the default): no bonds, the
+    /// paper's model. `priors.cohesion_pa` calibrates it instead.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cohesion_pa: f64,
+}
+
+/// Keeps a key that is off out of the serialised configuration, so that the input keys of
+/// run directories made before the key existed stay valid.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// Density scaling from an inertial-number target (issue 8, "Speed"). With every mass scaled by
@@ -303,6 +315,7 @@ impl Default for Dem {
             mean_overlap_bound: 0.05,
             preparation_friction_factor: 0.75,
             preparation_friction_deg: 29.0,
+            cohesion_pa: 0.0,
         }
     }
 }
@@ -333,7 +346,8 @@ impl PriorBounds {
     }
 }
 
-/// The five micro-parameters (METHOD.md Table 1: uniform on mean +/- stdev).
+/// The priors of the calibrated micro-parameters (METHOD.md Table 1: uniform on mean +/-
+/// stdev), and of the cohesion when it is calibrated.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Priors {
@@ -347,6 +361,10 @@ pub struct Priors {
     pub rolling_strength: PriorBounds,
     /// mu: inter-particle friction angle [deg].
     pub friction_deg: PriorBounds,
+    /// C: cohesion of the bonds [Pa] (`dem.cohesion_pa`). Absent (the default): not
+    /// calibrated; given, a sixth parameter `cohesion_pa` of the ensemble.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cohesion_pa: Option<PriorBounds>,
 }
 
 impl Default for Priors {
@@ -357,6 +375,7 @@ impl Default for Priors {
             rolling_stiffness: PriorBounds::uniform(0.0, 1.0),
             rolling_strength: PriorBounds::uniform(0.0, 1.0),
             friction_deg: PriorBounds::uniform(0.0, 60.0),
+            cohesion_pa: None,
         }
     }
 }

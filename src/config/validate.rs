@@ -259,8 +259,23 @@ pub fn check(c: &Config) -> Problems {
         0.0,
         89.0,
     );
+    if !(d.cohesion_pa.is_finite() && d.cohesion_pa >= 0.0) {
+        p.push((
+            "dem.cohesion_pa".into(),
+            format!("expected a cohesion >= 0 Pa, got {}", d.cohesion_pa),
+        ));
+    }
 
     let pr = &c.priors;
+    if let Some(b) = &pr.cohesion_pa {
+        prior(&mut p, "priors.cohesion_pa", b);
+        if b.lower < 0.0 {
+            p.push((
+                "priors.cohesion_pa.lower".into(),
+                "expected a cohesion >= 0 Pa".into(),
+            ));
+        }
+    }
     prior(&mut p, "priors.log10_young_pa", &pr.log10_young_pa);
     prior(&mut p, "priors.poisson", &pr.poisson);
     prior(&mut p, "priors.rolling_stiffness", &pr.rolling_stiffness);

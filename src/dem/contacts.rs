@@ -23,6 +23,31 @@ pub struct ContactHistory {
     pub bend_moment: Vec3,
     /// Twisting moment on grain 2 along the contact normal [N m].
     pub twist_moment: f64,
+    /// The contact's cohesive bond, when it has one (see [`Bond`]).
+    pub bond: Bond,
+}
+
+/// A fragile cohesive bond (YADE `CohFrictPhys` with `fragile = True`, formed by
+/// `Ip2_CohFrictMat_CohFrictMat_CohFrictPhys.setCohesionNow`): normal and shear adhesion
+/// `C min(R1, R2)^2`. While it holds, the contact resists tension up to `adhesion` and its
+/// shear strength is `adhesion + tan(mu) Fn`; it breaks once, when either is exceeded, and
+/// never re-forms. A bonded pair stays in contact when the spheres separate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Bond {
+    /// Normal and shear adhesion [N]; 0 when the contact has no bond (or it broke).
+    pub adhesion: f64,
+    /// The law's pair scalar when the bond formed ([`crate::dem::laws::ContactLaw::pair_scalar`]):
+    /// the stiffness of a bonded pair pulled apart (HM's contact radius vanishes at zero
+    /// overlap, so its tensile stiffness is the tangent one at formation).
+    pub law_scalar: f64,
+}
+
+impl Bond {
+    /// Whether the bond holds.
+    #[inline(always)]
+    pub fn holds(&self) -> bool {
+        self.adhesion > 0.0
+    }
 }
 
 /// A candidate pair of the neighbour list: grains `i < j`, the periodic image of `j` that is

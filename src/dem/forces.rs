@@ -121,7 +121,8 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         }
         let rsum = radius[i] + radius[j];
         let dist2 = d.norm2();
-        if dist2 < rsum * rsum {
+        // A bonded pair stays in contact when the spheres separate (its law breaks it).
+        if dist2 < rsum * rsum || p.hist.bond.holds() {
             p.touching = true;
             touches.push(Touch {
                 pair: k as u32,
@@ -140,7 +141,12 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         t.inv = 1.0 / dist;
         let p = &pairs[t.pair as usize];
         let (r1, r2) = (radius[p.i as usize], radius[p.j as usize]);
-        t.scalar = law.pair_scalar(r1, r2, r1 + r2 - dist);
+        let un = r1 + r2 - dist;
+        t.scalar = if un < 0.0 && p.hist.bond.holds() {
+            p.hist.bond.law_scalar
+        } else {
+            law.pair_scalar(r1, r2, un)
+        };
     }
     // Pass 2: kinematics, law, accumulation (the branch vector is recomputed: cheaper than
     // storing it).

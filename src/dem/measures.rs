@@ -72,7 +72,8 @@ pub fn elastic_energy(sim: &Simulation) -> f64 {
 pub fn overlap_ratios(sim: &Simulation) -> (f64, f64) {
     let (mut sum, mut max, mut n) = (0.0, 0.0f64, 0usize);
     for p in sim.pairs().iter().filter(|p| p.touching) {
-        if let Some((g, _)) = sim.pair_geometry(p) {
+        // A bonded pair pulled apart has no overlap to count.
+        if let Some((g, _)) = sim.pair_geometry(p).filter(|(g, _)| g.overlap > 0.0) {
             let r = 2.0 * g.overlap / (g.r1 + g.r2);
             sum += r;
             max = max.max(r);

@@ -82,7 +82,7 @@ impl MomentMode {
     }
 }
 
-/// The five micro-parameters the calibration works on.
+/// The micro-parameters: the paper's five, and the cohesion of the bonds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MicroParams {
     /// Particle Young's modulus Ec [Pa].
@@ -95,6 +95,9 @@ pub struct MicroParams {
     pub rolling_strength: f64,
     /// Intergranular friction angle mu [deg]; |Ft| <= tan(mu) Fn.
     pub friction_deg: f64,
+    /// Cohesion C [Pa] of the fragile bonds formed on the contacts present at the end of the
+    /// isotropic compaction ([`crate::dem::contacts::Bond`]); 0: none (the paper's model).
+    pub cohesion_pa: f64,
 }
 
 impl MicroParams {
@@ -105,6 +108,7 @@ impl MicroParams {
         rolling_stiffness: 0.148,
         rolling_strength: 0.202,
         friction_deg: 30.387,
+        cohesion_pa: 0.0,
     };
 
     /// The defaults of the authors' CL script (`mcTriaxCL.py`, RESULTS.md).
@@ -114,6 +118,7 @@ impl MicroParams {
         rolling_stiffness: 0.13,
         rolling_strength: 0.13,
         friction_deg: 29.0,
+        cohesion_pa: 0.0,
     };
 
     /// Checks the ranges each law accepts; the message names the parameter and the range.
@@ -124,6 +129,7 @@ impl MicroParams {
             ("rolling_stiffness", self.rolling_stiffness),
             ("rolling_strength", self.rolling_strength),
             ("friction_deg", self.friction_deg),
+            ("cohesion_pa", self.cohesion_pa),
         ];
         for (name, v) in finite {
             if !v.is_finite() {
@@ -161,6 +167,12 @@ impl MicroParams {
             return Err(format!(
                 "rolling_strength (eta_m) must be >= 0, got {}",
                 self.rolling_strength
+            ));
+        }
+        if self.cohesion_pa < 0.0 {
+            return Err(format!(
+                "cohesion_pa must be >= 0, got {}",
+                self.cohesion_pa
             ));
         }
         if !(0.0..90.0).contains(&self.friction_deg) {

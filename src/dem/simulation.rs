@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use super::broadphase::NeighborList;
 use super::cell::PeriodicCell;
-use super::contacts::{ContactRecord, Pair};
+use super::contacts::{Bond, ContactRecord, Pair};
 use super::failure::{DemFailure, FailureReason};
 use super::forces::{self, ForcePass, StiffnessSums, Touch};
 use super::grains::Grains;
@@ -536,26 +536,75 @@ impl Simulation {
             + self.touches.capacity() * std::mem::size_of::<Touch>()
     }
 
-    /// Geometry of a pair at the current positions, or None when it does not overlap.
+    /// Geometry of a pair at the current positions, or None when it does not overlap and has
+    /// no bond holding it (a bonded pair pulled apart has a negative overlap and its bond's
+    /// law scalar).
     pub fn pair_geometry(&self, p: &Pair) -> Option<(PairGeometry, Vec3)> {
         let (i, j) = (p.i as usize, p.j as usize);
         let d = self.grains.pos[j] + self.cell.image_shift(p.image) - self.grains.pos[i];
         let (r1, r2) = (self.grains.radius[i], self.grains.radius[j]);
         let dist = d.norm();
         let un = r1 + r2 - dist;
-        if !(un > 0.0) {
+        let bonded = p.hist.bond.holds() && dist > 0.0;
+        if !(un > 0.0 || bonded) {
             return None;
         }
+        let law_scalar = if un > 0.0 {
+            self.law.pair_scalar(r1, r2, un)
+        } else {
+            p.hist.bond.law_scalar
+        };
         Some((
             PairGeometry {
                 normal: d * (1.0 / dist),
                 overlap: un,
                 r1,
                 r2,
-                law_scalar: self.law.pair_scalar(r1, r2, un),
+                law_scalar,
             },
             d,
         ))
+    }
+
+    /// Bonds every touching contact with cohesion `cohesion_pa` [Pa]: adhesion
+    /// `C min(R1, R2)^2` in tension and in shear (YADE `setCohesionNow` on `CohFrictMat`s
+    /// with `normalCohesion = shearCohesion = C`, `fragile`). Called once, at the end of the
+    /// isotropic compaction; a bond never re-forms after it breaks. Returns the bonds formed.
+    pub fn form_bonds(&mut self, cohesion_pa: f64) -> Result<usize, String> {
+        if !(cohesion_pa >= 0.0 && cohesion_pa.is_finite()) {
+            return Err(format!(
+                "cohesion must be >= 0 Pa and finite, got {cohesion_pa}"
+            ));
+        }
+        if cohesion_pa == 0.0 {
+            return Ok(0);
+        }
+        let mut formed = 0;
+        for k in 0..self.neighbors.pairs.len() {
+            let p = self.neighbors.pairs[k];
+            if !p.touching {
+                continue;
+            }
+            let Some((g, _)) = self.pair_geometry(&p) else {
+                continue;
+            };
+            let bond = Bond {
+                adhesion: cohesion_pa * g.r1.min(g.r2).powi(2),
+                law_scalar: g.law_scalar,
+            };
+            self.neighbors.pairs[k].hist.bond = bond;
+            formed += 1;
+        }
+        Ok(formed)
+    }
+
+    /// Contacts whose bond holds.
+    pub fn bond_count(&self) -> usize {
+        self.neighbors
+            .pairs
+            .iter()
+            .filter(|p| p.touching && p.hist.bond.holds())
+            .count()
     }
 
     /// Elastic energy stored in all touching contacts at the current positions [J].

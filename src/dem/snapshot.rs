@@ -7,7 +7,7 @@
 //! [`Simulation::canonicalize`] (the loading functions of `triaxial` end every loading step
 //! with it): a run restored there continues bit-identically to one that never stopped.
 
-use super::contacts::ContactHistory;
+use super::contacts::{Bond, ContactHistory};
 use super::laws::Law;
 use super::math::Vec3;
 use super::params::{LawKind, MicroParams, MomentMode, Settings};
@@ -221,6 +221,9 @@ impl Simulation {
         s.push_scalar("rolling_stiffness", "1", p.rolling_stiffness);
         s.push_scalar("rolling_strength", "1", p.rolling_strength);
         s.push_scalar("friction_deg", "deg", p.friction_deg);
+        if p.cohesion_pa != 0.0 {
+            s.push_scalar("cohesion_pa", "Pa", p.cohesion_pa);
+        }
         let st = &self.settings;
         s.push_scalar("damping", "1", st.damping);
         s.push_scalar("grain_density", "kg/m^3", st.grain_density_kg_m3);
@@ -356,6 +359,22 @@ impl Simulation {
             vec![nc],
             contacts.iter().map(|c| c.hist.twist_moment).collect(),
         );
+        // Bonds only where there are any: a state without cohesion has the bytes it had
+        // before bonds existed.
+        if contacts.iter().any(|c| c.hist.bond.holds()) {
+            s.push_f64(
+                "contact_bond_adhesion",
+                "N",
+                vec![nc],
+                contacts.iter().map(|c| c.hist.bond.adhesion).collect(),
+            );
+            s.push_f64(
+                "contact_bond_law_scalar",
+                "law's",
+                vec![nc],
+                contacts.iter().map(|c| c.hist.bond.law_scalar).collect(),
+            );
+        }
         s
     }
 
@@ -379,6 +398,7 @@ impl Simulation {
             rolling_stiffness: s.need_scalar("rolling_stiffness")?,
             rolling_strength: s.need_scalar("rolling_strength")?,
             friction_deg: s.need_scalar("friction_deg")?,
+            cohesion_pa: s.scalar("cohesion_pa").unwrap_or(0.0),
         };
         let interval = u32::try_from(s.need_counter("timestep_interval")?)
             .map_err(|_| "bad timestep_interval")?;
@@ -476,6 +496,13 @@ impl Simulation {
         let shear = unflat3(s.need_f64("contact_shear_force", &[nc, 3])?);
         let bend = unflat3(s.need_f64("contact_bend_moment", &[nc, 3])?);
         let twist = s.need_f64("contact_twist_moment", &[nc])?;
+        let bonds = match s.array("contact_bond_adhesion") {
+            None => None,
+            Some(_) => Some((
+                s.need_f64("contact_bond_adhesion", &[nc])?,
+                s.need_f64("contact_bond_law_scalar", &[nc])?,
+            )),
+        };
         let pairs = sim.pairs_mut();
         let mut o = 0usize;
         let mut last: Option<(i64, i64)> = None;
@@ -508,6 +535,10 @@ impl Simulation {
                 shear_force: shear[c],
                 bend_moment: bend[c],
                 twist_moment: twist[c],
+                bond: bonds.map_or(Bond::default(), |(a, l)| Bond {
+                    adhesion: a[c],
+                    law_scalar: l[c],
+                }),
             };
         }
         // The law is rebuilt from the stored parameters (set_friction_deg may have changed them).

@@ -287,7 +287,8 @@ fn set_servo(
 
 /// Isotropic compression to `sigma_c_pa` (confining stress, > 0) with all axes
 /// stress-controlled at the lateral rate cap, relaxed to the tolerances (YADE `stressMask=7`).
-/// Strains of the record are counted from the state at the call.
+/// Strains of the record are counted from the state at the call. With a cohesion in the
+/// parameters, the contacts at the end are bonded ([`Simulation::form_bonds`]).
 pub fn compact_isotropic(
     sim: &mut Simulation,
     sigma_c_pa: f64,
@@ -312,6 +313,9 @@ pub fn compact_isotropic(
     );
     let steps = relax(sim, tol)?;
     sim.canonicalize()?;
+    // The contacts present now are the ones cohesion bonds (YADE `setCohesionNow`).
+    let cohesion = sim.params().cohesion_pa;
+    sim.form_bonds(cohesion).map_err(|e| invalid(sim, e))?;
     let rec = record(sim, steps);
     check_overlap(sim, &rec, tol)?;
     Ok(rec)

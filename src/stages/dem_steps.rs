@@ -577,7 +577,7 @@ fn compact(
     e: &Ensemble,
     i: usize,
 ) -> (Outcome, Option<Simulation>) {
-    let params = setup::micro_params(&e.parameters[i]);
+    let params = setup::micro_params(cfg, &e.parameters[i]);
     let sim = setup::simulation(cfg, p, setup::law(cfg), setup::moment_mode(cfg), &params);
     let mut sim = match sim {
         Ok(s) => s,

@@ -196,9 +196,8 @@ pub fn check(
         refined_rmse: rmse_of(cfg, &h, last),
         base_total_energy,
         refined_total_energy,
-        refined_parameters: super::setup::PARAM_NAMES
-            .iter()
-            .map(|n| n.to_string())
+        refined_parameters: super::setup::param_name_strings(cfg)
+            .into_iter()
             .zip(r.parameters[i].iter().copied())
             .collect(),
     });

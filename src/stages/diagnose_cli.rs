@@ -78,10 +78,7 @@ pub fn synth_dem(
     seed: u64,
     out: &Path,
 ) -> Result<String> {
-    let names: Vec<String> = super::setup::PARAM_NAMES
-        .iter()
-        .map(|n| n.to_string())
-        .collect();
+    let names = super::setup::param_name_strings(cfg);
     let (theta, what) = match source {
         TwinSource::Particle(particle) => {
             let samples = super::sample::load(cfg)?;
@@ -94,14 +91,8 @@ pub fn synth_dem(
             (theta, format!("particle {particle}"))
         }
         TwinSource::Params(given) => {
-            let p = super::triax::parse_params(super::setup::law(cfg), given)?;
-            let theta = vec![
-                p.young_pa.log10(),
-                p.poisson,
-                p.rolling_stiffness,
-                p.rolling_strength,
-                p.friction_deg,
-            ];
+            let p = super::triax::parse_params(cfg, super::setup::law(cfg), given)?;
+            let theta = super::setup::particle_of(cfg, &p).map_err(Error::input)?;
             let prior = super::setup::prior(cfg)?;
             if let Some((n, x)) = prior
                 .params()

@@ -64,7 +64,7 @@ impl DiagnosableModel for DemModel<'_> {
             packing,
             setup::law(cfg),
             setup::moment_mode(cfg),
-            &setup::micro_params(theta),
+            &setup::micro_params(cfg, theta),
             cfg.config.experiment.steps,
         )
         .map_err(|e| DiagnoseError::Model(e.to_string()))?;
@@ -262,7 +262,7 @@ fn pooled_ensemble(
         }
     }
     let e = Ensemble::from_samples(
-        setup::PARAM_NAMES.iter().map(|n| n.to_string()).collect(),
+        setup::param_name_strings(cfg),
         params,
         unit,
         histories,

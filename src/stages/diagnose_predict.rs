@@ -229,7 +229,7 @@ fn dem_runs(
         &format!("N{grains} predict {label}"),
     );
     let results = map_longest_first(cfg.config.run.threads, particles.to_vec(), &[], &pb, |i| {
-        let params = setup::micro_params(&params[i]);
+        let params = setup::micro_params(cfg, &params[i]);
         match triax::run(other, &packing, law, mode, &params, steps) {
             Ok(run) => match run.failure {
                 Some((t, reason)) => Err(format!("loading step {t}: {reason}")),

@@ -22,10 +22,12 @@ pub struct RunFiles {
     pub sources: Vec<SourceFile>,
 }
 
+/// The ensemble's parameters as the figures show them, in ensemble order
+/// ([`super::setup::param_names`]).
 fn param_info(cfg: &Resolved) -> Vec<ParamInfo> {
     let p = &cfg.config.priors;
     let b = |x: &crate::config::PriorBounds| Some((x.lower, x.upper));
-    vec![
+    let mut info = vec![
         ParamInfo {
             name: "Ec".into(),
             unit: "Pa".into(),
@@ -59,7 +61,16 @@ fn param_info(cfg: &Resolved) -> Vec<ParamInfo> {
             log_axis: false,
             bounds: b(&p.friction_deg),
         },
-    ]
+    ];
+    if let Some(c) = &p.cohesion_pa {
+        info.push(ParamInfo {
+            name: "C".into(),
+            unit: "Pa".into(),
+            log_axis: false,
+            bounds: b(c),
+        });
+    }
+    info
 }
 
 /// Parameters in the figures' units (Ec in Pa rather than log10).

@@ -2,7 +2,7 @@
 //! with a low-discrepancy sequence, written to `<run>/sample/ensemble.h5`.
 
 use super::layout;
-use super::setup::{self, PARAM_NAMES, PARAM_UNITS};
+use super::setup;
 use crate::config::Resolved;
 use crate::error::{Error, Result};
 use crate::store::{Expect, Reader, Writer};
@@ -64,7 +64,7 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         .map_unit_samples(&unit)
         .map_err(|e| Error::failed(e.to_string()))?;
     let e = Ensemble {
-        names: PARAM_NAMES.iter().map(|s| s.to_string()).collect(),
+        names: setup::param_name_strings(cfg),
         unit,
         parameters,
         initial_log_weights,
@@ -85,7 +85,10 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
         &e.names,
         "parameter order of the columns",
     )?;
-    let units: Vec<String> = PARAM_UNITS.iter().map(|s| s.to_string()).collect();
+    let units: Vec<String> = setup::param_units(cfg)
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
     root.str_list("parameter_units", &units, "units of the columns")?;
     let flat = |m: &[Vec<f64>]| m.iter().flatten().cloned().collect::<Vec<f64>>();
     root.f64_array(

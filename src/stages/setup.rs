@@ -14,16 +14,42 @@ use crate::filter::{
 };
 use crate::packing::Packing;
 
-/// Names of the five micro-parameters, in ensemble order.
-pub const PARAM_NAMES: [&str; 5] = [
+/// Names of the paper's five micro-parameters, first in every ensemble, in this order.
+pub const BASE_PARAM_NAMES: [&str; 5] = [
     "log10_young_pa",
     "poisson",
     "rolling_stiffness",
     "rolling_strength",
     "friction_deg",
 ];
-/// Units of the parameters as sampled.
-pub const PARAM_UNITS: [&str; 5] = ["log10(Pa)", "1", "1", "1", "deg"];
+/// Units of the base parameters as sampled.
+const BASE_PARAM_UNITS: [&str; 5] = ["log10(Pa)", "1", "1", "1", "deg"];
+/// The cohesion of the bonds, a parameter of the ensemble when `priors.cohesion_pa` is given.
+pub const COHESION: &str = "cohesion_pa";
+
+/// Names of the ensemble's parameters: the base five, then the mechanisms' parameters the
+/// configuration calibrates (their priors given).
+pub fn param_names(cfg: &Resolved) -> Vec<&'static str> {
+    let mut names = BASE_PARAM_NAMES.to_vec();
+    if cfg.config.priors.cohesion_pa.is_some() {
+        names.push(COHESION);
+    }
+    names
+}
+
+/// [`param_names`] as owned strings (for files and results).
+pub fn param_name_strings(cfg: &Resolved) -> Vec<String> {
+    param_names(cfg).iter().map(|s| s.to_string()).collect()
+}
+
+/// Units of [`param_names`], in the same order.
+pub fn param_units(cfg: &Resolved) -> Vec<&'static str> {
+    let mut units = BASE_PARAM_UNITS.to_vec();
+    if cfg.config.priors.cohesion_pa.is_some() {
+        units.push("Pa");
+    }
+    units
+}
 
 pub fn law(cfg: &Resolved) -> LawKind {
     match cfg.config.dem.contact_law {
@@ -70,28 +96,67 @@ pub fn rates(cfg: &Resolved) -> LoadingRates {
     }
 }
 
-/// A particle's parameter vector (ensemble order) as the engine's parameters.
-pub fn micro_params(theta: &[f64]) -> MicroParams {
+/// A particle's parameters as the engine's, read by name ([`param_names`]); a parameter
+/// the ensemble does not calibrate takes its fixed value from `dem` (the cohesion).
+pub fn micro_params(cfg: &Resolved, theta: &[f64]) -> MicroParams {
+    named_micro_params(&param_names(cfg), theta, cfg.config.dem.cohesion_pa)
+}
+
+/// [`micro_params`] for parameters named `names` (a stored ensemble's own names). A base
+/// parameter missing from `names` is NaN, which the engine refuses with its name.
+pub fn named_micro_params(names: &[&str], theta: &[f64], cohesion_pa: f64) -> MicroParams {
+    let get = |name: &str| {
+        names
+            .iter()
+            .position(|n| *n == name)
+            .and_then(|k| theta.get(k).copied())
+    };
     MicroParams {
-        young_pa: 10f64.powf(theta[0]),
-        poisson: theta[1],
-        rolling_stiffness: theta[2],
-        rolling_strength: theta[3],
-        friction_deg: theta[4],
+        young_pa: 10f64.powf(get("log10_young_pa").unwrap_or(f64::NAN)),
+        poisson: get("poisson").unwrap_or(f64::NAN),
+        rolling_stiffness: get("rolling_stiffness").unwrap_or(f64::NAN),
+        rolling_strength: get("rolling_strength").unwrap_or(f64::NAN),
+        friction_deg: get("friction_deg").unwrap_or(f64::NAN),
+        cohesion_pa: get(COHESION).unwrap_or(cohesion_pa),
     }
+}
+
+/// A parameter set as a particle of the configuration's ensemble, by name (the inverse of
+/// [`micro_params`]). A cohesion the ensemble does not calibrate must be `dem.cohesion_pa`.
+pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f64>, String> {
+    let names = param_names(cfg);
+    if !names.contains(&COHESION) && p.cohesion_pa != cfg.config.dem.cohesion_pa {
+        return Err(format!(
+            "C = {} Pa: this configuration fixes the cohesion at dem.cohesion_pa = {} Pa; \
+             set dem.cohesion_pa (or give priors.cohesion_pa to calibrate it)",
+            p.cohesion_pa, cfg.config.dem.cohesion_pa
+        ));
+    }
+    Ok(names
+        .iter()
+        .map(|n| match *n {
+            "log10_young_pa" => p.young_pa.log10(),
+            "poisson" => p.poisson,
+            "rolling_stiffness" => p.rolling_stiffness,
+            "rolling_strength" => p.rolling_strength,
+            "friction_deg" => p.friction_deg,
+            _ => p.cohesion_pa,
+        })
+        .collect())
 }
 
 /// The prior of the configuration, in ensemble order.
 pub fn prior(cfg: &Resolved) -> Result<Prior> {
     let p = &cfg.config.priors;
-    let bounds = [
+    let mut bounds = vec![
         &p.log10_young_pa,
         &p.poisson,
         &p.rolling_stiffness,
         &p.rolling_strength,
         &p.friction_deg,
     ];
-    let params = PARAM_NAMES
+    bounds.extend(p.cohesion_pa.as_ref());
+    let params = param_names(cfg)
         .iter()
         .zip(bounds)
         .map(|(name, b)| ParamPrior {
@@ -218,4 +283,39 @@ pub fn apply_density_band(
     )?;
     sim.set_density_scaling(f)?;
     Ok(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_are_read_by_name_in_any_order() {
+        let names = [
+            COHESION,
+            "friction_deg",
+            "rolling_strength",
+            "rolling_stiffness",
+            "poisson",
+            "log10_young_pa",
+        ];
+        let p = named_micro_params(&names, &[5e4, 30.0, 0.2, 0.1, 0.25, 9.0], 7.0);
+        assert_eq!(
+            (
+                p.young_pa,
+                p.poisson,
+                p.rolling_stiffness,
+                p.rolling_strength
+            ),
+            (1e9, 0.25, 0.1, 0.2)
+        );
+        assert_eq!((p.friction_deg, p.cohesion_pa), (30.0, 5e4));
+        // Not calibrated: the fixed cohesion.
+        let p = named_micro_params(&BASE_PARAM_NAMES, &[9.0, 0.25, 0.1, 0.2, 30.0], 7.0);
+        assert_eq!(p.cohesion_pa, 7.0);
+        // A base parameter missing from the names is refused by the engine, by name.
+        let p = named_micro_params(&BASE_PARAM_NAMES[..4], &[9.0, 0.25, 0.1, 0.2], 0.0);
+        let e = p.validate(LawKind::Cl).unwrap_err();
+        assert!(e.contains("friction"), "{e}");
+    }
 }

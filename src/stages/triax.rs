@@ -25,6 +25,9 @@ pub struct TriaxRun {
     pub density_scaling: f64,
     /// Inertial number of the axial loading, `rate d_mean sqrt(rho_scaled / sigma_c)`.
     pub inertial_number: f64,
+    /// Cohesive bonds holding after the compaction, then after each loading step (empty
+    /// without cohesion).
+    pub bonds: Vec<usize>,
 }
 
 /// The law (`--law`, else the configuration's) and its parameters from `--param` arguments.
@@ -37,15 +40,17 @@ pub fn law_and_params(
         Some(l) => LawKind::parse(l).map_err(Error::input)?,
         None => setup::law(cfg),
     };
-    Ok((law, parse_params(law, given)?))
+    Ok((law, parse_params(cfg, law, given)?))
 }
 
-/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, or the ensemble names).
-pub fn parse_params(law: LawKind, given: &[String]) -> Result<MicroParams> {
+/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, C, or the ensemble names)
+/// over YADE's set for `law`, with the configuration's `dem.cohesion_pa`.
+pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<MicroParams> {
     let mut p = match law {
         LawKind::Cl => MicroParams::YADE_CL,
         LawKind::Hm => MicroParams::YADE_HM,
     };
+    p.cohesion_pa = cfg.config.dem.cohesion_pa;
     for g in given {
         let (k, v) = g.split_once('=').ok_or_else(|| {
             Error::input(format!(
@@ -65,10 +70,11 @@ pub fn parse_params(law: LawKind, given: &[String]) -> Result<MicroParams> {
             "mu" | "friction_deg" => p.friction_deg = v,
             "beta_m" | "rolling_stiffness" => p.rolling_stiffness = v,
             "eta_m" | "rolling_strength" => p.rolling_strength = v,
+            "C" | "cohesion_pa" => p.cohesion_pa = v,
             other => {
                 return Err(Error::input(format!(
-                    "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m or eta_m"
-                )))
+                "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m, eta_m or C"
+            )))
             }
         }
     }
@@ -116,12 +122,22 @@ pub fn run(
         failure: None,
         density_scaling,
         inertial_number,
+        bonds: Vec::new(),
     };
+    let cohesive = params.cohesion_pa > 0.0;
+    if cohesive {
+        out.bonds.push(sim.bond_count());
+    }
     let d_eps = cfg.config.experiment.axial_strain_per_step;
     for t in 1..=steps {
         let t1 = Instant::now();
         match triaxial::shear_increment(&mut sim, d_eps, sigma, &rates, &tol) {
-            Ok(r) => out.steps.push((r, t1.elapsed().as_secs_f64())),
+            Ok(r) => {
+                out.steps.push((r, t1.elapsed().as_secs_f64()));
+                if cohesive {
+                    out.bonds.push(sim.bond_count());
+                }
+            }
             Err(e) => {
                 out.failure = Some((t, e.to_string()));
                 break;
@@ -193,6 +209,7 @@ pub fn summary(run: &TriaxRun) -> serde_json::Value {
         "shear_dem_steps": run.steps.iter().map(|(r, _)| r.dem_steps).sum::<u64>(),
         "shear_wall_s": run.steps.iter().map(|(_, w)| w).sum::<f64>(),
         "failure": run.failure.as_ref().map(|(t, why)| json!({"loading_step": t, "reason": why})),
+        "bonds": (!run.bonds.is_empty()).then_some(&run.bonds),
     })
 }
 

@@ -51,6 +51,16 @@ pub fn scratch(edit: impl FnOnce(String) -> String) -> tempfile::TempDir {
     dir
 }
 
+/// A small run: 200 grains, 4 particles, 2 loading steps.
+pub const SMALL_RUN: &[&str] = &[
+    "--set",
+    "packings.grains=[200]",
+    "--set",
+    "filter.particles=4",
+    "--set",
+    "experiment.steps=2",
+];
+
 /// Run demcal in `dir` with `args`.
 pub fn demcal(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_demcal"))

@@ -17,10 +17,15 @@
 //!   eta = 0 (`if (MomentMax > 0)`). In [`MomentMode::Scaled`] (demcal's default) the moments
 //!   follow the CL definitions with the current Mindlin `ks`: `kr = ktw = beta_m ks R1 R2`, both
 //!   capped at `eta_m min(R1, R2) Fn`.
+//! - cohesive bonds (demcal's, YADE's HM has none): the rules of CL's `CohFrictMat` bonds
+//!   (adhesion `C min(R1, R2)^2` in tension and in shear, fragile). A bonded pair pulled apart
+//!   is a linear spring with the Hertz and Mindlin tangent stiffnesses it had when the bond
+//!   formed (`kn = 2 E* a_b`, `ks = 4 G/(2 - nu) a_b`, `a_b` the contact radius then), since the
+//!   Hertz stiffness vanishes at zero overlap. Moment caps use |Fn|, as YADE's cohesive law.
 
 use super::{
-    cap_length, carry_in_plane, elastic_plastic_moments, spring_dissipation, ContactLaw,
-    ContactResponse, PairGeometry, PairMotion,
+    breaks_in_tension, carry_in_plane, elastic_plastic_moments, slip_with_bond, spring_dissipation,
+    ContactLaw, ContactResponse, PairGeometry, PairMotion,
 };
 use crate::dem::contacts::ContactHistory;
 use crate::dem::params::{MicroParams, MomentMode};
@@ -68,13 +73,13 @@ impl HertzMindlin {
     fn moment_constants(&self, g: &PairGeometry, ks: f64, fn_: f64) -> (f64, f64, f64, f64) {
         match self.moment_mode {
             MomentMode::YadeCompatible => {
-                let cap = self.eta_m * 0.5 * (g.r1 + g.r2) * fn_;
+                let cap = self.eta_m * 0.5 * (g.r1 + g.r2) * fn_.abs();
                 let cap = if cap > 0.0 { cap } else { f64::INFINITY };
                 (self.beta_m, self.beta_m, cap, f64::INFINITY)
             }
             MomentMode::Scaled => {
                 let kr = self.beta_m * ks * g.r1 * g.r2;
-                let cap = self.eta_m * g.r1.min(g.r2) * fn_;
+                let cap = self.eta_m * g.r1.min(g.r2) * fn_.abs();
                 (kr, kr, cap, cap)
             }
         }
@@ -95,12 +100,18 @@ impl ContactLaw for HertzMindlin {
         h: &mut ContactHistory,
     ) -> ContactResponse {
         let n = g.normal;
+        // For a bonded pair pulled apart, `a` is the contact radius when the bond formed.
         let a = g.law_scalar;
-        let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
+        let fn_ = self.normal_force(g);
+        if breaks_in_tension(fn_, &h.bond) {
+            *h = ContactHistory::default();
+            return ContactResponse::default();
+        }
         let kn = 2.0 * self.e_star * a;
         let ks = self.shear_coeff * a;
         let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let slip_dissipated = if cap_length(&mut fs, fn_ * self.tan_friction) {
+        let (slipped, fn_) = slip_with_bond(&mut fs, fn_, self.tan_friction, &mut h.bond);
+        let slip_dissipated = if slipped {
             spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
         } else {
             0.0
@@ -121,8 +132,14 @@ impl ContactLaw for HertzMindlin {
         }
     }
 
+    #[inline(always)]
     fn normal_force(&self, g: &PairGeometry) -> f64 {
-        4.0 / 3.0 * self.e_star * g.law_scalar * g.overlap
+        if g.overlap >= 0.0 {
+            4.0 / 3.0 * self.e_star * g.law_scalar * g.overlap
+        } else {
+            // A bond's tension: the tangent stiffness at formation.
+            2.0 * self.e_star * g.law_scalar * g.overlap
+        }
     }
 
     fn elastic_energy(&self, g: &PairGeometry, h: &ContactHistory) -> f64 {
@@ -130,9 +147,10 @@ impl ContactLaw for HertzMindlin {
         // Tangential and moments: F^2/(2k) with the current tangent stiffnesses (YADE integrates
         // the tangential energy incrementally instead; both agree while ks changes slowly).
         let a = g.law_scalar;
-        let fn_ = 4.0 / 3.0 * self.e_star * a * g.overlap;
+        let fn_ = self.normal_force(g);
         let ks = self.shear_coeff * a;
-        let mut e = 0.4 * fn_ * g.overlap;
+        // Hertz: 2/5 Fn un; a bond's linear tension: Fn un / 2.
+        let mut e = if g.overlap >= 0.0 { 0.4 } else { 0.5 } * fn_ * g.overlap;
         if ks > 0.0 {
             e += 0.5 * h.shear_force.norm2() / ks;
         }

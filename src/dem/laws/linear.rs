@@ -1,4 +1,5 @@
-//! CL: the classical linear law with rolling and twisting resistance, without cohesion.
+//! CL: the classical linear law with rolling and twisting resistance, and the optional fragile
+//! cohesive bonds of YADE's `CohFrictMat`.
 //!
 //! Matches YADE 2023.02a `Ip2_CohFrictMat_CohFrictMat_CohFrictPhys::go` and
 //! `Law2_ScGeom6D_CohFrictPhys_CohesionMoment::go` (pkg/dem/CohesiveFrictionalContactLaw.cpp)
@@ -7,16 +8,19 @@
 //! - `kn = 2 E R1 R2 / (R1 + R2)` (YADE: harmonic average `2 Ea Da Eb Db / (Ea Da + Eb Db)`);
 //! - `ks = nu kn` (nu is the ks/kn ratio, YADE's `poisson` as this Ip2 reads it);
 //! - `kr = ktw = beta_m ks R1 R2` (`alphaKr`, `alphaKtw`);
-//! - `Fn = kn un`; tension breaks the contact (fragile, no adhesion), which the engine does
-//!   by dropping pairs that stop overlapping;
+//! - `Fn = kn un`; without a bond, tension ends the contact, which the engine does by dropping
+//!   pairs that stop overlapping; a bonded pair (`isCohesive=True`, `setCohesionNow` at the end
+//!   of the compaction) holds tension up to its adhesion `C min(R1, R2)^2`, and its shear
+//!   strength is adhesion + `tan(mu) Fn`; exceeding either breaks the bond for good
+//!   ([`super::slip_with_bond`], [`super::breaks_in_tension`]);
 //! - incremental tangential force `Fs <- rotate(Fs) - ks dus`, capped at `tan(mu) Fn`;
 //! - incremental bending `Mb <- rotate(Mb) - kr dtheta_bend`, twisting `Mt <- Mt - ktw
-//!   dtheta_twist`, each capped at `eta_m min(R1, R2) Fn` (`maxRollPl = min(etaRoll Da,
-//!   etaRoll Db)`, `maxTwistPl` likewise).
+//!   dtheta_twist`, each capped at `eta_m min(R1, R2) |Fn|` (`maxRollPl = min(etaRoll Da,
+//!   etaRoll Db)`, `maxTwistPl` likewise; YADE takes the norm of the normal force).
 
 use super::{
-    cap_length, carry_in_plane, elastic_plastic_moments, spring_dissipation, ContactLaw,
-    ContactResponse, PairGeometry, PairMotion,
+    breaks_in_tension, carry_in_plane, elastic_plastic_moments, slip_with_bond, spring_dissipation,
+    ContactLaw, ContactResponse, PairGeometry, PairMotion,
 };
 use crate::dem::contacts::ContactHistory;
 use crate::dem::params::MicroParams;
@@ -71,10 +75,16 @@ impl ContactLaw for LinearMoment {
         let n = g.normal;
         let kn = g.law_scalar;
         let ks = self.stiffness_ratio * kn;
+        // Negative only for a bonded pair pulled apart.
         let fn_ = kn * g.overlap;
+        if breaks_in_tension(fn_, &h.bond) {
+            *h = ContactHistory::default();
+            return ContactResponse::default();
+        }
         // Tangential force: carry with the contact frame, add the elastic increment, cap.
         let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let slip_dissipated = if cap_length(&mut fs, fn_ * self.tan_friction) {
+        let (slipped, fn_) = slip_with_bond(&mut fs, fn_, self.tan_friction, &mut h.bond);
+        let slip_dissipated = if slipped {
             spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
         } else {
             0.0
@@ -83,7 +93,7 @@ impl ContactLaw for LinearMoment {
         // Moments (always on for CL: always_use_moment_law).
         let kr = self.beta_m * ks * g.r1 * g.r2;
         let ktw = kr;
-        let m_max = self.eta_m * g.r1.min(g.r2) * fn_;
+        let m_max = self.eta_m * g.r1.min(g.r2) * fn_.abs();
         let moment_dissipated = elastic_plastic_moments(h, n, m, kr, ktw, m_max, m_max);
         ContactResponse {
             force: n * fn_ + fs,
@@ -108,7 +118,7 @@ impl ContactLaw for LinearMoment {
         let ks = self.stiffness_ratio * kn;
         let kr = self.beta_m * ks * g.r1 * g.r2;
         let fn_ = kn * g.overlap;
-        let mut e = 0.5 * fn_ * g.overlap;
+        let mut e = 0.5 * fn_ * g.overlap; // also a bond's tension: kn un^2 / 2
         if ks > 0.0 {
             e += 0.5 * h.shear_force.norm2() / ks;
         }

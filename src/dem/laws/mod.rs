@@ -16,7 +16,7 @@ pub mod linear;
 pub use hertz_mindlin::HertzMindlin;
 pub use linear::LinearMoment;
 
-use super::contacts::ContactHistory;
+use super::contacts::{Bond, ContactHistory};
 use super::math::Vec3;
 use super::params::{LawKind, MicroParams, MomentMode};
 
@@ -124,17 +124,12 @@ pub fn cap_length(v: &mut Vec3, max: f64) -> bool {
     }
 }
 
-/// Energy a spring of stiffness `k` dissipated in a step where its force went from `old` to
-/// `new` while the relative displacement grew by `du` (force law `new = old - k du` when
-/// elastic): stored energy lost, `(|old|^2 - |new|^2)/(2k)`, plus the work done on it,
-/// `-(old + new).du/2` (trapezoidal, with the forces actually applied). Zero for an elastic
-/// step; the plastic work at the Coulomb or moment limit otherwise.
-#[inline(always)]
 /// The incremental elastic-plastic rolling and twisting moments both laws share (YADE
 /// `Law2_ScGeom6D_CohFrictPhys_CohesionMoment` and `Law2_ScGeom_MindlinPhys_Mindlin` with
 /// moments): the bending moment is carried in the contact plane and grows by -kr times the
 /// relative bending rotation, the twisting moment by -ktw times the twist, each capped at its
 /// limit (`f64::INFINITY`: uncapped). Updates `h`; returns the energy the caps dissipated.
+#[inline(always)]
 pub fn elastic_plastic_moments(
     h: &mut ContactHistory,
     n: Vec3,
@@ -168,6 +163,42 @@ pub fn elastic_plastic_moments(
     dissipated
 }
 
+/// Coulomb slip of a contact that may carry a bond (YADE
+/// `Law2_ScGeom6D_CohFrictPhys_CohesionMoment::go`, `fragile`): caps the trial tangential
+/// force `fs` at `max(0, adhesion + tan(mu) Fn)`. When that is exceeded a holding bond breaks
+/// and the cap falls to the frictional `max(0, tan(mu) Fn)`; a pair in tension then gets no
+/// normal force in this step (YADE zeroes it). Returns whether the contact slipped and the
+/// normal force to apply. Without a bond (`Fn >= 0`, adhesion 0) this is [`cap_length`] at
+/// `tan(mu) Fn`, to the bit.
+#[inline(always)]
+pub fn slip_with_bond(fs: &mut Vec3, fn_: f64, tan_friction: f64, bond: &mut Bond) -> (bool, f64) {
+    let cap = (bond.adhesion + fn_ * tan_friction).max(0.0);
+    if fs.norm2() <= cap * cap {
+        return (false, fn_);
+    }
+    let cap = if bond.holds() {
+        *bond = Bond::default();
+        (fn_ * tan_friction).max(0.0)
+    } else {
+        cap
+    };
+    cap_length(fs, cap);
+    (true, fn_.max(0.0))
+}
+
+/// Whether a bonded pair pulled apart (`Fn < 0`) has exceeded its bond's tensile strength;
+/// the contact is then gone (YADE's `return false`): the caller clears its history.
+#[inline(always)]
+pub fn breaks_in_tension(fn_: f64, bond: &Bond) -> bool {
+    fn_ < 0.0 && -fn_ > bond.adhesion
+}
+
+/// Energy a spring of stiffness `k` dissipated in a step where its force went from `old` to
+/// `new` while the relative displacement grew by `du` (force law `new = old - k du` when
+/// elastic): stored energy lost, `(|old|^2 - |new|^2)/(2k)`, plus the work done on it,
+/// `-(old + new).du/2` (trapezoidal, with the forces actually applied). Zero for an elastic
+/// step; the plastic work at the Coulomb or moment limit otherwise.
+#[inline(always)]
 pub fn spring_dissipation(old: Vec3, new: Vec3, du: Vec3, k: f64) -> f64 {
     if k > 0.0 {
         (old.norm2() - new.norm2()) / (2.0 * k) - (old + new).dot(du) * 0.5

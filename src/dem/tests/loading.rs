@@ -9,12 +9,7 @@ use crate::dem::simulation::Simulation;
 use crate::dem::snapshot::Snapshot;
 use crate::dem::triaxial::{self, LoadingRates, Tolerances};
 
-fn tol() -> Tolerances {
-    Tolerances {
-        step_budget: 100_000,
-        ..Tolerances::default()
-    }
-}
+use super::support::long_budget as tol;
 
 #[test]
 fn servo_compacts_isotropically_to_sigma_c_within_tolerance() {

@@ -1,5 +1,6 @@
 //! Physics tests of the engine (issue 3 and issue 8 lists).
 
+mod cohesion;
 mod loading;
 mod packings;
 mod pair_contacts;

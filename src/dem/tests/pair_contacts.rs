@@ -1,10 +1,10 @@
 //! Two-sphere tests: head-on collisions (CL period and restitution, HM force law and contact
 //! time), Coulomb sliding, rigid rotation of a loaded pair, rolling and twisting moments.
 
-use super::support::{pair_sim, undamped};
+use super::support::{kinematic_pair, pair_sim, undamped};
 use crate::dem::laws::{HertzMindlin, Law};
 use crate::dem::math::Vec3;
-use crate::dem::params::{LawKind, MicroParams, MomentMode, Settings};
+use crate::dem::params::{LawKind, MicroParams, MomentMode};
 use crate::dem::simulation::Simulation;
 
 const R: f64 = 1e-3;
@@ -45,6 +45,7 @@ fn cl_head_on_collision_lasts_half_a_period_with_restitution_one() {
         rolling_stiffness: 0.1,
         rolling_strength: 0.1,
         friction_deg: 30.0,
+        cohesion_pa: 0.0,
     };
     let kn = 2.0 * p.young_pa * R * R / (2.0 * R);
     let m = 2650.0 * 4.0 / 3.0 * std::f64::consts::PI * R.powi(3);
@@ -67,6 +68,7 @@ fn hm_force_follows_hertz_and_collision_lasts_the_hertz_time() {
         rolling_stiffness: 0.0,
         rolling_strength: 0.0,
         friction_deg: 30.0,
+        cohesion_pa: 0.0,
     };
     let law = HertzMindlin::new(&p, MomentMode::Scaled);
     let kno = law.kno(R, R);
@@ -123,22 +125,6 @@ fn hm_force_follows_hertz_and_collision_lasts_the_hertz_time() {
     assert!((e - 1.0).abs() < 1e-3, "restitution {e}");
 }
 
-/// A pair held kinematically: masses so large that contact forces do not move the grains.
-fn kinematic_pair(kind: LawKind, p: &MicroParams, mode: MomentMode, overlap: f64) -> Simulation {
-    let s = Settings {
-        damping: 0.0,
-        density_scaling: 1e15,
-        ..Settings::default()
-    };
-    let x = [
-        Vec3::new(0.5, 0.5, 0.5),
-        Vec3::new(0.5, 0.5, 0.5 + 2.0 * R - overlap),
-    ];
-    let mut sim = pair_sim(kind, p, mode, s, [R, R], x);
-    sim.set_fixed_dt(Some(1e-4)).unwrap();
-    sim
-}
-
 #[test]
 fn oblique_contact_slides_at_exactly_tan_mu_times_fn() {
     for kind in [LawKind::Cl, LawKind::Hm] {
@@ -148,6 +134,7 @@ fn oblique_contact_slides_at_exactly_tan_mu_times_fn() {
             rolling_stiffness: 0.0,
             rolling_strength: 0.0,
             friction_deg: 20.0,
+            cohesion_pa: 0.0,
         };
         let mut sim = kinematic_pair(kind, &p, MomentMode::Scaled, 1e-6);
         let v = Vec3::new(1e-4, 0.0, 0.0);
@@ -192,6 +179,7 @@ fn rigid_rotation_of_a_loaded_pair_carries_the_tangential_force_without_spurious
             rolling_stiffness: 0.0,
             rolling_strength: 0.0,
             friction_deg: 40.0,
+            cohesion_pa: 0.0,
         };
         let un = 2e-6;
         let mut sim = kinematic_pair(kind, &p, MomentMode::Scaled, un);
@@ -264,6 +252,7 @@ fn rolling_and_twisting_moments_grow_with_their_stiffness_and_cap_at_the_eta_lim
         rolling_stiffness: 0.2,
         rolling_strength: 0.05,
         friction_deg: 30.0,
+        cohesion_pa: 0.0,
     };
     let un = 1e-6;
     for (kind, mode) in [

@@ -73,6 +73,7 @@ pub fn soft_cl() -> MicroParams {
         rolling_stiffness: 0.1,
         rolling_strength: 0.1,
         friction_deg: 25.0,
+        cohesion_pa: 0.0,
     }
 }
 
@@ -107,6 +108,7 @@ pub fn compacted_hm() -> Simulation {
             rolling_stiffness: 0.148e-3,
             rolling_strength: 0.2,
             friction_deg: 30.0,
+            cohesion_pa: 0.0,
         };
         let mut sim = Simulation::from_packing(
             &pack,
@@ -135,4 +137,34 @@ fn compact_dense(sim: &mut Simulation) {
     sim.set_friction_deg(mu).unwrap();
     triaxial::compact_isotropic(sim, 1e5, &LoadingRates::default(), &tol)
         .expect("compaction converges");
+}
+
+/// Two 1 mm spheres along z at `overlap`, held kinematically: masses so large that contact
+/// forces do not move the grains (a test drives their velocities); time step 1e-4 s.
+pub fn kinematic_pair(
+    kind: LawKind,
+    p: &MicroParams,
+    mode: MomentMode,
+    overlap: f64,
+) -> Simulation {
+    let s = Settings {
+        damping: 0.0,
+        density_scaling: 1e15,
+        ..Settings::default()
+    };
+    let x = [
+        Vec3::new(0.5, 0.5, 0.5),
+        Vec3::new(0.5, 0.5, 0.5 + 2.0 * 1e-3 - overlap),
+    ];
+    let mut sim = pair_sim(kind, p, mode, s, [1e-3, 1e-3], x);
+    sim.set_fixed_dt(Some(1e-4)).unwrap();
+    sim
+}
+
+/// Quasi-static tolerances with a generous step budget for the small test packings.
+pub fn long_budget() -> Tolerances {
+    Tolerances {
+        step_budget: 100_000,
+        ..Tolerances::default()
+    }
 }

@@ -477,9 +477,8 @@ fn result(
     let best = BestParticle {
         iteration: r.iteration,
         particle: i,
-        parameters: setup::PARAM_NAMES
-            .iter()
-            .map(|n| n.to_string())
+        parameters: setup::param_name_strings(cfg)
+            .into_iter()
             .zip(r.parameters[i].iter().copied())
             .collect(),
         ln_likelihood: r.ln_likelihood[i],
@@ -535,7 +534,7 @@ fn identification(
     Ok(
         crate::filter::iterate::linearised_posterior(&samples, &scores, curves)
             .ok()
-            .map(|lin| crate::filter::identify::identify(&lin, &setup::PARAM_NAMES)),
+            .map(|lin| crate::filter::identify::identify(&lin, &setup::param_names(cfg))),
     )
 }
 

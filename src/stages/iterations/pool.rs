@@ -322,7 +322,8 @@ pub fn write_posterior(
     let w = Writer::create(&path, &crate::stages::header(cfg, STAGE, &key)?)?;
     let root = w.root();
     let n: usize = records.iter().map(|r| r.particles()).sum();
-    let d = setup::PARAM_NAMES.len();
+    let names = setup::param_name_strings(cfg);
+    let d = names.len();
     root.u64_attr("grains", grains as u64)?;
     root.u64_attr("iterations", records.len() as u64)?;
     root.u64_attr("particles", n as u64)?;
@@ -331,7 +332,6 @@ pub fn write_posterior(
     root.f64_attr("tempering_exponent", beta)?;
     root.f64_attr("ess", post.ess)?;
     root.f64_attr("log_evidence", post.log_evidence)?;
-    let names: Vec<String> = setup::PARAM_NAMES.iter().map(|s| s.to_string()).collect();
     root.str_list("parameter_names", &names, "parameter order of the columns")?;
     let col = |f: &dyn Fn(&PassRecord, usize) -> f64| -> Vec<f64> {
         records
