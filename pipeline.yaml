@@ -57,7 +57,7 @@ dem:
   unbalanced_tolerance: 1.0e-3          # a loading step is relaxed below this unbalanced force ratio
   stress_tolerance: 1.0e-3              # ... and this relative error of the controlled stresses
   strain_rate_per_s: 0.1                # axial strain rate cap (lateral: 10x)
-  servo_cell_mass_factor: 1.0           # cell mass / grain mass of the servo (YADE: 1; 0.1: ~22 % fewer DEM steps)
+  servo_cell_mass_factor: 1.0           # cell mass / grain mass of the servo (YADE: 1; 0.1 takes fewer DEM steps but raises the peak: docs/performance.md)
   step_budget: 200000                   # DEM steps per loading step before it is declared failed
   mean_overlap_bound: 0.05              # mean overlap / mean pair radius beyond which a particle is invalid
   preparation_friction_factor: 0.75     # densification: friction x this at each equilibrium

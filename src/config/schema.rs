@@ -248,8 +248,9 @@ pub struct Dem {
     pub stress_tolerance: f64,
     /// Axial strain rate cap during shear, 1/s (lateral cap: 10x).
     pub strain_rate_per_s: f64,
-    /// Mass of the servo-controlled cell over the grains' mass (YADE PeriTriaxController: 1;
-    /// 0.1 relaxes each loading step in about a quarter fewer DEM steps).
+    /// Mass of the servo-controlled cell over the grains' mass (YADE PeriTriaxController: 1).
+    /// 0.1 relaxes each loading step in 1.3-1.45x fewer DEM steps but raises the peak stress
+    /// ratio beyond YADE's seed scatter (docs/performance.md): it changes the physics.
     pub servo_cell_mass_factor: f64,
     /// DEM steps after which a loading step without equilibrium is declared failed.
     pub step_budget: u64,
