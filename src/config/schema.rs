@@ -514,6 +514,27 @@ pub struct ProposalSettings {
     /// The posterior component's sd as a multiple of the linearised posterior's.
     pub posterior_spread: f64,
     pub posterior_from_ess: f64,
+    /// Where the posterior component's Gaussian is centred: `gauss_newton` (the
+    /// linearisation's step) or `pooled_mean` (the pooled particles' weighted mean).
+    #[serde(skip_serializing_if = "PosteriorCentre::is_gauss_newton")]
+    pub posterior_centre: PosteriorCentre,
+}
+
+/// The centre of the posterior component (`filter.proposal.posterior_centre`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PosteriorCentre {
+    #[default]
+    GaussNewton,
+    PooledMean,
+}
+
+impl PosteriorCentre {
+    /// The default: kept out of the serialised configuration, so that run directories made
+    /// before the key existed keep their input keys.
+    fn is_gauss_newton(&self) -> bool {
+        *self == PosteriorCentre::GaussNewton
+    }
 }
 
 impl Default for ProposalSettings {
@@ -527,6 +548,7 @@ impl Default for ProposalSettings {
             posterior_share: 0.75,
             posterior_spread: 1.5,
             posterior_from_ess: 2.0,
+            posterior_centre: PosteriorCentre::GaussNewton,
         }
     }
 }

@@ -39,7 +39,9 @@
 use serde::{Deserialize, Serialize};
 
 use super::linalg::{ess_of_log_weights, log_sum_exp};
-use super::mixture::{posterior_kde, split_particles, Component, Mixture, PosteriorShare, Role};
+use super::mixture::{
+    posterior_kde, split_particles, weighted_logit_mean, Component, Mixture, PosteriorShare, Role,
+};
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
 
@@ -395,7 +397,12 @@ fn with_posterior(
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
     let gaussian = lin.and_then(|l| {
         let cov: Vec<f64> = l.cov.iter().map(|c| c * p.spread * p.spread).collect();
-        KdeProposal::gaussian(&l.mean, &cov, rule.kde.defensive_fraction).ok()
+        let mean = if p.at_pooled_mean {
+            weighted_logit_mean(&unit, &post.log_weights)?
+        } else {
+            l.mean.clone()
+        };
+        KdeProposal::gaussian(&mean, &cov, rule.kde.defensive_fraction).ok()
     });
     let wide = match gaussian {
         Some(g) => g,

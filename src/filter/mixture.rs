@@ -112,6 +112,31 @@ pub struct PosteriorShare {
     pub spread: f64,
     /// The pooled ESS at the stated noise from which on the component is used.
     pub min_ess: f64,
+    /// Centre the Gaussian component at the pooled particles' weighted mean (logit units)
+    /// instead of the Gauss-Newton step; its covariance stays the linearised one.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub at_pooled_mean: bool,
+}
+
+/// Weighted mean of the points in logit units (`unit` in (0, 1)), by normalised log weights.
+pub fn weighted_logit_mean(unit: &[Vec<f64>], log_weights: &[f64]) -> Option<Vec<f64>> {
+    let logit: Vec<Vec<f64>> = unit
+        .iter()
+        .map(|u| {
+            u.iter()
+                .map(|&x| {
+                    let x = x.clamp(1e-12, 1.0 - 1e-12);
+                    (x / (1.0 - x)).ln()
+                })
+                .collect()
+        })
+        .collect();
+    Some(
+        moments(&logit, log_weights)?
+            .into_iter()
+            .map(|(m, _)| m)
+            .collect(),
+    )
 }
 
 /// The posterior component: kernels at every pooled particle (`unit`) with its corrected

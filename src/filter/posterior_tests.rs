@@ -176,6 +176,7 @@ fn default_share() -> PosteriorShare {
         share: 0.75,
         spread: 1.5,
         min_ess: 2.0,
+        at_pooled_mean: false,
     }
 }
 
@@ -198,6 +199,23 @@ fn the_posterior_component_gives_credible_intervals_at_the_main_jobs_budget() {
     );
 }
 
+/// Centred at the pooled weighted mean instead of the Gauss-Newton step, the component keeps
+/// the intervals credible on the same known posterior.
+#[test]
+fn a_posterior_component_at_the_pooled_mean_keeps_credible_intervals() {
+    let share = PosteriorShare {
+        at_pooled_mean: true,
+        ..default_share()
+    };
+    let (inside, ratio, ess) = coverage(Some(share), 8, 20);
+    assert!(inside >= 0.8, "{:.0} % inside", 100.0 * inside);
+    assert!(
+        ratio.iter().all(|r| (0.8..1.25).contains(r)),
+        "sd / exact {ratio:.2?}"
+    );
+    assert!(ess >= 15.0, "median ESS {ess}");
+}
+
 #[test]
 #[ignore = "prints the comparison of proposal settings"]
 fn compare_proposals_on_a_known_posterior() {
@@ -207,6 +225,7 @@ fn compare_proposals_on_a_known_posterior() {
                 share,
                 spread,
                 min_ess: 2.0,
+                at_pooled_mean: false,
             });
             let (cov, ratio, ess) = coverage(ps, 8, 20);
             println!(

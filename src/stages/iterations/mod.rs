@@ -284,6 +284,8 @@ pub(crate) fn next_manifest(
                     share: f.proposal.posterior_share,
                     spread: f.proposal.posterior_spread,
                     min_ess: f.proposal.posterior_from_ess,
+                    at_pooled_mean: f.proposal.posterior_centre
+                        == crate::config::PosteriorCentre::PooledMean,
                 }),
             };
             let fit = match (f.proposal.kind, predictions(cfg, records, last)?) {
