@@ -9,16 +9,9 @@ use sha2::{Digest, Sha256};
 use std::path::Path;
 
 /// The overrides of a small calibration: two passes of 4 particles over 2 steps.
-const SETS: [&str; 8] = [
-    "--set",
-    "packings.grains=[200]",
-    "--set",
-    "filter.particles=4",
-    "--set",
-    "experiment.steps=2",
-    "--set",
-    "filter.iterations=2",
-];
+fn sets() -> Vec<&'static str> {
+    [SMALL_RUN, &["--set", "filter.iterations=2"]].concat()
+}
 
 fn with<'a>(head: &[&'a str], tail: &[&'a str]) -> Vec<&'a str> {
     [head, tail].concat()
@@ -58,11 +51,11 @@ fn record(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&text).expect("the record is JSON")
 }
 
-/// A scratch folder with the small calibration done under `SETS`.
+/// A scratch folder with the small calibration done under `sets()`.
 fn calibrated() -> tempfile::TempDir {
     let dir = scratch(|y| y);
-    ok(dir.path(), &with(&SETS, &["prepare"]));
-    ok(dir.path(), &with(&SETS, &["assimilate"]));
+    ok(dir.path(), &with(&sets(), &["prepare"]));
+    ok(dir.path(), &with(&sets(), &["assimilate"]));
     dir
 }
 
@@ -148,7 +141,7 @@ fn readers_given_no_configuration_use_the_recorded_one() {
     // Given explicitly and equal, it is used as well; run.threads is no difference.
     ok(
         d,
-        &with(&SETS, &["--set", "run.threads=1", "plot", "--steps", "2"]),
+        &with(&sets(), &["--set", "run.threads=1", "plot", "--steps", "2"]),
     );
 }
 
@@ -191,7 +184,7 @@ fn a_reader_given_another_configuration_is_refused_naming_the_keys() {
     .unwrap();
     refused(
         d,
-        &with(&["--config", "other.yaml"], &with(&SETS, &["status"])),
+        &with(&["--config", "other.yaml"], &with(&sets(), &["status"])),
         &["dem.damping: recorded 0.2, given 0.3"],
     );
     refused(
@@ -214,7 +207,7 @@ fn a_reader_given_another_configuration_is_refused_naming_the_keys() {
 fn sample_over_a_run_of_another_configuration_needs_force() {
     let dir = calibrated();
     let d = dir.path();
-    let reseeded = with(&SETS, &["--set", "filter.seed=2"]);
+    let reseeded = with(&sets(), &["--set", "filter.seed=2"]);
     let err = refused(
         d,
         &with(&reseeded, &["sample"]),
@@ -253,7 +246,7 @@ fn sample_over_a_run_of_another_configuration_needs_force() {
     // And the old configuration is now the other one.
     refused(
         d,
-        &with(&SETS, &["sample"]),
+        &with(&sets(), &["sample"]),
         &["filter.seed: recorded 2, given 1"],
     );
 }
@@ -266,7 +259,7 @@ fn a_run_without_a_record_is_never_replaced_silently() {
     std::fs::remove_file(d.join("stages/config/resolved.json")).unwrap();
     refused(
         d,
-        &with(&SETS, &["--set", "filter.seed=2", "sample"]),
+        &with(&sets(), &["--set", "filter.seed=2", "sample"]),
         &[
             "stages/sample/ensemble.h5: made under a different configuration",
             "pass --force to `demcal sample`",
@@ -274,22 +267,26 @@ fn a_run_without_a_record_is_never_replaced_silently() {
     );
     refused(
         d,
-        &with(&SETS, &["--set", "packings.seed=2", "prepare"]),
+        &with(&sets(), &["--set", "packings.seed=2", "prepare"]),
         &[
             "stages/prepare/packing_N200.h5: made under a different configuration",
             "pass --force to `demcal prepare`",
         ],
     );
     // Resumed under its own configuration, it gets its record.
-    ok(d, &with(&SETS, &["assimilate"]));
+    ok(d, &with(&sets(), &["assimilate"]));
     assert_eq!(record(d)["config"]["filter"]["particles"], 4);
     // A damaged record is named, by readers and writers alike; --force records anew.
     let rec = d.join("stages/config/resolved.json");
     std::fs::write(&rec, "{\"demcal_version\": ").unwrap();
     let damaged = "stages/config/resolved.json: not a record of a configuration";
     refused(d, &["plot"], &[damaged, "with --config/--set"]);
-    refused(d, &with(&SETS, &["assimilate"]), &[damaged, "pass --force"]);
-    ok(d, &with(&SETS, &["--force", "assimilate"]));
+    refused(
+        d,
+        &with(&sets(), &["assimilate"]),
+        &[damaged, "pass --force"],
+    );
+    ok(d, &with(&sets(), &["--force", "assimilate"]));
     assert_eq!(record(d)["config"]["filter"]["particles"], 4);
     ok(d, &["plot", "--steps", "2"]);
 }

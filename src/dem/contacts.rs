@@ -48,6 +48,17 @@ impl Bond {
     pub fn holds(&self) -> bool {
         self.adhesion > 0.0
     }
+
+    /// The pair scalar of the contact at overlap `un`: the law's (`law_scalar`) while the
+    /// spheres overlap, the one kept at bonding for a bonded pair pulled apart.
+    #[inline(always)]
+    pub fn pair_scalar(&self, un: f64, law_scalar: impl FnOnce() -> f64) -> f64 {
+        if un <= 0.0 && self.holds() {
+            self.law_scalar
+        } else {
+            law_scalar()
+        }
+    }
 }
 
 /// A candidate pair of the neighbour list: grains `i < j`, the periodic image of `j` that is

@@ -142,11 +142,7 @@ pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
         let p = &pairs[t.pair as usize];
         let (r1, r2) = (radius[p.i as usize], radius[p.j as usize]);
         let un = r1 + r2 - dist;
-        t.scalar = if un < 0.0 && p.hist.bond.holds() {
-            p.hist.bond.law_scalar
-        } else {
-            law.pair_scalar(r1, r2, un)
-        };
+        t.scalar = p.hist.bond.pair_scalar(un, || law.pair_scalar(r1, r2, un));
     }
     // Pass 2: kinematics, law, accumulation (the branch vector is recomputed: cheaper than
     // storing it).

@@ -549,11 +549,10 @@ impl Simulation {
         if !(un > 0.0 || bonded) {
             return None;
         }
-        let law_scalar = if un > 0.0 {
-            self.law.pair_scalar(r1, r2, un)
-        } else {
-            p.hist.bond.law_scalar
-        };
+        let law_scalar = p
+            .hist
+            .bond
+            .pair_scalar(un, || self.law.pair_scalar(r1, r2, un));
         Some((
             PairGeometry {
                 normal: d * (1.0 / dist),
@@ -566,18 +565,25 @@ impl Simulation {
         ))
     }
 
-    /// Bonds every touching contact with cohesion `cohesion_pa` [Pa]: adhesion
+    /// Sets the cohesion C [Pa] that [`Simulation::form_bonds`] bonds with (checked as every
+    /// parameter is).
+    pub fn set_cohesion_pa(&mut self, cohesion_pa: f64) -> Result<(), String> {
+        let mut p = self.params;
+        p.cohesion_pa = cohesion_pa;
+        p.validate(self.kind)?;
+        self.params = p;
+        Ok(())
+    }
+
+    /// Bonds every touching contact with the parameters' cohesion C: adhesion
     /// `C min(R1, R2)^2` in tension and in shear (YADE `setCohesionNow` on `CohFrictMat`s
-    /// with `normalCohesion = shearCohesion = C`, `fragile`). Called once, at the end of the
-    /// isotropic compaction; a bond never re-forms after it breaks. Returns the bonds formed.
-    pub fn form_bonds(&mut self, cohesion_pa: f64) -> Result<usize, String> {
-        if !(cohesion_pa >= 0.0 && cohesion_pa.is_finite()) {
-            return Err(format!(
-                "cohesion must be >= 0 Pa and finite, got {cohesion_pa}"
-            ));
-        }
+    /// with `normalCohesion = shearCohesion = C`, `fragile`). Called at the end of the
+    /// isotropic compaction; a bond never re-forms after it breaks. Returns the bonds formed
+    /// (none when C is 0).
+    pub fn form_bonds(&mut self) -> usize {
+        let cohesion_pa = self.params.cohesion_pa;
         if cohesion_pa == 0.0 {
-            return Ok(0);
+            return 0;
         }
         let mut formed = 0;
         for k in 0..self.neighbors.pairs.len() {
@@ -588,14 +594,13 @@ impl Simulation {
             let Some((g, _)) = self.pair_geometry(&p) else {
                 continue;
             };
-            let bond = Bond {
+            self.neighbors.pairs[k].hist.bond = Bond {
                 adhesion: cohesion_pa * g.r1.min(g.r2).powi(2),
                 law_scalar: g.law_scalar,
             };
-            self.neighbors.pairs[k].hist.bond = bond;
             formed += 1;
         }
-        Ok(formed)
+        formed
     }
 
     /// Contacts whose bond holds.

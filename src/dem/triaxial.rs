@@ -314,8 +314,7 @@ pub fn compact_isotropic(
     let steps = relax(sim, tol)?;
     sim.canonicalize()?;
     // The contacts present now are the ones cohesion bonds (YADE `setCohesionNow`).
-    let cohesion = sim.params().cohesion_pa;
-    sim.form_bonds(cohesion).map_err(|e| invalid(sim, e))?;
+    sim.form_bonds();
     let rec = record(sim, steps);
     check_overlap(sim, &rec, tol)?;
     Ok(rec)

@@ -40,7 +40,7 @@ use serde::{Deserialize, Serialize};
 
 use super::linalg::{ess_of_log_weights, log_sum_exp};
 use super::mixture::{
-    posterior_kde, split_particles, weighted_logit_mean, Component, Mixture, PosteriorShare, Role,
+    moments, posterior_kde, split_particles, Component, Mixture, PosteriorShare, Role,
 };
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
@@ -398,7 +398,14 @@ fn with_posterior(
     let gaussian = lin.and_then(|l| {
         let cov: Vec<f64> = l.cov.iter().map(|c| c * p.spread * p.spread).collect();
         let mean = if p.at_pooled_mean {
-            weighted_logit_mean(&unit, &post.log_weights)?
+            let z: Vec<Vec<f64>> = unit
+                .iter()
+                .map(|u| u.iter().map(|&x| logit_unit(x)).collect())
+                .collect();
+            moments(&z, &post.log_weights)?
+                .into_iter()
+                .map(|(m, _)| m)
+                .collect()
         } else {
             l.mean.clone()
         };

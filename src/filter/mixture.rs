@@ -118,27 +118,6 @@ pub struct PosteriorShare {
     pub at_pooled_mean: bool,
 }
 
-/// Weighted mean of the points in logit units (`unit` in (0, 1)), by normalised log weights.
-pub fn weighted_logit_mean(unit: &[Vec<f64>], log_weights: &[f64]) -> Option<Vec<f64>> {
-    let logit: Vec<Vec<f64>> = unit
-        .iter()
-        .map(|u| {
-            u.iter()
-                .map(|&x| {
-                    let x = x.clamp(1e-12, 1.0 - 1e-12);
-                    (x / (1.0 - x)).ln()
-                })
-                .collect()
-        })
-        .collect();
-    Some(
-        moments(&logit, log_weights)?
-            .into_iter()
-            .map(|(m, _)| m)
-            .collect(),
-    )
-}
-
 /// The posterior component: kernels at every pooled particle (`unit`) with its corrected
 /// normalised log weight, covariance `spread^2` x the weighted covariance.
 pub fn posterior_kde(
@@ -167,7 +146,7 @@ pub fn split_particles(particles: usize, share: f64) -> (usize, usize) {
 }
 
 /// Weighted mean and sd of every coordinate.
-fn moments(points: &[Vec<f64>], log_weights: &[f64]) -> Option<Vec<(f64, f64)>> {
+pub(super) fn moments(points: &[Vec<f64>], log_weights: &[f64]) -> Option<Vec<(f64, f64)>> {
     let w = normalised_weights(log_weights)?;
     let d = points.first()?.len();
     Some(

@@ -214,6 +214,10 @@ fn a_posterior_component_at_the_pooled_mean_keeps_credible_intervals() {
         "sd / exact {ratio:.2?}"
     );
     assert!(ess >= 15.0, "median ESS {ess}");
+    // The option reaches the proposal: the same draws weigh differently than at the
+    // Gauss-Newton centre.
+    let (_, _, ess_gauss_newton) = coverage(Some(default_share()), 8, 20);
+    assert_ne!(ess, ess_gauss_newton);
 }
 
 #[test]

@@ -27,14 +27,19 @@ const BASE_PARAM_UNITS: [&str; 5] = ["log10(Pa)", "1", "1", "1", "deg"];
 /// The cohesion of the bonds, a parameter of the ensemble when `priors.cohesion_pa` is given.
 pub const COHESION: &str = "cohesion_pa";
 
-/// Names of the ensemble's parameters: the base five, then the mechanisms' parameters the
-/// configuration calibrates (their priors given).
-pub fn param_names(cfg: &Resolved) -> Vec<&'static str> {
-    let mut names = BASE_PARAM_NAMES.to_vec();
+/// The ensemble's parameters with their units: the base five, then the mechanisms'
+/// parameters the configuration calibrates (their priors given).
+fn params_with_units(cfg: &Resolved) -> Vec<(&'static str, &'static str)> {
+    let mut p: Vec<_> = BASE_PARAM_NAMES.into_iter().zip(BASE_PARAM_UNITS).collect();
     if cfg.config.priors.cohesion_pa.is_some() {
-        names.push(COHESION);
+        p.push((COHESION, "Pa"));
     }
-    names
+    p
+}
+
+/// Names of the ensemble's parameters, in ensemble order.
+pub fn param_names(cfg: &Resolved) -> Vec<&'static str> {
+    params_with_units(cfg).into_iter().map(|(n, _)| n).collect()
 }
 
 /// [`param_names`] as owned strings (for files and results).
@@ -44,11 +49,7 @@ pub fn param_name_strings(cfg: &Resolved) -> Vec<String> {
 
 /// Units of [`param_names`], in the same order.
 pub fn param_units(cfg: &Resolved) -> Vec<&'static str> {
-    let mut units = BASE_PARAM_UNITS.to_vec();
-    if cfg.config.priors.cohesion_pa.is_some() {
-        units.push("Pa");
-    }
-    units
+    params_with_units(cfg).into_iter().map(|(_, u)| u).collect()
 }
 
 pub fn law(cfg: &Resolved) -> LawKind {
@@ -140,6 +141,7 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "rolling_stiffness" => p.rolling_stiffness,
             "rolling_strength" => p.rolling_strength,
             "friction_deg" => p.friction_deg,
+            // COHESION, the only other name param_names gives.
             _ => p.cohesion_pa,
         })
         .collect())

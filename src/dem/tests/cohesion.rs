@@ -68,7 +68,8 @@ fn a_bonded_pair_pulled_apart_holds_kn_un_until_c_r2_then_breaks_for_good() {
         // A strength reached at a separation of 10 um, ten times the overlap at bonding.
         let cohesion_pa = kt * 1e-5 / (R * R);
         let adhesion = cohesion_pa * R * R;
-        assert_eq!(sim.form_bonds(cohesion_pa).unwrap(), 1);
+        sim.set_cohesion_pa(cohesion_pa).unwrap();
+        assert_eq!(sim.form_bonds(), 1);
         assert_eq!(sim.bond_count(), 1);
         let pull = Vec3::new(0.0, 0.0, 1e-3);
         let (mut max_tension, mut broke_at) = (0.0f64, None);
@@ -131,7 +132,8 @@ fn a_bond_adds_its_adhesion_to_the_shear_strength_once_then_friction_alone_holds
         // An adhesion of about the frictional strength, so that both parts show.
         let cohesion_pa = tan_mu * fn0 / (R * R);
         let adhesion = cohesion_pa * R * R;
-        sim.form_bonds(cohesion_pa).unwrap();
+        sim.set_cohesion_pa(cohesion_pa).unwrap();
+        sim.form_bonds();
         let slide = Vec3::new(1e-4, 0.0, 0.0);
         let (mut max_bonded, mut broke) = (0.0f64, false);
         for k in 0..1000 {
@@ -163,23 +165,20 @@ fn a_bond_adds_its_adhesion_to_the_shear_strength_once_then_friction_alone_holds
 #[test]
 fn no_cohesion_forms_no_bond_and_a_negative_one_is_refused() {
     let mut sim = held_pair(LawKind::Cl, 1e-6);
-    assert_eq!(sim.form_bonds(0.0).unwrap(), 0);
+    assert_eq!(sim.form_bonds(), 0);
     assert_eq!(sim.bond_count(), 0);
     for bad in [-1.0, f64::NAN, f64::INFINITY] {
-        let e = sim.form_bonds(bad).unwrap_err();
+        let e = sim.set_cohesion_pa(bad).unwrap_err();
         assert!(e.contains("cohesion"), "{e}");
     }
-    let p = MicroParams {
-        cohesion_pa: -5.0,
-        ..params()
-    };
-    assert!(p.validate(LawKind::Cl).unwrap_err().contains("cohes"));
+    assert_eq!(sim.params().cohesion_pa, 0.0, "a refused value is not kept");
 }
 
 #[test]
 fn bonds_survive_a_snapshot_and_resume_bit_identically() {
     let mut base = compacted_cl();
-    let formed = base.form_bonds(2e5).unwrap();
+    base.set_cohesion_pa(2e5).unwrap();
+    let formed = base.form_bonds();
     assert!(formed > 200, "bonds on the packing's contacts: {formed}");
     let rates = LoadingRates::default();
     let mut straight = base.clone();
@@ -214,7 +213,8 @@ fn cohesion_raises_the_early_strength_and_its_bonds_break_as_the_sample_shears()
     let rates = LoadingRates::default();
     let run = |cohesion_pa: f64| {
         let mut sim = compacted_cl();
-        let formed = sim.form_bonds(cohesion_pa).unwrap();
+        sim.set_cohesion_pa(cohesion_pa).unwrap();
+        let formed = sim.form_bonds();
         let mut ratio = vec![];
         let mut bonds = vec![formed];
         for _ in 0..6 {
