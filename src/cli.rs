@@ -182,6 +182,10 @@ pub enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// Time the portable machine code (x86-64 baseline) instead of the best this
+        /// processor runs (AVX2 where present); the results are the same bytes.
+        #[arg(long)]
+        portable_code: bool,
     },
     /// Find where a finished calibration disagrees with the recording, which physics is
     /// missing, add it and recalibrate on the stored trajectories, predict the recordings of

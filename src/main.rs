@@ -70,7 +70,19 @@ fn run(cli: Cli) -> Result<()> {
             grains,
             steps,
             json,
-        } => tools::bench(&ctx, packing, law, params, grains, steps, json),
+            portable_code,
+        } => tools::bench(
+            &ctx,
+            &tools::BenchRequest {
+                packing,
+                law,
+                params,
+                grains: *grains,
+                steps: *steps,
+                json: *json,
+                portable_code: *portable_code,
+            },
+        ),
         Command::Diagnose {
             twin_suite,
             seeds,

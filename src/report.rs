@@ -256,9 +256,10 @@ pub fn triax(s: &serde_json::Value) -> String {
 pub fn bench(r: &demcal::dem::bench::BenchReport) -> String {
     let total = (r.broad_phase_s + r.laws_s + r.integration_s).max(1e-12);
     format!(
-        "{} grains, {} law, {} DEM steps in {:.2} s (dt {:.3e} s; e = {:.3} after {} compaction steps)\n  {:.3} M grain-steps/s{}\n  contacts per grain {:.2}, neighbour pairs per grain {:.2}, memory {:.0} bytes per grain, {} neighbour-list rebuilds\n  time split: broad phase {:.0} %, contact laws {:.0} %, integration {:.0} %\n",
+        "{} grains, {} law ({} machine code), {} DEM steps in {:.2} s (dt {:.3e} s; e = {:.3} after {} compaction steps)\n  {:.3} M grain-steps/s{}\n  contacts per grain {:.2}, neighbour pairs per grain {:.2}, memory {:.0} bytes per grain, {} neighbour-list rebuilds\n  time split: broad phase {:.0} %, contact laws {:.0} %, integration {:.0} %\n",
         r.grains,
         r.law,
+        r.machine_code,
         r.steps,
         r.wall_s,
         r.dt_s,

@@ -56,22 +56,25 @@ pub fn triax(
     Ok(())
 }
 
+/// What `demcal bench` is asked to time (its command-line options).
+pub struct BenchRequest<'a> {
+    pub packing: &'a Option<PathBuf>,
+    pub law: &'a Option<String>,
+    pub params: &'a [String],
+    pub grains: usize,
+    pub steps: u64,
+    pub json: bool,
+    pub portable_code: bool,
+}
+
 /// `demcal bench`.
-pub fn bench(
-    ctx: &Ctx,
-    packing: &Option<PathBuf>,
-    law: &Option<String>,
-    params: &[String],
-    grains: &usize,
-    steps: &u64,
-    json: &bool,
-) -> Result<()> {
+pub fn bench(ctx: &Ctx, req: &BenchRequest) -> Result<()> {
     let cfg = ctx.load()?;
-    let (law, p, pk) = law_params_packing(&cfg, law, params, packing, |cfg| {
-        stages::bench::fresh_packing(cfg, *grains)
+    let (law, p, pk) = law_params_packing(&cfg, req.law, req.params, req.packing, |cfg| {
+        stages::bench::fresh_packing(cfg, req.grains)
     })?;
-    let r = stages::bench::run(&cfg, &pk, law, p, *steps)?;
-    if *json {
+    let r = stages::bench::run(&cfg, &pk, law, p, req.steps, req.portable_code)?;
+    if req.json {
         println!("{}", r.to_json());
     } else {
         print!("{}", report::bench(&r));

@@ -29,6 +29,9 @@ pub struct BenchConfig {
     pub compaction: Tolerances,
     /// DEM steps to time.
     pub steps: u64,
+    /// Time the portable machine code instead of the best this processor runs
+    /// ([`super::machine_code::MachineCode`]).
+    pub portable_code: bool,
 }
 
 impl BenchConfig {
@@ -43,6 +46,7 @@ impl BenchConfig {
             sigma_c_pa: 2e5,
             compaction: Tolerances::default(),
             steps,
+            portable_code: false,
         }
     }
 }
@@ -54,6 +58,8 @@ pub struct BenchReport {
     pub grains: usize,
     /// Law name (`cl` / `hm`).
     pub law: String,
+    /// Machine code of the hot loops (`portable` / `avx2`).
+    pub machine_code: String,
     /// Timed DEM steps.
     pub steps: u64,
     /// Wall time of the timed steps [s].
@@ -92,13 +98,14 @@ impl BenchReport {
     /// One JSON object (hand-written: the engine does not depend on serde).
     pub fn to_json(&self) -> String {
         format!(
-            "{{\"grains\":{},\"law\":\"{}\",\"steps\":{},\"wall_s\":{:.6},\"grain_steps_per_s\":{:.1},\
+            "{{\"grains\":{},\"law\":\"{}\",\"machine_code\":\"{}\",\"steps\":{},\"wall_s\":{:.6},\"grain_steps_per_s\":{:.1},\
              \"cpu_s\":{},\"grain_steps_per_cpu_s\":{},\
              \"contacts_per_grain\":{:.4},\"pairs_per_grain\":{:.4},\"bytes_per_grain\":{:.1},\
              \"broad_phase_s\":{:.6},\"laws_s\":{:.6},\"integration_s\":{:.6},\"rebuilds\":{},\
              \"dt_s\":{:.6e},\"compaction_steps\":{},\"compaction_wall_s\":{:.4},\"void_ratio\":{:.5}}}",
             self.grains,
             self.law,
+            self.machine_code,
             self.steps,
             self.wall_s,
             self.grain_steps_per_s,
@@ -142,6 +149,9 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, DemFailure> {
         cfg.settings,
     )
     .map_err(bad)?;
+    if cfg.portable_code {
+        sim.use_portable_code();
+    }
     let t0 = Instant::now();
     let rec = triaxial::compact_isotropic(
         &mut sim,
@@ -177,6 +187,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, DemFailure> {
     Ok(BenchReport {
         grains: n,
         law: cfg.law.name().to_string(),
+        machine_code: sim.machine_code().name().to_string(),
         steps,
         wall_s,
         grain_steps_per_s: n as f64 * steps as f64 / wall_s,

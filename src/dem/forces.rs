@@ -21,6 +21,7 @@ use super::cell::PeriodicCell;
 use super::contacts::{ContactHistory, Pair};
 use super::grains::Grains;
 use super::laws::{ContactLaw, PairGeometry, PairMotion};
+use super::machine_code::MachineCode;
 use super::math::Vec3;
 
 /// What one force pass measured on the way (plain sums in pair order).
@@ -81,8 +82,79 @@ pub struct Touch {
 /// Two passes: the first finds the touching pairs and their distances (independent square roots
 /// and divisions, so the processor overlaps them), the second runs the law on each contact in
 /// pair order. `touches` is scratch space reused between calls.
+///
+/// `code` picks the machine code ([`MachineCode`]); the results are the same bytes.
 #[allow(clippy::too_many_arguments)]
 pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
+    code: MachineCode,
+    law: &L,
+    grains: &mut Grains,
+    cell: &PeriodicCell,
+    pairs: &mut [Pair],
+    dt: f64,
+    prevent_ratcheting: bool,
+    stiff: &mut StiffnessSums,
+    touches: &mut Vec<Touch>,
+) -> ForcePass {
+    match code {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `MachineCode::Avx2` is only chosen where the processor reports AVX2
+        // (`MachineCode::detect`).
+        MachineCode::Avx2 => unsafe {
+            contact_forces_avx2::<L, STIFF>(
+                law,
+                grains,
+                cell,
+                pairs,
+                dt,
+                prevent_ratcheting,
+                stiff,
+                touches,
+            )
+        },
+        _ => contact_forces_body::<L, STIFF>(
+            law,
+            grains,
+            cell,
+            pairs,
+            dt,
+            prevent_ratcheting,
+            stiff,
+            touches,
+        ),
+    }
+}
+
+/// [`contact_forces_body`] compiled with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn contact_forces_avx2<L: ContactLaw, const STIFF: bool>(
+    law: &L,
+    grains: &mut Grains,
+    cell: &PeriodicCell,
+    pairs: &mut [Pair],
+    dt: f64,
+    prevent_ratcheting: bool,
+    stiff: &mut StiffnessSums,
+    touches: &mut Vec<Touch>,
+) -> ForcePass {
+    contact_forces_body::<L, STIFF>(
+        law,
+        grains,
+        cell,
+        pairs,
+        dt,
+        prevent_ratcheting,
+        stiff,
+        touches,
+    )
+}
+
+/// The force pass itself, inlined into each machine code's copy.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn contact_forces_body<L: ContactLaw, const STIFF: bool>(
     law: &L,
     grains: &mut Grains,
     cell: &PeriodicCell,

@@ -11,6 +11,7 @@
 
 use super::cell::PeriodicCell;
 use super::grains::Grains;
+use super::machine_code::MachineCode;
 use super::math::Vec3;
 
 /// YADE's `math::sign`: -1, 0 or +1 (`f64::signum` would give +1 at zero). Written without
@@ -31,7 +32,36 @@ fn damp(a: Vec3, u: Vec3, dt: f64, d: f64) -> Vec3 {
 
 /// One leapfrog step of all grains. With `ENERGY`, returns the energy removed by damping in the
 /// step, `-sum f_damp . (u_old + u_new)/2 dt` (translation and rotation); otherwise 0.
+/// `code` picks the machine code ([`MachineCode`]); the results are the same bytes.
 pub fn leapfrog<const ENERGY: bool>(
+    code: MachineCode,
+    grains: &mut Grains,
+    cell: &PeriodicCell,
+    dt: f64,
+    damping: f64,
+) -> f64 {
+    match code {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `MachineCode::Avx2` is only chosen where the processor reports AVX2.
+        MachineCode::Avx2 => unsafe { leapfrog_avx2::<ENERGY>(grains, cell, dt, damping) },
+        _ => leapfrog_body::<ENERGY>(grains, cell, dt, damping),
+    }
+}
+
+/// [`leapfrog_body`] compiled with AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn leapfrog_avx2<const ENERGY: bool>(
+    grains: &mut Grains,
+    cell: &PeriodicCell,
+    dt: f64,
+    damping: f64,
+) -> f64 {
+    leapfrog_body::<ENERGY>(grains, cell, dt, damping)
+}
+
+#[inline(always)]
+fn leapfrog_body<const ENERGY: bool>(
     grains: &mut Grains,
     cell: &PeriodicCell,
     dt: f64,
@@ -110,7 +140,7 @@ mod tests {
         let mut c = PeriodicCell::new(Vec3::splat(1.0)).unwrap();
         c.set_vel_grad(Vec3::new(0.0, 0.0, -0.1));
         for _ in 0..100 {
-            leapfrog::<false>(&mut g, &c, 1e-3, 0.2);
+            leapfrog::<false>(MachineCode::detect(), &mut g, &c, 1e-3, 0.2);
             c.advance(1e-3);
         }
         // Cell coordinates are preserved: z / Lz stays 0.5.

@@ -52,6 +52,7 @@ pub mod forces;
 pub mod grains;
 pub mod integrator;
 pub mod laws;
+pub mod machine_code;
 pub mod math;
 pub mod measures;
 pub mod packing;

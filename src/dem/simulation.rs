@@ -20,6 +20,7 @@ use super::forces::{self, ForcePass, StiffnessSums, Touch};
 use super::grains::Grains;
 use super::integrator;
 use super::laws::{ContactLaw, Law, PairGeometry};
+use super::machine_code::MachineCode;
 use super::math::Vec3;
 use super::packing::Packing;
 use super::params::{LawKind, MicroParams, MomentMode, Settings};
@@ -104,6 +105,8 @@ pub struct Simulation {
     /// dt L of the last integration, for the trapezoidal boundary work.
     pub(crate) pending_work_rate: Vec3,
     timers: PhaseTimes,
+    /// Machine code of the force pass and the leapfrog (same bytes either way).
+    machine_code: MachineCode,
 }
 
 impl Simulation {
@@ -166,6 +169,7 @@ impl Simulation {
             energy: EnergyLedger::default(),
             pending_work_rate: Vec3::ZERO,
             timers: PhaseTimes::default(),
+            machine_code: MachineCode::detect(),
         };
         sim.dt = sim.p_wave_dt();
         sim.neighbors.rebuild(&mut sim.grains, &sim.cell)?;
@@ -276,6 +280,7 @@ impl Simulation {
         if track {
             self.energy.boundary_work -= 0.5 * rate.dot(pass.fd_diag);
             self.energy.damping_dissipated += integrator::leapfrog::<true>(
+                self.machine_code,
                 &mut self.grains,
                 &self.cell,
                 dt,
@@ -283,7 +288,13 @@ impl Simulation {
             );
             self.energy.kinetic = integrator::kinetic_energy(&self.grains);
         } else {
-            integrator::leapfrog::<false>(&mut self.grains, &self.cell, dt, self.settings.damping);
+            integrator::leapfrog::<false>(
+                self.machine_code,
+                &mut self.grains,
+                &self.cell,
+                dt,
+                self.settings.damping,
+            );
         }
         self.pending_work_rate = rate;
         self.cell.advance(dt);
@@ -306,7 +317,7 @@ impl Simulation {
     }
 
     fn force_pass(&mut self, want_stiff: bool) -> ForcePass {
-        let ratchet = self.settings.prevent_ratcheting;
+        let (ratchet, code) = (self.settings.prevent_ratcheting, self.machine_code);
         let (g, c, p, dt, s, t) = (
             &mut self.grains,
             &self.cell,
@@ -316,13 +327,17 @@ impl Simulation {
             &mut self.touches,
         );
         match (&self.law, want_stiff) {
-            (Law::Cl(l), true) => forces::contact_forces::<_, true>(l, g, c, p, dt, ratchet, s, t),
-            (Law::Cl(l), false) => {
-                forces::contact_forces::<_, false>(l, g, c, p, dt, ratchet, s, t)
+            (Law::Cl(l), true) => {
+                forces::contact_forces::<_, true>(code, l, g, c, p, dt, ratchet, s, t)
             }
-            (Law::Hm(l), true) => forces::contact_forces::<_, true>(l, g, c, p, dt, ratchet, s, t),
+            (Law::Cl(l), false) => {
+                forces::contact_forces::<_, false>(code, l, g, c, p, dt, ratchet, s, t)
+            }
+            (Law::Hm(l), true) => {
+                forces::contact_forces::<_, true>(code, l, g, c, p, dt, ratchet, s, t)
+            }
             (Law::Hm(l), false) => {
-                forces::contact_forces::<_, false>(l, g, c, p, dt, ratchet, s, t)
+                forces::contact_forces::<_, false>(code, l, g, c, p, dt, ratchet, s, t)
             }
         }
     }
@@ -500,6 +515,18 @@ impl Simulation {
     /// Accumulated phase times.
     pub fn phase_times(&self) -> &PhaseTimes {
         &self.timers
+    }
+
+    /// The machine code the hot loops run in ([`MachineCode::detect`] at construction).
+    pub fn machine_code(&self) -> MachineCode {
+        self.machine_code
+    }
+
+    /// Run the hot loops in the portable machine code from now on (for benchmarks and the
+    /// test that both give the same bytes). There is no way to ask for AVX2: only detection
+    /// picks it.
+    pub fn use_portable_code(&mut self) {
+        self.machine_code = MachineCode::Portable;
     }
 
     /// Neighbour-list rebuilds so far.

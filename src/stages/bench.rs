@@ -40,13 +40,15 @@ pub fn fresh_packing(cfg: &Resolved, grains: usize) -> Result<Packing> {
     super::densify::densify(cfg, &c)
 }
 
-/// Time `steps` DEM steps of `packing` confined at the configuration's stress.
+/// Time `steps` DEM steps of `packing` confined at the configuration's stress (in the
+/// portable machine code with `portable_code`).
 pub fn run(
     cfg: &Resolved,
     packing: &Packing,
     law: LawKind,
     params: MicroParams,
     steps: u64,
+    portable_code: bool,
 ) -> Result<BenchReport> {
     let bc = BenchConfig {
         packing: engine_packing(packing),
@@ -57,6 +59,7 @@ pub fn run(
         sigma_c_pa: cfg.config.experiment.confining_stress_pa,
         compaction: setup::tolerances(cfg),
         steps,
+        portable_code,
     };
     engine::run(&bc).map_err(|e| Error::failed(format!("bench: {e}")))
 }

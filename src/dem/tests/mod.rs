@@ -2,6 +2,7 @@
 
 mod cohesion;
 mod loading;
+mod machine_code;
 mod packings;
 mod pair_contacts;
 mod support;
