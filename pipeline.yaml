@@ -53,8 +53,8 @@ dem:
                                         # I, so at equal I it saves no DEM step; I = 1e-3 is nearer the
                                         # quasi-static limit (authors' HM peak +0.2) but not the YADE
                                         # reference (docs/performance.md, "Density scaling")
-  timestep_safety: 0.8                  # fraction of the critical time step
-  unbalanced_tolerance: 1.0e-3          # a loading step is relaxed below this unbalanced force ratio
+  timestep_safety: 1.0                  # fraction of the critical time step (YADE, paper.yaml: 0.8)
+  unbalanced_tolerance: 2.5e-3          # a loading step is relaxed below this unbalanced force ratio (YADE, paper.yaml: 1e-3; 1.5x fewer DEM steps within the DEM's chaos: docs/performance.md)
   stress_tolerance: 1.0e-3              # ... and this relative error of the controlled stresses
   strain_rate_per_s: 0.1                # axial strain rate cap (lateral: 10x)
   servo_cell_mass_factor: 1.0           # cell mass / grain mass of the servo (YADE: 1; 0.1 takes fewer DEM steps but raises the peak: docs/performance.md)
@@ -86,7 +86,7 @@ filter:
     volumetric_strain: {kind: absolute, value: 0.0009, model_error: 0.0035}
     radial_strain: {kind: absolute, value: 0.0009}
     # correlation: [[1, 0], [0, 1]]     # full correlation, in `observables` order
-  iterations: 9                         # passes at most (1 = the paper's single pass)
+  iterations: 12                        # passes at most (1 = the paper's single pass)
   particles_per_iteration: 24           # particles of each pass after the first
   stop_ess: 20                          # stop once the pooled posterior's ESS at the stated noise reaches this
   stop_shift: 0.25                      # ... and the last pass moved no mean by > 0.25 sd, no sd by > 28 %

@@ -3,7 +3,8 @@
 # each (issue 3). Run by hand, not in CI. YADE comes from the Debian package (see
 # ../shared/peers/yade/install.sh). Usage:
 #   bench/dem_side_by_side.sh PACK.txt [STEPS] [LAW]      (LAW: HM or CL, default HM)
-# Prints one BENCH json line per code and the ratio of grain-steps per second (wall and CPU).
+# Prints one BENCH json line per code (demcal also with --portable-code) and the ratio of
+# grain-steps per second (wall and CPU).
 set -euo pipefail
 PACK=${1:?usage: $0 PACK.txt [STEPS] [HM|CL]}
 STEPS=${2:-3000}
@@ -16,6 +17,9 @@ yade_line=$(yade -n -x bench/dem_yade_bench.py --pack "$PACK" --law "$LAW" --ste
 echo "YADE   $yade_line"
 if [ -x target/release/demcal ] && target/release/demcal bench --help >/dev/null 2>&1; then
   demcal_line=$(target/release/demcal bench --packing "$PACK" --law "$law_lc" --steps "$STEPS" --json)
+  # The same engine with the hot loops in the portable x86-64 code, for the AVX2 gain.
+  portable_line=$(target/release/demcal bench --portable-code --packing "$PACK" --law "$law_lc" --steps "$STEPS" --json)
+  echo "demcal-portable $portable_line"
 else
   cargo test --release --lib --no-run >/dev/null 2>&1
   bin=$(ls -t target/release/deps/demcal-* | grep -v '\.d$' | head -1)

@@ -7,9 +7,10 @@
 # YADE on the same packing; YADE's own min-max and seed-to-seed gaps first).
 #
 # Usage (from the repository root; two runs at a time, about a minute per variant):
-#   bench/steps_scatter.sh DIR base: safety09:dem.timestep_safety=0.9 mass01:dem.servo_cell_mass_factor=0.1
-# Each argument after DIR is NAME:KEY=VALUE[,KEY=VALUE...] (NAME: alone is the defaults);
-# the first is the baseline. Step counts are deterministic, so the load does not matter.
+#   bench/steps_scatter.sh DIR yade:dem.timestep_safety=0.8,dem.unbalanced_tolerance=1e-3 default:
+# Each argument after DIR is NAME:KEY=VALUE[,KEY=VALUE...] (NAME: alone is pipeline.yaml's
+# dem.* keys: safety 1.0 and unbalanced tolerance 2.5e-3 since issue 13; the line above compares
+# them with YADE's controls); the first is the baseline. Step counts are deterministic, so the load does not matter.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DEMCAL=${DEMCAL:-target/release/demcal}

@@ -36,10 +36,13 @@ mkdir -p "$OUT"
 # YADE's controls: 0.1 % per loading step (YADE's dstrain), YADE's HM moment law (krot = ktwist
 # = beta_m N m/rad, twist uncapped; CL is the same in both modes). the overlap bound is raised
 # to 0.25 so that the physical-validity bound (0.10 by default) does not stop a run YADE
-# completes; every other dem.* key is the default of pipeline.yaml, which is YADE's set-up
-# (damping 0.2, rho x 1000, safety 0.8, unbalanced and stress tolerances 1e-3, rate 0.1/s).
+# completes; the time-step safety and the unbalanced-force tolerance are set to YADE's (0.8,
+# 1e-3; pipeline.yaml's faster 1.0 and 2.5e-3 are checked against YADE's scatter by
+# bench/steps_scatter.sh); every other dem.* key is the default of pipeline.yaml, which is YADE's
+# set-up (damping 0.2, rho x 1000, stress tolerance 1e-3, rate 0.1/s).
 COMMON=(--set experiment.axial_strain_per_step=0.001 --set dem.moment_law=yade
-        --set dem.mean_overlap_bound=0.25)
+        --set dem.mean_overlap_bound=0.25 --set dem.timestep_safety=0.8
+        --set dem.unbalanced_tolerance=1e-3)
 params() {
   case $1 in
     cl) echo "--law cl --param Ec=4e9 --param nu=0.33 --param mu=29 --param beta_m=0.13 --param eta_m=0.13" ;;
