@@ -14,7 +14,8 @@
 #   NICE="" bench/validate_yade.sh         # without nice (default: nice -n 10)
 #   PLOT=0 bench/validate_yade.sh          # no figures/tables
 #   bench/validate_yade.sh speed           # speed, back to back on the same machine and load:
-#        YADE (-j1) then demcal on seed 1, CL then HM, REPEAT times (default 1), into out/speed/
+#        YADE (-j1) then demcal on seed 1, CL then HM, REPEAT times (default 1), into out/speed/;
+#        demcal twice: under YADE's relaxation controls and under pipeline.yaml's (demcal_default_*)
 # One run at a time, one thread (a demcal simulation is single-threaded). Time on the CPU
 # seconds of /usr/bin/time -v: the machine is shared, so wall times depend on the load.
 set -euo pipefail
@@ -40,9 +41,10 @@ mkdir -p "$OUT"
 # 1e-3; pipeline.yaml's faster 1.0 and 2.5e-3 are checked against YADE's scatter by
 # bench/steps_scatter.sh); every other dem.* key is the default of pipeline.yaml, which is YADE's
 # set-up (damping 0.2, rho x 1000, stress tolerance 1e-3, rate 0.1/s).
-COMMON=(--set experiment.axial_strain_per_step=0.001 --set dem.moment_law=yade
-        --set dem.mean_overlap_bound=0.25 --set dem.timestep_safety=0.8
-        --set dem.unbalanced_tolerance=1e-3)
+DEFAULT_CONTROLS=(--set experiment.axial_strain_per_step=0.001 --set dem.moment_law=yade
+        --set dem.mean_overlap_bound=0.25)
+YADE_CONTROLS=(--set dem.timestep_safety=0.8 --set dem.unbalanced_tolerance=1e-3)
+COMMON=("${DEFAULT_CONTROLS[@]}" "${YADE_CONTROLS[@]}")
 params() {
   case $1 in
     cl) echo "--law cl --param Ec=4e9 --param nu=0.33 --param mu=29 --param beta_m=0.13 --param eta_m=0.13" ;;
@@ -92,6 +94,10 @@ if [ "$MODE" = speed ]; then
     for law in $LAWS; do
       yade_run "yade_${law}_seed1_r$r" "$law" 1 "$S"
       demcal_run "demcal_${law}_seed1_r$r" "$law" 1 "$S"
+      # pipeline.yaml's own relaxation controls (safety 1.0, tolerance 2.5e-3)
+      COMMON=("${DEFAULT_CONTROLS[@]}")
+      demcal_run "demcal_default_${law}_seed1_r$r" "$law" 1 "$S"
+      COMMON=("${DEFAULT_CONTROLS[@]}" "${YADE_CONTROLS[@]}")
     done
   done
 else
