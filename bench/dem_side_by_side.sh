@@ -3,7 +3,8 @@
 # each (issue 3). Run by hand, not in CI. YADE comes from the Debian package (see
 # ../shared/peers/yade/install.sh). Usage:
 #   bench/dem_side_by_side.sh PACK.txt [STEPS] [LAW]      (LAW: HM or CL, default HM)
-# Prints one BENCH json line per code (demcal also with --portable-code) and the ratio of
+# demcal runs at YADE's time-step safety 0.8 (pipeline.yaml's is 1.0), so both codes take the
+# same time step. Prints one BENCH json line per code (demcal also with --portable-code) and the ratio of
 # grain-steps per second (wall and CPU).
 set -euo pipefail
 PACK=${1:?usage: $0 PACK.txt [STEPS] [HM|CL]}
@@ -16,9 +17,9 @@ echo "# machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d:
 yade_line=$(yade -n -x bench/dem_yade_bench.py --pack "$PACK" --law "$LAW" --steps "$STEPS" 2>/dev/null | grep '^BENCH ' | sed 's/^BENCH //')
 echo "YADE   $yade_line"
 if [ -x target/release/demcal ] && target/release/demcal bench --help >/dev/null 2>&1; then
-  demcal_line=$(target/release/demcal bench --packing "$PACK" --law "$law_lc" --steps "$STEPS" --json)
+  demcal_line=$(target/release/demcal --set dem.timestep_safety=0.8 bench --packing "$PACK" --law "$law_lc" --steps "$STEPS" --json)
   # The same engine with the hot loops in the portable x86-64 code, for the AVX2 gain.
-  portable_line=$(target/release/demcal bench --portable-code --packing "$PACK" --law "$law_lc" --steps "$STEPS" --json)
+  portable_line=$(target/release/demcal --set dem.timestep_safety=0.8 bench --portable-code --packing "$PACK" --law "$law_lc" --steps "$STEPS" --json)
   echo "demcal-portable $portable_line"
 else
   cargo test --release --lib --no-run >/dev/null 2>&1

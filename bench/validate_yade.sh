@@ -36,7 +36,7 @@ mkdir -p "$OUT"
 
 # YADE's controls: 0.1 % per loading step (YADE's dstrain), YADE's HM moment law (krot = ktwist
 # = beta_m N m/rad, twist uncapped; CL is the same in both modes). the overlap bound is raised
-# to 0.25 so that the physical-validity bound (0.10 by default) does not stop a run YADE
+# to 0.25 so that the physical-validity bound (0.05 by default) does not stop a run YADE
 # completes; the time-step safety and the unbalanced-force tolerance are set to YADE's (0.8,
 # 1e-3; pipeline.yaml's faster 1.0 and 2.5e-3 are checked against YADE's scatter by
 # bench/steps_scatter.sh); every other dem.* key is the default of pipeline.yaml, which is YADE's

@@ -134,6 +134,12 @@ pub fn thread_cpu_time_s() -> Option<f64> {
     Some(ns * 1e-9)
 }
 
+/// `count` per CPU second; none where the CPU time is unknown or below the clock's resolution
+/// (a zero would print an infinity, which JSON does not have).
+fn rate_per_cpu_s(count: f64, cpu_s: Option<f64>) -> Option<f64> {
+    cpu_s.filter(|&c| c > 0.0).map(|c| count / c)
+}
+
 /// Builds the simulation (grains in spatial order, [`Packing::spatially_sorted`]), compresses it
 /// to `sigma_c_pa`, and times `steps` DEM steps.
 /// The phase split comes from a second, profiled run of the same steps from the same state
@@ -192,7 +198,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, DemFailure> {
         wall_s,
         grain_steps_per_s: n as f64 * steps as f64 / wall_s,
         cpu_s,
-        grain_steps_per_cpu_s: cpu_s.map(|c| n as f64 * steps as f64 / c),
+        grain_steps_per_cpu_s: rate_per_cpu_s(n as f64 * steps as f64, cpu_s),
         contacts_per_grain: contacts as f64 / (steps.max(1) * n as u64) as f64,
         pairs_per_grain: pairs as f64 / (steps.max(1) * n as u64) as f64,
         bytes_per_grain: sim.heap_bytes() as f64 / n as f64,
@@ -205,4 +211,39 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, DemFailure> {
         compaction_wall_s,
         void_ratio: measures::void_ratio(&sim),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cpu_time_below_the_clock_resolution_gives_no_rate_and_valid_json() {
+        assert_eq!(rate_per_cpu_s(1e6, Some(0.0)), None);
+        assert_eq!(rate_per_cpu_s(1e6, None), None);
+        assert_eq!(rate_per_cpu_s(1e6, Some(0.5)), Some(2e6));
+        let r = BenchReport {
+            grains: 10,
+            law: "hm".into(),
+            machine_code: "portable".into(),
+            steps: 1,
+            wall_s: 1e-6,
+            grain_steps_per_s: 1e7,
+            cpu_s: Some(0.0),
+            grain_steps_per_cpu_s: rate_per_cpu_s(10.0, Some(0.0)),
+            contacts_per_grain: 0.0,
+            pairs_per_grain: 0.0,
+            bytes_per_grain: 0.0,
+            broad_phase_s: 0.0,
+            laws_s: 0.0,
+            integration_s: 0.0,
+            rebuilds: 0,
+            dt_s: 1e-4,
+            compaction_steps: 0,
+            compaction_wall_s: 0.0,
+            void_ratio: 0.6,
+        };
+        let v: serde_json::Value = serde_json::from_str(&r.to_json()).expect("valid JSON");
+        assert!(v["grain_steps_per_cpu_s"].is_null());
+    }
 }

@@ -430,8 +430,9 @@ pub fn text(dd: &DemDiagnosis) -> String {
     out.push_str(&dd.report.text());
     out.push_str(
         "\nOn a DEM calibration only the measurement-level candidates are tried, on the stored \
-         trajectories (no DEM rerun). DEM-level ones (initial state e0, grain shape, cohesion, \
-         crushing, rigid platens) need the engine to model them and are not in the catalogue yet.\n",
+         trajectories (no DEM rerun). DEM-level ones are not candidates yet: cohesive bonds are \
+         in the engine (dem.cohesion_pa, priors.cohesion_pa, a calibration of its own), the \
+         initial state e0, grain shape, crushing and rigid platens are not.\n",
     );
     for p in &dd.predictions {
         out.push_str(&format!(
