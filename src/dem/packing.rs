@@ -1,8 +1,6 @@
-//! Packings: grain radii, centre positions and the periodic cell, as a packing file holds them.
-//!
-//! YADE's text format (`SpherePack.save`): one grain per line `x y z r` (a fifth column, the
-//! clump id `-1`, is ignored), a header `##PERIODIC:: lx ly lz` for periodic packings, other
-//! lines starting with `#` are comments. Positions need not be wrapped into the cell.
+//! Packings as the engine takes them: grain radii, centre positions and the periodic cell.
+//! Reading and writing packing files (YADE's text format among them) is `crate::packing`'s;
+//! `crate::packing::Packing::to_engine` gives this view.
 
 use super::math::Vec3;
 
@@ -18,75 +16,6 @@ pub struct Packing {
 }
 
 impl Packing {
-    /// Parses YADE's periodic text format; errors name the line.
-    pub fn from_yade_text(text: &str) -> Result<Packing, String> {
-        let mut cell = None;
-        let mut radii = Vec::new();
-        let mut positions = Vec::new();
-        for (ln, line) in text.lines().enumerate() {
-            let line = line.trim();
-            if line.is_empty() {
-                continue;
-            }
-            if let Some(rest) = line.strip_prefix("##PERIODIC::") {
-                let v: Vec<f64> = rest
-                    .split_whitespace()
-                    .map(|t| t.parse::<f64>())
-                    .collect::<Result<_, _>>()
-                    .map_err(|e| format!("line {}: bad ##PERIODIC:: cell size ({e})", ln + 1))?;
-                if v.len() != 3 {
-                    return Err(format!(
-                        "line {}: ##PERIODIC:: needs 3 cell lengths, got {}",
-                        ln + 1,
-                        v.len()
-                    ));
-                }
-                cell = Some(Vec3::new(v[0], v[1], v[2]));
-                continue;
-            }
-            if line.starts_with('#') {
-                continue;
-            }
-            let v: Vec<f64> = line
-                .split_whitespace()
-                .map(|t| t.parse::<f64>())
-                .collect::<Result<_, _>>()
-                .map_err(|e| {
-                    format!("line {}: expected 'x y z r [clump]' numbers ({e})", ln + 1)
-                })?;
-            if v.len() < 4 || v.len() > 5 {
-                return Err(format!(
-                    "line {}: expected 4 or 5 columns 'x y z r [clump]', got {}",
-                    ln + 1,
-                    v.len()
-                ));
-            }
-            positions.push(Vec3::new(v[0], v[1], v[2]));
-            radii.push(v[3]);
-        }
-        let cell_size =
-            cell.ok_or("no '##PERIODIC:: lx ly lz' line: only periodic packings are supported")?;
-        let p = Packing {
-            radii,
-            positions,
-            cell_size,
-        };
-        p.validate()?;
-        Ok(p)
-    }
-
-    /// Writes YADE's periodic text format (round-trips through [`Packing::from_yade_text`]).
-    pub fn to_yade_text(&self) -> String {
-        let mut s = format!(
-            "##PERIODIC:: {:e} {:e} {:e}\n",
-            self.cell_size.x, self.cell_size.y, self.cell_size.z
-        );
-        for (p, r) in self.positions.iter().zip(&self.radii) {
-            s.push_str(&format!("{:e} {:e} {:e} {:e} -1\n", p.x, p.y, p.z, r));
-        }
-        s
-    }
-
     /// Checks counts, signs and finiteness.
     pub fn validate(&self) -> Result<(), String> {
         if self.radii.is_empty() {
@@ -203,33 +132,21 @@ mod tests {
     use super::*;
 
     #[test]
-    fn yade_text_round_trips_and_errors_name_the_line() {
-        let text = "##PERIODIC:: 0.1 0.2 0.3\n0.01 0.02 0.03 0.004 -1\n# comment\n-0.05 0.5 0.1 0.005 -1\n";
-        let p = Packing::from_yade_text(text).unwrap();
-        assert_eq!(p.len(), 2);
-        assert_eq!(p.cell_size, Vec3::new(0.1, 0.2, 0.3));
-        assert_eq!(p.positions[1], Vec3::new(-0.05, 0.5, 0.1));
-        let q = Packing::from_yade_text(&p.to_yade_text()).unwrap();
-        assert_eq!(p, q);
-        let err = Packing::from_yade_text("##PERIODIC:: 1 1 1\n0 0 x 1\n").unwrap_err();
-        assert!(err.contains("line 2"), "{err}");
-        assert!(Packing::from_yade_text("0 0 0 1\n").is_err());
-        assert!(Packing::from_yade_text("##PERIODIC:: 1 1 1\n0 0 0 -1 -1\n").is_err());
-    }
-
-    #[test]
     fn spatial_sort_is_a_permutation_that_groups_neighbours() {
-        let text: String = std::iter::once("##PERIODIC:: 1 1 1\n".to_string())
-            .chain((0..64).map(|k| {
-                let (x, y, z) = (
-                    (k * 37 % 64) as f64 / 64.0,
-                    (k * 11 % 64) as f64 / 64.0,
-                    (k * 5 % 64) as f64 / 64.0,
-                );
-                format!("{x} {y} {z} 0.01\n")
-            }))
-            .collect();
-        let p = Packing::from_yade_text(&text).unwrap();
+        let p = Packing {
+            radii: vec![0.01; 64],
+            positions: (0..64)
+                .map(|k| {
+                    Vec3::new(
+                        (k * 37 % 64) as f64 / 64.0,
+                        (k * 11 % 64) as f64 / 64.0,
+                        (k * 5 % 64) as f64 / 64.0,
+                    )
+                })
+                .collect(),
+            cell_size: Vec3::splat(1.0),
+        };
+        p.validate().unwrap();
         let (q, order) = p.spatially_sorted();
         let mut seen = order.clone();
         seen.sort();
@@ -250,7 +167,11 @@ mod tests {
 
     #[test]
     fn tiling_keeps_void_ratio() {
-        let p = Packing::from_yade_text("##PERIODIC:: 1 1 1\n0.5 0.5 0.5 0.2\n").unwrap();
+        let p = Packing {
+            radii: vec![0.2],
+            positions: vec![Vec3::splat(0.5)],
+            cell_size: Vec3::splat(1.0),
+        };
         let t = p.tile([2, 1, 3]);
         assert_eq!(t.len(), 6);
         assert!((t.void_ratio() - p.void_ratio()).abs() < 1e-12);

@@ -36,6 +36,20 @@ pub struct Packing {
 }
 
 impl Packing {
+    /// The DEM engine's view of this packing (radii, centres, cell; no provenance).
+    pub fn to_engine(&self) -> crate::dem::packing::Packing {
+        let [x, y, z] = self.cell_size_m;
+        crate::dem::packing::Packing {
+            radii: self.radii.clone(),
+            positions: self
+                .positions
+                .iter()
+                .map(|q| crate::dem::math::Vec3::new(q[0], q[1], q[2]))
+                .collect(),
+            cell_size: crate::dem::math::Vec3::new(x, y, z),
+        }
+    }
+
     pub fn grains(&self) -> usize {
         self.radii.len()
     }

@@ -4,25 +4,9 @@
 use super::setup;
 use crate::config::Resolved;
 use crate::dem::bench::{self as engine, BenchConfig, BenchReport};
-use crate::dem::math::Vec3;
-use crate::dem::packing::Packing as EnginePacking;
 use crate::dem::params::{LawKind, MicroParams};
 use crate::error::{Error, Result};
 use crate::packing::{cloud, Packing};
-
-/// The engine's view of a packing.
-pub fn engine_packing(p: &Packing) -> EnginePacking {
-    let [x, y, z] = p.cell_size_m;
-    EnginePacking {
-        radii: p.radii.clone(),
-        positions: p
-            .positions
-            .iter()
-            .map(|q| Vec3::new(q[0], q[1], q[2]))
-            .collect(),
-        cell_size: Vec3::new(x, y, z),
-    }
-}
 
 /// A dense packing of `grains` grains made now (cloud + densification), not written anywhere.
 pub fn fresh_packing(cfg: &Resolved, grains: usize) -> Result<Packing> {
@@ -51,7 +35,7 @@ pub fn run(
     portable_code: bool,
 ) -> Result<BenchReport> {
     let bc = BenchConfig {
-        packing: engine_packing(packing),
+        packing: packing.to_engine(),
         law,
         params,
         moment_mode: setup::moment_mode(cfg),

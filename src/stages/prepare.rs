@@ -192,7 +192,7 @@ pub fn run_missing(cfg: &Resolved) -> Result<Vec<Prepared>> {
 /// The grains renumbered along a space-filling order, so that neighbours sit near each other
 /// in memory: every particle's simulation starts from this packing and runs faster for it.
 fn spatially_sorted(p: Packing) -> Packing {
-    let (sorted, _) = super::bench::engine_packing(&p).spatially_sorted();
+    let (sorted, _) = p.to_engine().spatially_sorted();
     Packing {
         radii: sorted.radii,
         positions: sorted.positions.iter().map(|v| [v.x, v.y, v.z]).collect(),

@@ -23,7 +23,9 @@ fn packing() -> Option<Packing> {
         )
     });
     let text = std::fs::read_to_string(&path).expect("readable packing");
-    let p = Packing::from_yade_text(&text).expect("YADE packing");
+    let p = crate::packing::yade_text::parse(&text, &path)
+        .expect("YADE packing")
+        .to_engine();
     match std::env::var("DEMCAL_BENCH_TILE") {
         Ok(t) => {
             let v: Vec<usize> = t
