@@ -65,8 +65,8 @@ read -r KROLL MUROLL SKIN_LIKE < <(python3 -c 'import json,sys; i=json.load(open
 print(i["kroll_n_per_m"], i["muroll"], "%.3g" % i["demcal_skin_m"])' "$OUT/pack_info.json")
 if [ -z "${LIKE_DT:-}" ]; then
   "${pin[@]}" "${demcal_cmd[@]}" --steps 100 > "$OUT/demcal_dt_probe.json"
-  LIKE_DT=$(python3 -c 'import json,re,sys; l=[l for l in open(sys.argv[1]) if l.startswith("{")][-1]
-print("%.3g" % json.loads(re.sub(r"\binf\b|\bnan\b", "null", l))["dt_s"])' "$OUT/demcal_dt_probe.json")
+  LIKE_DT=$(python3 -c 'import json,sys; l=[l for l in open(sys.argv[1]) if l.startswith("{")][-1]
+print("%.3g" % json.loads(l)["dt_s"])' "$OUT/demcal_dt_probe.json")
 fi
 echo "# like-for-like LAMMPS run: dt $LIKE_DT s (demcal's), skin $SKIN_LIKE m (demcal's, 0.1 x mean radius); SDS k_roll $KROLL N/m, mu_roll $MUROLL"
 "${pin[@]}" "$LMP" -nocite -log none -in bench/lammps/prep.in -var out "$OUT" -var kroll "$KROLL" -var muroll "$MUROLL" \
@@ -108,8 +108,7 @@ if case.startswith('lmp'):
              pairs_per_grain=float(re.findall(r'Ave neighs/atom = ([\d.eE+-]+)', out)[-1]),
              Z=float(z), p_end_pa=float(p))
 else:
-    # demcal writes inf for a rate over zero CPU time, which is not JSON
-    j = json.loads(re.sub(r'\binf\b|\bnan\b', 'null', [l for l in out.splitlines() if l.startswith('{')][-1]))
+    j = json.loads([l for l in out.splitlines() if l.startswith('{')][-1])
     r.update(steps=j['steps'], grains=j['grains'], gsps=j['grain_steps_per_s'],
              cpu_pct=100 * j['cpu_s'] / j['wall_s'] if j.get('cpu_s') else None,
              rebuilds=j['rebuilds'], pairs_per_grain=j['pairs_per_grain'],

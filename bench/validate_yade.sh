@@ -44,7 +44,6 @@ mkdir -p "$OUT"
 DEFAULT_CONTROLS=(--set experiment.axial_strain_per_step=0.001 --set dem.moment_law=yade
         --set dem.mean_overlap_bound=0.25)
 YADE_CONTROLS=(--set dem.timestep_safety=0.8 --set dem.unbalanced_tolerance=1e-3)
-COMMON=("${DEFAULT_CONTROLS[@]}" "${YADE_CONTROLS[@]}")
 params() {
   case $1 in
     cl) echo "--law cl --param Ec=4e9 --param nu=0.33 --param mu=29 --param beta_m=0.13 --param eta_m=0.13" ;;
@@ -61,11 +60,13 @@ yade_params() {
 }
 LOG=$OUT/run.log
 log() { echo "$*" | tee -a "$LOG"; }
-# demcal_run NAME LAW SEED DIR: one demcal simulation, CSV + JSON + /usr/bin/time report in DIR
+# demcal_run NAME LAW SEED DIR [--set KEY=VALUE ...]: one demcal simulation, CSV + JSON +
+# /usr/bin/time report in DIR; the --set arguments come after DEFAULT_CONTROLS
 demcal_run() {
   local name=$1 law=$2 seed=$3 dir=$4 rc=0
+  shift 4
   # shellcheck disable=SC2046
-  local cmd=($DEMCAL "${COMMON[@]}" triax $(params "$law") --packing "$PACKS/pack_N1000_seed${seed}_e0.68.txt"
+  local cmd=($DEMCAL "${DEFAULT_CONTROLS[@]}" "$@" triax $(params "$law") --packing "$PACKS/pack_N1000_seed${seed}_e0.68.txt"
              --steps 100 --csv "$dir/$name.csv" --json)
   log "## $name  load before: $(cut -d' ' -f1-3 /proc/loadavg)"
   log "$ ${cmd[*]}"
@@ -93,18 +94,16 @@ if [ "$MODE" = speed ]; then
   for r in $(seq 1 "${REPEAT:-1}"); do
     for law in $LAWS; do
       yade_run "yade_${law}_seed1_r$r" "$law" 1 "$S"
-      demcal_run "demcal_${law}_seed1_r$r" "$law" 1 "$S"
+      demcal_run "demcal_${law}_seed1_r$r" "$law" 1 "$S" "${YADE_CONTROLS[@]}"
       # pipeline.yaml's own relaxation controls (safety 1.0, tolerance 2.5e-3)
-      COMMON=("${DEFAULT_CONTROLS[@]}")
       demcal_run "demcal_default_${law}_seed1_r$r" "$law" 1 "$S"
-      COMMON=("${DEFAULT_CONTROLS[@]}" "${YADE_CONTROLS[@]}")
     done
   done
 else
   log "# $(date -u '+%Y-%m-%d %H:%M:%S UTC') $($DEMCAL --version 2>/dev/null || echo demcal) ($DEMCAL), $(nproc) cores"
   for law in $LAWS; do
     for seed in $SEEDS; do
-      demcal_run "${law}_seed${seed}" "$law" "$seed" "$OUT"
+      demcal_run "${law}_seed${seed}" "$law" "$seed" "$OUT" "${YADE_CONTROLS[@]}"
     done
   done
 fi

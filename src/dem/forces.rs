@@ -75,72 +75,56 @@ pub struct Touch {
     scalar: f64,
 }
 
-/// Computes all contact forces at the current positions. Forces and torques must be zero on
-/// entry. `STIFF` also accumulates the time-step stiffness sums (YADE
-/// `GlobalStiffnessTimeStepper::computeStiffnesses`, which skips contacts with zero force).
+/// What the force pass reads and writes: the grains (forces and torques must be zero on
+/// entry), the cell, the candidate pairs with their contact history, the time step, YADE's
+/// anti-ratcheting switch, the stiffness sums and the scratch list of touching pairs.
+pub struct ForceInputs<'a> {
+    pub grains: &'a mut Grains,
+    pub cell: &'a PeriodicCell,
+    pub pairs: &'a mut [Pair],
+    pub dt: f64,
+    pub prevent_ratcheting: bool,
+    pub stiff: &'a mut StiffnessSums,
+    pub touches: &'a mut Vec<Touch>,
+}
+
+/// Computes all contact forces at the current positions. `STIFF` also accumulates the
+/// time-step stiffness sums (YADE `GlobalStiffnessTimeStepper::computeStiffnesses`, which skips
+/// contacts with zero force).
 ///
 /// Two passes: the first finds the touching pairs and their distances (independent square roots
 /// and divisions, so the processor overlaps them), the second runs the law on each contact in
 /// pair order. `touches` is scratch space reused between calls.
 ///
 /// `code` picks the machine code ([`MachineCode`]); the results are the same bytes.
-#[allow(clippy::too_many_arguments)]
 pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
     code: MachineCode,
     law: &L,
-    grains: &mut Grains,
-    cell: &PeriodicCell,
-    pairs: &mut [Pair],
-    dt: f64,
-    prevent_ratcheting: bool,
-    stiff: &mut StiffnessSums,
-    touches: &mut Vec<Touch>,
+    io: ForceInputs,
 ) -> ForcePass {
     match code {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `MachineCode::Avx2` is only chosen where the processor reports AVX2
         // (`MachineCode::detect`).
-        MachineCode::Avx2 => unsafe {
-            contact_forces_avx2::<L, STIFF>(
-                law,
-                grains,
-                cell,
-                pairs,
-                dt,
-                prevent_ratcheting,
-                stiff,
-                touches,
-            )
-        },
-        _ => contact_forces_body::<L, STIFF>(
-            law,
-            grains,
-            cell,
-            pairs,
-            dt,
-            prevent_ratcheting,
-            stiff,
-            touches,
-        ),
+        MachineCode::Avx2 => unsafe { contact_forces_avx2::<L, STIFF>(law, io) },
+        _ => contact_forces_body::<L, STIFF>(law, io),
     }
 }
 
 /// [`contact_forces_body`] compiled with AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn contact_forces_avx2<L: ContactLaw, const STIFF: bool>(
     law: &L,
-    grains: &mut Grains,
-    cell: &PeriodicCell,
-    pairs: &mut [Pair],
-    dt: f64,
-    prevent_ratcheting: bool,
-    stiff: &mut StiffnessSums,
-    touches: &mut Vec<Touch>,
+    io: ForceInputs,
 ) -> ForcePass {
-    contact_forces_body::<L, STIFF>(
-        law,
+    contact_forces_body::<L, STIFF>(law, io)
+}
+
+/// The force pass itself, inlined into each machine code's copy.
+#[inline(always)]
+fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInputs) -> ForcePass {
+    let ForceInputs {
         grains,
         cell,
         pairs,
@@ -148,22 +132,7 @@ unsafe fn contact_forces_avx2<L: ContactLaw, const STIFF: bool>(
         prevent_ratcheting,
         stiff,
         touches,
-    )
-}
-
-/// The force pass itself, inlined into each machine code's copy.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn contact_forces_body<L: ContactLaw, const STIFF: bool>(
-    law: &L,
-    grains: &mut Grains,
-    cell: &PeriodicCell,
-    pairs: &mut [Pair],
-    dt: f64,
-    prevent_ratcheting: bool,
-    stiff: &mut StiffnessSums,
-    touches: &mut Vec<Touch>,
-) -> ForcePass {
+    } = io;
     let size = cell.size();
     let lg = cell.vel_grad();
     let mut out = ForcePass {

@@ -16,7 +16,7 @@ use super::broadphase::NeighborList;
 use super::cell::PeriodicCell;
 use super::contacts::{Bond, ContactRecord, Pair};
 use super::failure::{DemFailure, FailureReason};
-use super::forces::{self, ForcePass, StiffnessSums, Touch};
+use super::forces::{self, ForceInputs, ForcePass, StiffnessSums, Touch};
 use super::grains::Grains;
 use super::integrator;
 use super::laws::{ContactLaw, Law, PairGeometry};
@@ -317,28 +317,21 @@ impl Simulation {
     }
 
     fn force_pass(&mut self, want_stiff: bool) -> ForcePass {
-        let (ratchet, code) = (self.settings.prevent_ratcheting, self.machine_code);
-        let (g, c, p, dt, s, t) = (
-            &mut self.grains,
-            &self.cell,
-            &mut self.neighbors.pairs[..],
-            self.dt,
-            &mut self.stiff,
-            &mut self.touches,
-        );
+        let code = self.machine_code;
+        let io = ForceInputs {
+            grains: &mut self.grains,
+            cell: &self.cell,
+            pairs: &mut self.neighbors.pairs[..],
+            dt: self.dt,
+            prevent_ratcheting: self.settings.prevent_ratcheting,
+            stiff: &mut self.stiff,
+            touches: &mut self.touches,
+        };
         match (&self.law, want_stiff) {
-            (Law::Cl(l), true) => {
-                forces::contact_forces::<_, true>(code, l, g, c, p, dt, ratchet, s, t)
-            }
-            (Law::Cl(l), false) => {
-                forces::contact_forces::<_, false>(code, l, g, c, p, dt, ratchet, s, t)
-            }
-            (Law::Hm(l), true) => {
-                forces::contact_forces::<_, true>(code, l, g, c, p, dt, ratchet, s, t)
-            }
-            (Law::Hm(l), false) => {
-                forces::contact_forces::<_, false>(code, l, g, c, p, dt, ratchet, s, t)
-            }
+            (Law::Cl(l), true) => forces::contact_forces::<_, true>(code, l, io),
+            (Law::Cl(l), false) => forces::contact_forces::<_, false>(code, l, io),
+            (Law::Hm(l), true) => forces::contact_forces::<_, true>(code, l, io),
+            (Law::Hm(l), false) => forces::contact_forces::<_, false>(code, l, io),
         }
     }
 
