@@ -516,25 +516,18 @@ pub struct ProposalSettings {
     pub posterior_from_ess: f64,
     /// Where the posterior component's Gaussian is centred: `gauss_newton` (the
     /// linearisation's step) or `pooled_mean` (the pooled particles' weighted mean).
-    #[serde(skip_serializing_if = "PosteriorCentre::is_gauss_newton")]
+    #[serde(skip_serializing_if = "is_gauss_newton")]
     pub posterior_centre: PosteriorCentre,
 }
 
-/// The centre of the posterior component (`filter.proposal.posterior_centre`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PosteriorCentre {
-    #[default]
-    GaussNewton,
-    PooledMean,
-}
+/// The centre of the posterior component (`filter.proposal.posterior_centre`): the filter's
+/// own choice, named in the configuration as it is in the manifests.
+pub use crate::filter::mixture::Centre as PosteriorCentre;
 
-impl PosteriorCentre {
-    /// The default: kept out of the serialised configuration, so that run directories made
-    /// before the key existed keep their input keys.
-    fn is_gauss_newton(&self) -> bool {
-        *self == PosteriorCentre::GaussNewton
-    }
+/// The default: kept out of the serialised configuration, so that run directories made
+/// before the key existed keep their input keys.
+fn is_gauss_newton(c: &PosteriorCentre) -> bool {
+    *c == PosteriorCentre::GaussNewton
 }
 
 impl Default for ProposalSettings {

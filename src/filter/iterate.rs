@@ -40,7 +40,7 @@ use serde::{Deserialize, Serialize};
 
 use super::linalg::{ess_of_log_weights, log_sum_exp};
 use super::mixture::{
-    moments, posterior_kde, split_particles, Component, Mixture, PosteriorShare, Role,
+    moments, posterior_kde, split_particles, Centre, Component, Mixture, PosteriorShare, Role,
 };
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
@@ -395,19 +395,18 @@ fn with_posterior(
     };
     let (n_search, n_post) = split_particles(particles, p.share);
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
+    let z: Vec<Vec<f64>> = unit
+        .iter()
+        .map(|u| u.iter().map(|&x| logit_unit(x)).collect())
+        .collect();
     let gaussian = lin.and_then(|l| {
         let cov: Vec<f64> = l.cov.iter().map(|c| c * p.spread * p.spread).collect();
-        let mean = if p.at_pooled_mean {
-            let z: Vec<Vec<f64>> = unit
-                .iter()
-                .map(|u| u.iter().map(|&x| logit_unit(x)).collect())
-                .collect();
-            moments(&z, &post.log_weights)?
+        let mean = match p.centre {
+            Centre::GaussNewton => l.mean.clone(),
+            Centre::PooledMean => moments(&z, &post.log_weights)?
                 .into_iter()
                 .map(|(m, _)| m)
-                .collect()
-        } else {
-            l.mean.clone()
+                .collect(),
         };
         KdeProposal::gaussian(&mean, &cov, rule.kde.defensive_fraction).ok()
     });

@@ -112,10 +112,28 @@ pub struct PosteriorShare {
     pub spread: f64,
     /// The pooled ESS at the stated noise from which on the component is used.
     pub min_ess: f64,
-    /// Centre the Gaussian component at the pooled particles' weighted mean (logit units)
-    /// instead of the Gauss-Newton step; its covariance stays the linearised one.
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub at_pooled_mean: bool,
+    /// Where the Gaussian component is centred; its covariance is the linearised one x
+    /// spread^2 either way.
+    #[serde(default, skip_serializing_if = "Centre::is_gauss_newton")]
+    pub centre: Centre,
+}
+
+/// The centre of the posterior component.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Centre {
+    /// The linearisation's Gauss-Newton step.
+    #[default]
+    GaussNewton,
+    /// The pooled particles' weighted mean (logit units).
+    PooledMean,
+}
+
+impl Centre {
+    /// The default: kept out of the manifests, so that their bytes predate the key.
+    fn is_gauss_newton(&self) -> bool {
+        *self == Centre::GaussNewton
+    }
 }
 
 /// The posterior component: kernels at every pooled particle (`unit`) with its corrected

@@ -5,7 +5,7 @@
 //! sds come within a factor that makes the 90 % intervals credible.
 
 use super::iterate::{next_proposal_moved, pooled_posterior, Curves, Pass, PooledSample};
-use super::mixture::PosteriorShare;
+use super::mixture::{Centre, PosteriorShare};
 use super::{sample_unit, Proposal, ProposalOptions, ProposalRule, SamplerKind};
 use crate::rng::Rng;
 use nalgebra::{DMatrix, DVector};
@@ -39,6 +39,100 @@ fn truth() -> DVector<f64> {
     DVector::from_vec(vec![0.42, 0.47, 0.55, 0.5, 0.36])
 }
 
+/// The model a test calibrates: observations y = f(u) + noise of sd `SD` per entry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Model {
+    /// y = A u (`design`): a Gaussian posterior, known in closed form.
+    Linear,
+    /// A curved ridge ("banana"): y = SD (u0 / 0.01, v / 0.01, u2 / 0.12, u3 / 0.15,
+    /// u4 / 0.02) with v = u1 + BEND (u2 - 0.5)^2. The recording pins v, not u1: along the
+    /// weakly identified u2, the ridge of u1 bends by BEND x 0.24^2 = 5.8 of its widths
+    /// within +-2 sd of u2, as the DEM's mu / Ec / beta_m ridge bends.
+    Banana,
+}
+
+const BEND: f64 = 1.0;
+
+impl Model {
+    fn predict(self, u: &[f64]) -> Vec<f64> {
+        match self {
+            Model::Linear => (design() * DVector::from_column_slice(u))
+                .as_slice()
+                .to_vec(),
+            Model::Banana => {
+                let v = u[1] + BEND * (u[2] - 0.5).powi(2);
+                [u[0], v, u[2], u[3], u[4]]
+                    .iter()
+                    .zip([0.01, 0.01, 0.12, 0.15, 0.02])
+                    .map(|(x, s)| SD * x / s)
+                    .collect()
+            }
+        }
+    }
+
+    fn ln_l(self, y: &DVector<f64>, u: &[f64]) -> f64 {
+        let h = self.predict(u);
+        -0.5 * y.iter().zip(&h).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / (SD * SD)
+    }
+
+    fn observe(self, rng: &mut Rng) -> DVector<f64> {
+        let t = truth();
+        DVector::from_iterator(
+            OBS,
+            self.predict(t.as_slice())
+                .into_iter()
+                .map(|x| x + SD * rng.normal()),
+        )
+    }
+
+    /// The exact posterior mean and sd of each coordinate on the unit cube.
+    fn exact(self, y: &DVector<f64>) -> (DVector<f64>, DVector<f64>) {
+        match self {
+            Model::Linear => exact(&design(), y),
+            Model::Banana => {
+                // u0, u3, u4 are independent of the rest: one-dimensional quadrature; (u1,
+                // u2) on a grid of the unit square.
+                let n = 800;
+                let grid = |i: usize| (i as f64 + 0.5) / n as f64;
+                let mut mean = DVector::zeros(DIM);
+                let mut sd = DVector::zeros(DIM);
+                for (k, obs, s) in [(0, 0, 0.01), (3, 3, 0.15), (4, 4, 0.02)] {
+                    let target = y[obs] * s / SD;
+                    let w: Vec<f64> = (0..n)
+                        .map(|i| (-0.5 * ((grid(i) - target) / s).powi(2)).exp())
+                        .collect();
+                    let z: f64 = w.iter().sum();
+                    let m: f64 = (0..n).map(|i| w[i] * grid(i)).sum::<f64>() / z;
+                    let v: f64 = (0..n).map(|i| w[i] * (grid(i) - m).powi(2)).sum::<f64>() / z;
+                    mean[k] = m;
+                    sd[k] = v.sqrt();
+                }
+                let (v_obs, u2_obs) = (y[1] * 0.01 / SD, y[2] * 0.12 / SD);
+                let (mut z, mut m1, mut m2, mut s1, mut s2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+                for i in 0..n {
+                    for j in 0..n {
+                        let (u1, u2) = (grid(i), grid(j));
+                        let v = u1 + BEND * (u2 - 0.5).powi(2);
+                        let w = (-0.5 * ((v - v_obs) / 0.01).powi(2)
+                            - 0.5 * ((u2 - u2_obs) / 0.12).powi(2))
+                        .exp();
+                        z += w;
+                        m1 += w * u1;
+                        m2 += w * u2;
+                        s1 += w * u1 * u1;
+                        s2 += w * u2 * u2;
+                    }
+                }
+                mean[1] = m1 / z;
+                mean[2] = m2 / z;
+                sd[1] = (s1 / z - mean[1] * mean[1]).max(0.0).sqrt();
+                sd[2] = (s2 / z - mean[2] * mean[2]).max(0.0).sqrt();
+                (mean, sd)
+            }
+        }
+    }
+}
+
 /// The exact posterior mean and sd of each coordinate (untruncated Gaussian; its mass
 /// outside the cube is negligible here, checked by the test).
 fn exact(a: &DMatrix<f64>, y: &DVector<f64>) -> (DVector<f64>, DVector<f64>) {
@@ -49,20 +143,15 @@ fn exact(a: &DMatrix<f64>, y: &DVector<f64>) -> (DVector<f64>, DVector<f64>) {
     (mean, sd)
 }
 
-fn ln_l(a: &DMatrix<f64>, y: &DVector<f64>, u: &[f64]) -> f64 {
-    let r = y - a * DVector::from_column_slice(u);
-    -0.5 * r.norm_squared() / (SD * SD)
-}
-
 /// Pass 1 of 64 from the prior, then passes of 24: the pooled means and sds.
 fn calibrate(
+    model: Model,
     share: Option<PosteriorShare>,
     passes_after: usize,
     seed: u64,
 ) -> (Vec<f64>, Vec<f64>, f64) {
-    let a = design();
     let mut rng = Rng::seed_from(seed);
-    let y = &a * truth() + DVector::from_fn(OBS, |_, _| SD * rng.normal());
+    let y = model.observe(&mut rng);
     let rule = ProposalRule {
         ess_fraction: 0.1,
         kde: ProposalOptions {
@@ -77,7 +166,7 @@ fn calibrate(
     }];
     let point = |pass: usize, u: Vec<f64>| PooledSample {
         pass,
-        ln_likelihood: ln_l(&a, &y, &u),
+        ln_likelihood: model.ln_l(&y, &u),
         unit: u,
     };
     let mut samples: Vec<PooledSample> = sample_unit(SamplerKind::Halton, 64, DIM, 1)
@@ -88,13 +177,7 @@ fn calibrate(
     for k in 1..=passes_after {
         let pred: Vec<Option<Vec<f64>>> = samples
             .iter()
-            .map(|s| {
-                Some(
-                    (&a * DVector::from_column_slice(&s.unit))
-                        .as_slice()
-                        .to_vec(),
-                )
-            })
+            .map(|s| Some(model.predict(&s.unit)))
             .collect();
         let fit = next_proposal_moved(
             &passes,
@@ -141,19 +224,19 @@ fn calibrate(
 /// 90 % interval mean +- 1.645 sd, the geometric mean of sd / exact sd per coordinate, and
 /// the median ESS.
 fn coverage(
+    model: Model,
     share: Option<PosteriorShare>,
     passes_after: usize,
     seeds: u64,
 ) -> (f64, Vec<f64>, f64) {
-    let a = design();
     let mut inside = 0usize;
     let mut ln_ratio = [0.0; DIM];
     let mut ess = Vec::new();
     for seed in 0..seeds {
         let mut rng = Rng::seed_from(seed);
-        let y = &a * truth() + DVector::from_fn(OBS, |_, _| SD * rng.normal());
-        let (_, exact_sd) = exact(&a, &y);
-        let (mean, sd, e) = calibrate(share, passes_after, seed);
+        let y = model.observe(&mut rng);
+        let (_, exact_sd) = model.exact(&y);
+        let (mean, sd, e) = calibrate(model, share, passes_after, seed);
         ess.push(e);
         for k in 0..DIM {
             if (mean[k] - truth()[k]).abs() <= 1.645 * sd[k] {
@@ -176,7 +259,7 @@ fn default_share() -> PosteriorShare {
         share: 0.75,
         spread: 1.5,
         min_ess: 2.0,
-        at_pooled_mean: false,
+        centre: Centre::GaussNewton,
     }
 }
 
@@ -185,18 +268,37 @@ fn default_share() -> PosteriorShare {
 /// those of the exact posterior; the search alone reports sds far too small.
 #[test]
 fn the_posterior_component_gives_credible_intervals_at_the_main_jobs_budget() {
-    let (inside, ratio, ess) = coverage(Some(default_share()), 8, 20);
+    let (inside, ratio, ess) = coverage(Model::Linear, Some(default_share()), 8, 20);
     assert!(inside >= 0.8, "{:.0} % inside", 100.0 * inside);
     assert!(
         ratio.iter().all(|r| (0.8..1.25).contains(r)),
         "sd / exact {ratio:.2?}"
     );
     assert!(ess >= 15.0, "median ESS {ess}");
-    let (inside, ratio, _) = coverage(None, 8, 20);
+    let (inside, ratio, _) = coverage(Model::Linear, None, 8, 20);
     assert!(
         inside < 0.6 && ratio[3] < 0.5,
         "search only: {inside} {ratio:.2?}"
     );
+}
+
+/// On a curved ridge (the banana, bent by 5.8 of its widths within +-2 sd of the weak
+/// parameter) at the same budget: the intervals stay credible and the straight directions
+/// exact, but the sds across and along the bend come out short (measured 0.76 and 0.81 of
+/// the exact ones; 0.83 and 0.86 after 20 passes, at an ESS of 133): the Gaussian component
+/// is aligned with the ridge's mean direction and reaches its arms only through its spread.
+/// Kish's ESS cannot see that shortfall. The bounds keep it from growing unnoticed.
+#[test]
+fn on_a_curved_ridge_the_intervals_stay_credible_with_the_bent_sds_short() {
+    let (inside, ratio, ess) = coverage(Model::Banana, Some(default_share()), 8, 20);
+    assert!(inside >= 0.8, "{:.0} % inside", 100.0 * inside);
+    for k in [0, 3, 4] {
+        assert!((0.8..1.25).contains(&ratio[k]), "sd / exact {ratio:.2?}");
+    }
+    for k in [1, 2] {
+        assert!((0.65..1.05).contains(&ratio[k]), "sd / exact {ratio:.2?}");
+    }
+    assert!(ess >= 15.0, "median ESS {ess}");
 }
 
 /// Centred at the pooled weighted mean instead of the Gauss-Newton step, the component keeps
@@ -204,10 +306,10 @@ fn the_posterior_component_gives_credible_intervals_at_the_main_jobs_budget() {
 #[test]
 fn a_posterior_component_at_the_pooled_mean_keeps_credible_intervals() {
     let share = PosteriorShare {
-        at_pooled_mean: true,
+        centre: Centre::PooledMean,
         ..default_share()
     };
-    let (inside, ratio, ess) = coverage(Some(share), 8, 20);
+    let (inside, ratio, ess) = coverage(Model::Linear, Some(share), 8, 20);
     assert!(inside >= 0.8, "{:.0} % inside", 100.0 * inside);
     assert!(
         ratio.iter().all(|r| (0.8..1.25).contains(r)),
@@ -216,7 +318,7 @@ fn a_posterior_component_at_the_pooled_mean_keeps_credible_intervals() {
     assert!(ess >= 15.0, "median ESS {ess}");
     // The option reaches the proposal: the same draws weigh differently than at the
     // Gauss-Newton centre.
-    let (_, _, ess_gauss_newton) = coverage(Some(default_share()), 8, 20);
+    let (_, _, ess_gauss_newton) = coverage(Model::Linear, Some(default_share()), 8, 20);
     assert_ne!(ess, ess_gauss_newton);
 }
 
@@ -229,15 +331,40 @@ fn compare_proposals_on_a_known_posterior() {
                 share,
                 spread,
                 min_ess: 2.0,
-                at_pooled_mean: false,
+                centre: Centre::GaussNewton,
             });
-            let (cov, ratio, ess) = coverage(ps, 8, 20);
+            let (cov, ratio, ess) = coverage(Model::Linear, ps, 8, 20);
             println!(
                 "share {share:?} spread {spread}: inside {:.0} %, sd/exact {ratio:.2?}, median ESS {ess:.1}",
                 100.0 * cov
             );
             if share.is_none() {
                 break;
+            }
+        }
+    }
+}
+
+#[test]
+#[ignore = "prints the comparison of the posterior component's centres"]
+fn compare_centres_on_a_straight_and_a_curved_ridge() {
+    let passes: usize = std::env::var("PASSES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    for model in [Model::Linear, Model::Banana] {
+        for centre in [Centre::GaussNewton, Centre::PooledMean] {
+            for spread in [1.5, 2.0] {
+                let ps = PosteriorShare {
+                    spread,
+                    centre,
+                    ..default_share()
+                };
+                let (cov, ratio, ess) = coverage(model, Some(ps), passes, 20);
+                println!(
+                    "{model:?} {centre:?} spread {spread}: inside {:.0} %, sd/exact {ratio:.2?}, median ESS {ess:.1}",
+                    100.0 * cov
+                );
             }
         }
     }

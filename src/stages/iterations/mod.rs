@@ -284,8 +284,7 @@ pub(crate) fn next_manifest(
                     share: f.proposal.posterior_share,
                     spread: f.proposal.posterior_spread,
                     min_ess: f.proposal.posterior_from_ess,
-                    at_pooled_mean: f.proposal.posterior_centre
-                        == crate::config::PosteriorCentre::PooledMean,
+                    centre: f.proposal.posterior_centre,
                 }),
             };
             let fit = match (f.proposal.kind, predictions(cfg, records, last)?) {
