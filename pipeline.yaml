@@ -99,6 +99,8 @@ filter:
     posterior_share: 0.75               # share drawn from the linearised posterior x spread, once ESS >= from_ess
     posterior_spread: 1.5
     posterior_from_ess: 2
+    # posterior_dof: 4                  # Student-t tails for the posterior component (absent: Gaussian)
+    # posterior_covariance: cover_pooled  # widen it to cover the pooled particles' covariance (default: linearised)
   pruning: {at_steps: [4, 12], gap_per_step: 5}   # stop particles > 5 nats/step behind the best
   weighting: posterior                  # posterior (all passes, stated noise) | tempered (GrainLearning's)
   # ess_target: 0.2                     # scale the covariance to this ESS/N (evidences then not comparable)

@@ -518,6 +518,32 @@ pub struct ProposalSettings {
     /// linearisation's step) or `pooled_mean` (the pooled particles' weighted mean).
     #[serde(skip_serializing_if = "is_gauss_newton")]
     pub posterior_centre: PosteriorCentre,
+    /// Student-t tails of this many degrees of freedom for the posterior component, so that
+    /// a draw far out cannot take a weight thousands of times the others' (absent: Gaussian).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub posterior_dof: Option<u32>,
+    /// The posterior component's covariance before the spread: `linearised` (the
+    /// Gauss-Newton one) or `cover_pooled` (widened to cover the pooled particles' own
+    /// weighted covariance as well, once their ESS reaches twice the dimension).
+    #[serde(skip_serializing_if = "PosteriorCovariance::is_linearised")]
+    pub posterior_covariance: PosteriorCovariance,
+}
+
+/// The posterior component's covariance (`filter.proposal.posterior_covariance`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PosteriorCovariance {
+    #[default]
+    Linearised,
+    CoverPooled,
+}
+
+impl PosteriorCovariance {
+    /// The default: kept out of the serialised configuration, so that run directories made
+    /// before the key existed keep their input keys.
+    fn is_linearised(&self) -> bool {
+        *self == PosteriorCovariance::Linearised
+    }
 }
 
 /// The centre of the posterior component (`filter.proposal.posterior_centre`): the filter's
@@ -542,6 +568,8 @@ impl Default for ProposalSettings {
             posterior_spread: 1.5,
             posterior_from_ess: 2.0,
             posterior_centre: PosteriorCentre::GaussNewton,
+            posterior_dof: None,
+            posterior_covariance: PosteriorCovariance::Linearised,
         }
     }
 }

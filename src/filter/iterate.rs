@@ -40,7 +40,8 @@ use serde::{Deserialize, Serialize};
 
 use super::linalg::{ess_of_log_weights, log_sum_exp};
 use super::mixture::{
-    moments, posterior_kde, split_particles, Centre, Component, Mixture, PosteriorShare, Role,
+    covering_covariance, mean_and_covariance, moments, posterior_kde, split_particles, Centre,
+    Component, Mixture, PosteriorShare, Role,
 };
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
@@ -399,8 +400,17 @@ fn with_posterior(
         .iter()
         .map(|u| u.iter().map(|&x| logit_unit(x)).collect())
         .collect();
+    let dim = z.first().map_or(0, Vec::len);
+    let pooled_cov = (p.cover_pooled && post.ess >= 2.0 * dim as f64)
+        .then(|| mean_and_covariance(&z, &post.log_weights))
+        .flatten()
+        .map(|(_, c)| c);
     let gaussian = lin.and_then(|l| {
-        let cov: Vec<f64> = l.cov.iter().map(|c| c * p.spread * p.spread).collect();
+        let base = match &pooled_cov {
+            Some(b) => covering_covariance(&l.cov, b, dim).unwrap_or_else(|| l.cov.clone()),
+            None => l.cov.clone(),
+        };
+        let cov: Vec<f64> = base.iter().map(|c| c * p.spread * p.spread).collect();
         let mean = match p.centre {
             Centre::GaussNewton => l.mean.clone(),
             Centre::PooledMean => moments(&z, &post.log_weights)?
@@ -413,6 +423,10 @@ fn with_posterior(
     let wide = match gaussian {
         Some(g) => g,
         None => posterior_kde(&unit, &post.log_weights, p.spread, &rule.kde)?,
+    };
+    let wide = match p.dof {
+        Some(dof) => wide.with_student_tails(dof)?,
+        None => wide,
     };
     Ok(Proposal::Mixture(Mixture {
         components: vec![

@@ -116,6 +116,56 @@ pub struct PosteriorShare {
     /// spread^2 either way.
     #[serde(default, skip_serializing_if = "Centre::is_gauss_newton")]
     pub centre: Centre,
+    /// Student-t tails of this many degrees of freedom for the component (absent: Gaussian).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dof: Option<u32>,
+    /// Widen the linearised covariance, before the spread, to cover the pooled particles'
+    /// own weighted covariance too (once their ESS reaches twice the dimension).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub cover_pooled: bool,
+}
+
+/// The smallest widening of `a` that also covers `b` along every direction of `a`'s
+/// whitened frame: with a = L L^T and L^-1 b L^-T = V diag(lambda) V^T, the result is
+/// L V diag(max(lambda, 1)) V^T L^T, so x^T c^-1 x <= min(x^T a^-1 x, x^T b^-1 x) on
+/// those axes: a Gaussian of it is nowhere narrower than either (`dim` x `dim`, row-major).
+pub fn covering_covariance(a: &[f64], b: &[f64], dim: usize) -> Option<Vec<f64>> {
+    use nalgebra::{DMatrix, SymmetricEigen};
+    let am = DMatrix::from_row_slice(dim, dim, a);
+    let bm = DMatrix::from_row_slice(dim, dim, b);
+    let l = am.cholesky()?.l();
+    let l_inv = l.clone().try_inverse()?;
+    let m = &l_inv * bm * l_inv.transpose();
+    let m = (&m + m.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(m);
+    let lambda = DMatrix::from_diagonal(&eig.eigenvalues.map(|x| x.max(1.0)));
+    let c = &l * &eig.eigenvectors * lambda * eig.eigenvectors.transpose() * l.transpose();
+    let c = (&c + c.transpose()) * 0.5;
+    let out: Vec<f64> = (0..dim * dim).map(|i| c[(i / dim, i % dim)]).collect();
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+/// Weighted mean and covariance (d x d, row-major) of the points.
+pub fn mean_and_covariance(
+    points: &[Vec<f64>],
+    log_weights: &[f64],
+) -> Option<(Vec<f64>, Vec<f64>)> {
+    let w = normalised_weights(log_weights)?;
+    let d = points.first()?.len();
+    let mean: Vec<f64> = (0..d)
+        .map(|k| points.iter().zip(&w).map(|(p, w)| w * p[k]).sum())
+        .collect();
+    let mut cov = vec![0.0; d * d];
+    for a in 0..d {
+        for b in 0..d {
+            cov[a * d + b] = points
+                .iter()
+                .zip(&w)
+                .map(|(p, w)| w * ((p[a] - mean[a]) * (p[b] - mean[b])))
+                .sum();
+        }
+    }
+    Some((mean, cov))
 }
 
 /// The centre of the posterior component.
@@ -221,6 +271,47 @@ pub fn posterior_shift(old: (&[Vec<f64>], &[f64]), new: (&[Vec<f64>], &[f64])) -
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The smallest eigenvalue of a symmetric d x d matrix (row-major).
+    fn min_eigenvalue(m: &[f64], d: usize) -> f64 {
+        let m = nalgebra::DMatrix::from_row_slice(d, d, m);
+        nalgebra::SymmetricEigen::new(m).eigenvalues.min()
+    }
+
+    #[test]
+    fn the_covering_covariance_covers_both_and_no_more_than_needed() {
+        let d = 3;
+        let a = [4.0, 1.0, 0.5, 1.0, 2.0, 0.2, 0.5, 0.2, 1.0];
+        // b wider along one tilted direction only.
+        let b = [1.0, 0.0, 0.0, 0.0, 9.0, 2.0, 0.0, 2.0, 1.0];
+        let c = covering_covariance(&a, &b, d).unwrap();
+        let diff =
+            |x: &[f64], y: &[f64]| -> Vec<f64> { x.iter().zip(y).map(|(p, q)| p - q).collect() };
+        assert!(
+            min_eigenvalue(&diff(&c, &a), d) > -1e-9,
+            "{c:?} does not cover a"
+        );
+        assert!(
+            min_eigenvalue(&diff(&c, &b), d) > -1e-9,
+            "{c:?} does not cover b"
+        );
+        // Where one already covers the other, it is the result.
+        let half: Vec<f64> = a.iter().map(|x| 0.5 * x).collect();
+        let twice: Vec<f64> = a.iter().map(|x| 2.0 * x).collect();
+        for (got, want) in [
+            (covering_covariance(&a, &half, d).unwrap(), a.to_vec()),
+            (covering_covariance(&a, &twice, d).unwrap(), twice.clone()),
+        ] {
+            assert!(
+                got.iter()
+                    .zip(&want)
+                    .all(|(g, w)| (g - w).abs() < 1e-12 * 8.0),
+                "{got:?}"
+            );
+        }
+        // A non-positive-definite a is refused, not papered over.
+        assert!(covering_covariance(&[1.0, 2.0, 2.0, 1.0], &[1.0, 0.0, 0.0, 1.0], 2).is_none());
+    }
 
     fn kde_at(c: f64, sd: f64) -> KdeProposal {
         KdeProposal::fit(

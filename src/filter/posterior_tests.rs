@@ -260,6 +260,8 @@ fn default_share() -> PosteriorShare {
         spread: 1.5,
         min_ess: 2.0,
         centre: Centre::GaussNewton,
+        dof: None,
+        cover_pooled: false,
     }
 }
 
@@ -301,6 +303,32 @@ fn on_a_curved_ridge_the_intervals_stay_credible_with_the_bent_sds_short() {
     assert!(ess >= 15.0, "median ESS {ess}");
 }
 
+/// Student-t tails and the covering covariance keep the intervals credible on the known
+/// posterior, and each reaches the proposal: the same draws weigh differently.
+#[test]
+fn t_tails_and_a_covering_covariance_keep_credible_intervals() {
+    let (_, _, ess_default) = coverage(Model::Linear, Some(default_share()), 8, 20);
+    for share in [
+        PosteriorShare {
+            dof: Some(4),
+            ..default_share()
+        },
+        PosteriorShare {
+            cover_pooled: true,
+            ..default_share()
+        },
+    ] {
+        let (inside, ratio, ess) = coverage(Model::Linear, Some(share), 8, 20);
+        assert!(inside >= 0.8, "{share:?}: {:.0} % inside", 100.0 * inside);
+        assert!(
+            ratio.iter().all(|r| (0.8..1.25).contains(r)),
+            "{share:?}: sd / exact {ratio:.2?}"
+        );
+        assert!(ess >= 15.0, "{share:?}: median ESS {ess}");
+        assert_ne!(ess, ess_default, "{share:?}");
+    }
+}
+
 /// Centred at the pooled weighted mean instead of the Gauss-Newton step, the component keeps
 /// the intervals credible on the same known posterior.
 #[test]
@@ -332,6 +360,8 @@ fn compare_proposals_on_a_known_posterior() {
                 spread,
                 min_ess: 2.0,
                 centre: Centre::GaussNewton,
+                dof: None,
+                cover_pooled: false,
             });
             let (cov, ratio, ess) = coverage(Model::Linear, ps, 8, 20);
             println!(
@@ -353,16 +383,23 @@ fn compare_centres_on_a_straight_and_a_curved_ridge() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(8);
     for model in [Model::Linear, Model::Banana] {
-        for centre in [Centre::GaussNewton, Centre::PooledMean] {
-            for spread in [1.5, 2.0] {
+        for (centre, dof, cover_pooled) in [
+            (Centre::GaussNewton, None, false),
+            (Centre::PooledMean, None, false),
+            (Centre::GaussNewton, Some(4), false),
+            (Centre::GaussNewton, None, true),
+        ] {
+            for spread in [1.0, 1.5] {
                 let ps = PosteriorShare {
                     spread,
                     centre,
+                    dof,
+                    cover_pooled,
                     ..default_share()
                 };
                 let (cov, ratio, ess) = coverage(model, Some(ps), passes, 20);
                 println!(
-                    "{model:?} {centre:?} spread {spread}: inside {:.0} %, sd/exact {ratio:.2?}, median ESS {ess:.1}",
+                    "{model:?} {centre:?} dof {dof:?} cover {cover_pooled} spread {spread}: inside {:.0} %, sd/exact {ratio:.2?}, median ESS {ess:.1}",
                     100.0 * cov
                 );
             }

@@ -87,6 +87,9 @@ pub struct KdeProposal {
     chol: Vec<f64>,
     ln_det: f64,
     defensive_fraction: f64,
+    /// Degrees of freedom of Student-t kernels (same scale matrix); absent: Gaussian.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    student_dof: Option<u32>,
 }
 
 fn logit(u: f64) -> f64 {
@@ -179,6 +182,7 @@ impl KdeProposal {
             chol,
             ln_det,
             defensive_fraction: opts.defensive_fraction,
+            student_dof: None,
         })
     }
 
@@ -205,7 +209,37 @@ impl KdeProposal {
             ln_det: ln_det_from_cholesky(&chol, dim),
             chol,
             defensive_fraction,
+            student_dof: None,
         })
+    }
+
+    /// The same kernels with Student-t tails of `dof` degrees of freedom (>= 1) and the same
+    /// scale matrix: a point k scale lengths out is then only polynomially less likely, so a
+    /// draw far from where the kernels sit cannot take an importance weight thousands of
+    /// times the others' (Owen & Zhou 2000; the t mixtures of Cappé et al. 2008).
+    pub fn with_student_tails(mut self, dof: u32) -> Result<Self, FilterError> {
+        if dof == 0 {
+            return Err(FilterError::InvalidInput(
+                "Student-t kernels need >= 1 degree of freedom".into(),
+            ));
+        }
+        self.student_dof = Some(dof);
+        Ok(self)
+    }
+
+    /// ln of a kernel's density at squared scaled distance `r2`, without the -ln det / 2.
+    fn ln_kernel(&self, r2: f64) -> f64 {
+        let d = self.dim as f64;
+        match self.student_dof {
+            None => -0.5 * r2 - 0.5 * d * (2.0 * std::f64::consts::PI).ln(),
+            Some(nu) => {
+                let nu_f = nu as f64;
+                ln_gamma_half(nu + self.dim as u32)
+                    - ln_gamma_half(nu)
+                    - 0.5 * d * (nu_f * std::f64::consts::PI).ln()
+                    - 0.5 * (nu_f + d) * (r2 / nu_f).ln_1p()
+            }
+        }
     }
 
     /// Dimension of the parameter space.
@@ -231,7 +265,13 @@ impl KdeProposal {
                     return (0..d).map(|_| rng.uniform()).collect();
                 }
                 let c = comp - 1;
-                let eps: Vec<f64> = (0..d).map(|_| rng.normal()).collect();
+                let mut eps: Vec<f64> = (0..d).map(|_| rng.normal()).collect();
+                if let Some(nu) = self.student_dof {
+                    // A t step: a Gaussian one over sqrt(chi^2_nu / nu).
+                    let chi2: f64 = (0..nu).map(|_| rng.normal().powi(2)).sum();
+                    let scale = (nu as f64 / chi2.max(f64::MIN_POSITIVE)).sqrt();
+                    eps.iter_mut().for_each(|e| *e *= scale);
+                }
                 (0..d)
                     .map(|a| {
                         let z = self.centers[c][a]
@@ -261,12 +301,18 @@ impl KdeProposal {
             .map(|(c, lw)| {
                 let r: Vec<f64> = z.iter().zip(c).map(|(a, b)| a - b).collect();
                 let s = forward_solve(&self.chol, d, &r);
-                lw - 0.5 * s.iter().map(|x| x * x).sum::<f64>()
+                let r2 = s.iter().map(|x| x * x).sum::<f64>();
+                match self.student_dof {
+                    None => lw - 0.5 * r2,
+                    Some(_) => lw + self.ln_kernel(r2),
+                }
             })
             .collect();
-        let ln_kde_z = log_sum_exp(&terms)
-            - 0.5 * d as f64 * (2.0 * std::f64::consts::PI).ln()
-            - 0.5 * self.ln_det;
+        // The Gaussian's constant is taken out of the sum, as it always was (same bytes).
+        let ln_kde_z = match self.student_dof {
+            None => log_sum_exp(&terms) + self.ln_kernel(0.0),
+            Some(_) => log_sum_exp(&terms),
+        } - 0.5 * self.ln_det;
         // dz/du = 1 / (u (1 - u))
         let ln_jac: f64 = u
             .iter()
@@ -282,6 +328,21 @@ impl KdeProposal {
             (1.0 - alpha).ln() + ln_kde_z + ln_jac,
         ]))
     }
+}
+
+/// ln Gamma(k / 2) for an integer k >= 1, by the recursion from Gamma(1/2) = sqrt(pi) and
+/// Gamma(1) = 1 (the t kernels' degrees of freedom and dimensions are integers).
+fn ln_gamma_half(k: u32) -> f64 {
+    let (mut x, mut acc) = if k % 2 == 0 {
+        (1.0, 0.0)
+    } else {
+        (0.5, 0.5 * std::f64::consts::PI.ln())
+    };
+    while 2.0 * x < k as f64 {
+        acc += x.ln();
+        x += 1.0;
+    }
+    acc
 }
 
 /// ln(prior / q) at each point (the prior density is 1 in unit coordinates): the initial
@@ -301,6 +362,43 @@ pub fn importance_log_weights(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn student_t_kernels_have_the_t_density_and_its_tails() {
+        // Gamma(1/2) = sqrt(pi), Gamma(3) = 2, Gamma(5/2) = 3 sqrt(pi) / 4.
+        assert!((ln_gamma_half(1) - 0.5 * std::f64::consts::PI.ln()).abs() < 1e-14);
+        assert!((ln_gamma_half(6) - 2f64.ln()).abs() < 1e-14);
+        let g52 = 0.75 * std::f64::consts::PI.sqrt();
+        assert!((ln_gamma_half(5) - g52.ln()).abs() < 1e-14);
+        // One dimension, centre 0 (u = 1/2), scale 1, 3 degrees of freedom, no prior share:
+        // q(u) = t_3(z) / (u (1 - u)) with t_3(z) = 2 / (pi sqrt 3 (1 + z^2 / 3)^2).
+        let t = KdeProposal::gaussian(&[0.0], &[1.0], 0.0)
+            .unwrap()
+            .with_student_tails(3)
+            .unwrap();
+        for z in [-4.0f64, -1.0, 0.0, 0.5, 2.5] {
+            let u = 1.0 / (1.0 + (-z).exp());
+            let t3 = 2.0 / (std::f64::consts::PI * 3f64.sqrt() * (1.0 + z * z / 3.0).powi(2));
+            let want = t3.ln() - (u * (1.0 - u)).ln();
+            assert!((t.ln_density(&[u]).unwrap() - want).abs() < 1e-12, "z {z}");
+        }
+        // Its draws: P(|T_3| > 3) = 0.0577, against 0.0027 for a Gaussian.
+        let n = 40_000;
+        let far = t
+            .draw(n, &mut Rng::seed_from(9))
+            .iter()
+            .filter(|u| {
+                let z = (u[0] / (1.0 - u[0])).ln();
+                z.abs() > 3.0
+            })
+            .count() as f64
+            / n as f64;
+        assert!((far - 0.0577).abs() < 0.004, "{far}");
+        assert!(KdeProposal::gaussian(&[0.0], &[1.0], 0.0)
+            .unwrap()
+            .with_student_tails(0)
+            .is_err());
+    }
 
     #[test]
     fn systematic_copies_in_proportion_to_weight() {

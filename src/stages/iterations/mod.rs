@@ -285,6 +285,9 @@ pub(crate) fn next_manifest(
                     spread: f.proposal.posterior_spread,
                     min_ess: f.proposal.posterior_from_ess,
                     centre: f.proposal.posterior_centre,
+                    dof: f.proposal.posterior_dof,
+                    cover_pooled: f.proposal.posterior_covariance
+                        == crate::config::PosteriorCovariance::CoverPooled,
                 }),
             };
             let fit = match (f.proposal.kind, predictions(cfg, records, last)?) {
