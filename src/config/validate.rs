@@ -642,6 +642,13 @@ fn iterations(p: &mut Vec<(String, String)>, c: &crate::config::Config) {
         q.posterior_spread,
         "multiple of the posterior's sd",
     );
+    if q.posterior_dof == Some(0) {
+        p.push((
+            "filter.proposal.posterior_dof".into(),
+            "expected >= 1 degree of freedom for the Student-t tails (absent: Gaussian), got 0"
+                .into(),
+        ));
+    }
     if !(q.posterior_from_ess >= 0.0 && q.posterior_from_ess.is_finite()) {
         p.push((
             "filter.proposal.posterior_from_ess".into(),
