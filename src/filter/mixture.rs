@@ -125,10 +125,11 @@ pub struct PosteriorShare {
     pub cover_pooled: bool,
 }
 
-/// The smallest widening of `a` that also covers `b` along every direction of `a`'s
-/// whitened frame: with a = L L^T and L^-1 b L^-T = V diag(lambda) V^T, the result is
-/// L V diag(max(lambda, 1)) V^T L^T, so x^T c^-1 x <= min(x^T a^-1 x, x^T b^-1 x) on
-/// those axes: a Gaussian of it is nowhere narrower than either (`dim` x `dim`, row-major).
+/// A widening of `a` that also covers `b` (c - a and c - b positive semi-definite): with
+/// a = L L^T and L^-1 b L^-T = V diag(lambda) V^T, the result is
+/// L V diag(max(lambda, 1)) V^T L^T, the larger of the two along each axis of their joint
+/// eigenframe, so a Gaussian of it is nowhere narrower than either (`dim` x `dim`,
+/// row-major). Where one already covers the other, it is that one.
 pub fn covering_covariance(a: &[f64], b: &[f64], dim: usize) -> Option<Vec<f64>> {
     use nalgebra::{DMatrix, SymmetricEigen};
     let am = DMatrix::from_row_slice(dim, dim, a);
