@@ -516,7 +516,7 @@ pub struct ProposalSettings {
     pub posterior_from_ess: f64,
     /// Where the posterior component's Gaussian is centred: `gauss_newton` (the
     /// linearisation's step) or `pooled_mean` (the pooled particles' weighted mean).
-    #[serde(skip_serializing_if = "is_gauss_newton")]
+    #[serde(skip_serializing_if = "PosteriorCentre::is_gauss_newton")]
     pub posterior_centre: PosteriorCentre,
     /// Student-t tails of this many degrees of freedom for the posterior component, so that
     /// a draw far out cannot take a weight thousands of times the others' (absent: Gaussian).
@@ -529,32 +529,9 @@ pub struct ProposalSettings {
     pub posterior_covariance: PosteriorCovariance,
 }
 
-/// The posterior component's covariance (`filter.proposal.posterior_covariance`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PosteriorCovariance {
-    #[default]
-    Linearised,
-    CoverPooled,
-}
-
-impl PosteriorCovariance {
-    /// The default: kept out of the serialised configuration, so that run directories made
-    /// before the key existed keep their input keys.
-    fn is_linearised(&self) -> bool {
-        *self == PosteriorCovariance::Linearised
-    }
-}
-
-/// The centre of the posterior component (`filter.proposal.posterior_centre`): the filter's
-/// own choice, named in the configuration as it is in the manifests.
-pub use crate::filter::mixture::Centre as PosteriorCentre;
-
-/// The default: kept out of the serialised configuration, so that run directories made
-/// before the key existed keep their input keys.
-fn is_gauss_newton(c: &PosteriorCentre) -> bool {
-    *c == PosteriorCentre::GaussNewton
-}
+/// The posterior component's centre and covariance: the filter's own choices, named in the
+/// configuration as they are in the filter.
+pub use crate::filter::mixture::{Centre as PosteriorCentre, Covariance as PosteriorCovariance};
 
 impl Default for ProposalSettings {
     fn default() -> Self {

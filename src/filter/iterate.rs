@@ -38,10 +38,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::linalg::{ess_of_log_weights, log_sum_exp};
+use super::linalg::{
+    ess_of_log_weights, log_sum_exp, normalised_weights, weighted_mean_and_covariance,
+};
 use super::mixture::{
-    covering_covariance, mean_and_covariance, moments, posterior_kde, split_particles, Centre,
-    Component, Mixture, PosteriorShare, Role,
+    covering_covariance, moments, posterior_kde, split_particles, Centre, Component, Covariance,
+    Mixture, PosteriorShare, Role,
 };
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
@@ -401,11 +403,13 @@ fn with_posterior(
         .map(|u| u.iter().map(|&x| logit_unit(x)).collect())
         .collect();
     let dim = z.first().map_or(0, Vec::len);
-    let pooled_cov = (p.cover_pooled && post.ess >= 2.0 * dim as f64)
-        .then(|| mean_and_covariance(&z, &post.log_weights))
+    let pooled_cov = (p.covariance == Covariance::CoverPooled && post.ess >= 2.0 * dim as f64)
+        .then(|| normalised_weights(&post.log_weights))
         .flatten()
-        .map(|(_, c)| c);
+        .map(|w| weighted_mean_and_covariance(&z, &w).1);
     let gaussian = lin.and_then(|l| {
+        // The widening only fails for a linearisation that is not positive definite, which
+        // `linearised` never returns; the linearised covariance is then kept.
         let base = match &pooled_cov {
             Some(b) => covering_covariance(&l.cov, b, dim).unwrap_or_else(|| l.cov.clone()),
             None => l.cov.clone(),

@@ -28,6 +28,29 @@ pub(crate) fn ess_of_log_weights(log_weights: &[f64]) -> f64 {
     }
 }
 
+/// Weighted mean and covariance (d x d, row-major) of points with normalised linear weights,
+/// each term w (x_a - m_a) (x_b - m_b) summed in point order.
+pub(crate) fn weighted_mean_and_covariance(
+    points: &[Vec<f64>],
+    weights: &[f64],
+) -> (Vec<f64>, Vec<f64>) {
+    let d = points.first().map_or(0, Vec::len);
+    let mean: Vec<f64> = (0..d)
+        .map(|k| points.iter().zip(weights).map(|(p, w)| w * p[k]).sum())
+        .collect();
+    let mut cov = vec![0.0; d * d];
+    for a in 0..d {
+        for b in 0..d {
+            cov[a * d + b] = points
+                .iter()
+                .zip(weights)
+                .map(|(p, w)| w * (p[a] - mean[a]) * (p[b] - mean[b]))
+                .sum();
+        }
+    }
+    (mean, cov)
+}
+
 /// Lower-triangular Cholesky factor L (row-major, dim x dim) of a symmetric matrix, or an
 /// error naming the first pivot that is not positive.
 pub(crate) fn cholesky(matrix: &[f64], dim: usize) -> Result<Vec<f64>, String> {

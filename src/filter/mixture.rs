@@ -112,17 +112,51 @@ pub struct PosteriorShare {
     pub spread: f64,
     /// The pooled ESS at the stated noise from which on the component is used.
     pub min_ess: f64,
-    /// Where the Gaussian component is centred; its covariance is the linearised one x
-    /// spread^2 either way.
-    #[serde(default, skip_serializing_if = "Centre::is_gauss_newton")]
+    /// Where the Gaussian component is centred.
     pub centre: Centre,
     /// Student-t tails of this many degrees of freedom for the component (absent: Gaussian).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dof: Option<u32>,
-    /// Widen the linearised covariance, before the spread, to cover the pooled particles'
-    /// own weighted covariance too (once their ESS reaches twice the dimension).
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub cover_pooled: bool,
+    /// The component's covariance before the spread.
+    pub covariance: Covariance,
+}
+
+/// The centre of the posterior component (`filter.proposal.posterior_centre`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Centre {
+    /// The linearisation's Gauss-Newton step.
+    #[default]
+    GaussNewton,
+    /// The pooled particles' weighted mean (logit units).
+    PooledMean,
+}
+
+impl Centre {
+    /// The default, which the resolved configuration leaves out so that run directories
+    /// made before the key existed keep their input keys.
+    pub fn is_gauss_newton(&self) -> bool {
+        *self == Centre::GaussNewton
+    }
+}
+
+/// The posterior component's covariance before the spread
+/// (`filter.proposal.posterior_covariance`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Covariance {
+    /// The Gauss-Newton (linearised) posterior's.
+    #[default]
+    Linearised,
+    /// The linearised one widened to cover the pooled particles' own weighted covariance
+    /// too ([`covering_covariance`]), once their ESS reaches twice the dimension.
+    CoverPooled,
+}
+
+impl Covariance {
+    /// The default, left out of the resolved configuration (see [`Centre::is_gauss_newton`]).
+    pub fn is_linearised(&self) -> bool {
+        *self == Covariance::Linearised
+    }
 }
 
 /// A widening of `a` that also covers `b` (c - a and c - b positive semi-definite): with
@@ -144,47 +178,6 @@ pub fn covering_covariance(a: &[f64], b: &[f64], dim: usize) -> Option<Vec<f64>>
     let c = (&c + c.transpose()) * 0.5;
     let out: Vec<f64> = (0..dim * dim).map(|i| c[(i / dim, i % dim)]).collect();
     out.iter().all(|v| v.is_finite()).then_some(out)
-}
-
-/// Weighted mean and covariance (d x d, row-major) of the points.
-pub fn mean_and_covariance(
-    points: &[Vec<f64>],
-    log_weights: &[f64],
-) -> Option<(Vec<f64>, Vec<f64>)> {
-    let w = normalised_weights(log_weights)?;
-    let d = points.first()?.len();
-    let mean: Vec<f64> = (0..d)
-        .map(|k| points.iter().zip(&w).map(|(p, w)| w * p[k]).sum())
-        .collect();
-    let mut cov = vec![0.0; d * d];
-    for a in 0..d {
-        for b in 0..d {
-            cov[a * d + b] = points
-                .iter()
-                .zip(&w)
-                .map(|(p, w)| w * ((p[a] - mean[a]) * (p[b] - mean[b])))
-                .sum();
-        }
-    }
-    Some((mean, cov))
-}
-
-/// The centre of the posterior component.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Centre {
-    /// The linearisation's Gauss-Newton step.
-    #[default]
-    GaussNewton,
-    /// The pooled particles' weighted mean (logit units).
-    PooledMean,
-}
-
-impl Centre {
-    /// The default: kept out of the manifests, so that their bytes predate the key.
-    fn is_gauss_newton(&self) -> bool {
-        *self == Centre::GaussNewton
-    }
 }
 
 /// The posterior component: kernels at every pooled particle (`unit`) with its corrected
@@ -304,9 +297,7 @@ mod tests {
             (covering_covariance(&a, &twice, d).unwrap(), twice.clone()),
         ] {
             assert!(
-                got.iter()
-                    .zip(&want)
-                    .all(|(g, w)| (g - w).abs() < 1e-12 * 8.0),
+                got.iter().zip(&want).all(|(g, w)| (g - w).abs() < 1e-11),
                 "{got:?}"
             );
         }

@@ -5,7 +5,7 @@
 //! sds come within a factor that makes the 90 % intervals credible.
 
 use super::iterate::{next_proposal_moved, pooled_posterior, Curves, Pass, PooledSample};
-use super::mixture::{Centre, PosteriorShare};
+use super::mixture::{Centre, Covariance, PosteriorShare};
 use super::{sample_unit, Proposal, ProposalOptions, ProposalRule, SamplerKind};
 use crate::rng::Rng;
 use nalgebra::{DMatrix, DVector};
@@ -261,8 +261,19 @@ fn default_share() -> PosteriorShare {
         min_ess: 2.0,
         centre: Centre::GaussNewton,
         dof: None,
-        cover_pooled: false,
+        covariance: Covariance::Linearised,
     }
+}
+
+/// The intervals are credible: >= 80 % of the true values inside the 90 % intervals, every
+/// sd within 0.8-1.25 of the exact one, and a median ESS >= 15.
+fn assert_credible(what: &str, (inside, ratio, ess): (f64, Vec<f64>, f64)) {
+    assert!(inside >= 0.8, "{what}: {:.0} % inside", 100.0 * inside);
+    assert!(
+        ratio.iter().all(|r| (0.8..1.25).contains(r)),
+        "{what}: sd / exact {ratio:.2?}"
+    );
+    assert!(ess >= 15.0, "{what}: median ESS {ess}");
 }
 
 /// At the main job's budget (64 + 8 x 24 particles), over 20 noise draws: the posterior
@@ -270,13 +281,10 @@ fn default_share() -> PosteriorShare {
 /// those of the exact posterior; the search alone reports sds far too small.
 #[test]
 fn the_posterior_component_gives_credible_intervals_at_the_main_jobs_budget() {
-    let (inside, ratio, ess) = coverage(Model::Linear, Some(default_share()), 8, 20);
-    assert!(inside >= 0.8, "{:.0} % inside", 100.0 * inside);
-    assert!(
-        ratio.iter().all(|r| (0.8..1.25).contains(r)),
-        "sd / exact {ratio:.2?}"
+    assert_credible(
+        "default",
+        coverage(Model::Linear, Some(default_share()), 8, 20),
     );
-    assert!(ess >= 15.0, "median ESS {ess}");
     let (inside, ratio, _) = coverage(Model::Linear, None, 8, 20);
     assert!(
         inside < 0.6 && ratio[3] < 0.5,
@@ -314,17 +322,13 @@ fn t_tails_and_a_covering_covariance_keep_credible_intervals() {
             ..default_share()
         },
         PosteriorShare {
-            cover_pooled: true,
+            covariance: Covariance::CoverPooled,
             ..default_share()
         },
     ] {
-        let (inside, ratio, ess) = coverage(Model::Linear, Some(share), 8, 20);
-        assert!(inside >= 0.8, "{share:?}: {:.0} % inside", 100.0 * inside);
-        assert!(
-            ratio.iter().all(|r| (0.8..1.25).contains(r)),
-            "{share:?}: sd / exact {ratio:.2?}"
-        );
-        assert!(ess >= 15.0, "{share:?}: median ESS {ess}");
+        let result = coverage(Model::Linear, Some(share), 8, 20);
+        let ess = result.2;
+        assert_credible(&format!("{share:?}"), result);
         assert_ne!(ess, ess_default, "{share:?}");
     }
 }
@@ -337,13 +341,9 @@ fn a_posterior_component_at_the_pooled_mean_keeps_credible_intervals() {
         centre: Centre::PooledMean,
         ..default_share()
     };
-    let (inside, ratio, ess) = coverage(Model::Linear, Some(share), 8, 20);
-    assert!(inside >= 0.8, "{:.0} % inside", 100.0 * inside);
-    assert!(
-        ratio.iter().all(|r| (0.8..1.25).contains(r)),
-        "sd / exact {ratio:.2?}"
-    );
-    assert!(ess >= 15.0, "median ESS {ess}");
+    let result = coverage(Model::Linear, Some(share), 8, 20);
+    let ess = result.2;
+    assert_credible("pooled mean", result);
     // The option reaches the proposal: the same draws weigh differently than at the
     // Gauss-Newton centre.
     let (_, _, ess_gauss_newton) = coverage(Model::Linear, Some(default_share()), 8, 20);
@@ -361,7 +361,7 @@ fn compare_proposals_on_a_known_posterior() {
                 min_ess: 2.0,
                 centre: Centre::GaussNewton,
                 dof: None,
-                cover_pooled: false,
+                covariance: Covariance::Linearised,
             });
             let (cov, ratio, ess) = coverage(Model::Linear, ps, 8, 20);
             println!(
@@ -383,23 +383,23 @@ fn compare_centres_on_a_straight_and_a_curved_ridge() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(8);
     for model in [Model::Linear, Model::Banana] {
-        for (centre, dof, cover_pooled) in [
-            (Centre::GaussNewton, None, false),
-            (Centre::PooledMean, None, false),
-            (Centre::GaussNewton, Some(4), false),
-            (Centre::GaussNewton, None, true),
+        for (centre, dof, covariance) in [
+            (Centre::GaussNewton, None, Covariance::Linearised),
+            (Centre::PooledMean, None, Covariance::Linearised),
+            (Centre::GaussNewton, Some(4), Covariance::Linearised),
+            (Centre::GaussNewton, None, Covariance::CoverPooled),
         ] {
             for spread in [1.0, 1.5] {
                 let ps = PosteriorShare {
                     spread,
                     centre,
                     dof,
-                    cover_pooled,
+                    covariance,
                     ..default_share()
                 };
                 let (cov, ratio, ess) = coverage(model, Some(ps), passes, 20);
                 println!(
-                    "{model:?} {centre:?} dof {dof:?} cover {cover_pooled} spread {spread}: inside {:.0} %, sd/exact {ratio:.2?}, median ESS {ess:.1}",
+                    "{model:?} {centre:?} dof {dof:?} {covariance:?} spread {spread}: inside {:.0} %, sd/exact {ratio:.2?}, median ESS {ess:.1}",
                     100.0 * cov
                 );
             }

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use super::linalg::{
     cholesky, forward_solve, ln_det_from_cholesky, log_sum_exp, normalised_weights,
+    weighted_mean_and_covariance,
 };
 use super::FilterError;
 use crate::rng::Rng;
@@ -153,20 +154,10 @@ impl KdeProposal {
             .collect();
         let cw: Vec<f64> = live.iter().map(|&i| w[i]).collect();
         let ess = 1.0 / cw.iter().map(|x| x * x).sum::<f64>();
-        let mean: Vec<f64> = (0..dim)
-            .map(|k| centers.iter().zip(&cw).map(|(c, w)| w * c[k]).sum())
-            .collect();
+        let (_, cov) = weighted_mean_and_covariance(&centers, &cw);
         let bw = opts.bandwidth_factor * ess.powf(-1.0 / (dim as f64 + 4.0));
-        let mut h = vec![0.0; dim * dim];
+        let mut h: Vec<f64> = cov.iter().map(|c| bw * bw * c).collect();
         for a in 0..dim {
-            for b in 0..dim {
-                let cov: f64 = centers
-                    .iter()
-                    .zip(&cw)
-                    .map(|(c, w)| w * (c[a] - mean[a]) * (c[b] - mean[b]))
-                    .sum();
-                h[a * dim + b] = bw * bw * cov;
-            }
             h[a * dim + a] += opts.min_std * opts.min_std;
         }
         let chol = cholesky(&h, dim).map_err(|e| {
@@ -227,17 +218,16 @@ impl KdeProposal {
         Ok(self)
     }
 
-    /// ln of a kernel's density at squared scaled distance `r2`, without the -ln det / 2.
-    fn ln_kernel(&self, r2: f64) -> f64 {
+    /// ln of a kernel's normalising constant, without the -ln det / 2: the Gaussian's
+    /// -(d/2) ln 2 pi, or the t's ln Gamma((nu + d)/2) - ln Gamma(nu/2) - (d/2) ln(nu pi).
+    fn ln_kernel_constant(&self) -> f64 {
         let d = self.dim as f64;
         match self.student_dof {
-            None => -0.5 * r2 - 0.5 * d * (2.0 * std::f64::consts::PI).ln(),
+            None => -(0.5 * d * (2.0 * std::f64::consts::PI).ln()),
             Some(nu) => {
-                let nu_f = nu as f64;
                 ln_gamma_half(nu + self.dim as u32)
                     - ln_gamma_half(nu)
-                    - 0.5 * d * (nu_f * std::f64::consts::PI).ln()
-                    - 0.5 * (nu_f + d) * (r2 / nu_f).ln_1p()
+                    - 0.5 * d * (nu as f64 * std::f64::consts::PI).ln()
             }
         }
     }
@@ -304,15 +294,11 @@ impl KdeProposal {
                 let r2 = s.iter().map(|x| x * x).sum::<f64>();
                 match self.student_dof {
                     None => lw - 0.5 * r2,
-                    Some(_) => lw + self.ln_kernel(r2),
+                    Some(nu) => lw - 0.5 * (nu as f64 + d as f64) * (r2 / nu as f64).ln_1p(),
                 }
             })
             .collect();
-        // The Gaussian's constant is taken out of the sum, as it always was (same bytes).
-        let ln_kde_z = match self.student_dof {
-            None => log_sum_exp(&terms) + self.ln_kernel(0.0),
-            Some(_) => log_sum_exp(&terms),
-        } - 0.5 * self.ln_det;
+        let ln_kde_z = log_sum_exp(&terms) + self.ln_kernel_constant() - 0.5 * self.ln_det;
         // dz/du = 1 / (u (1 - u))
         let ln_jac: f64 = u
             .iter()

@@ -286,8 +286,7 @@ pub(crate) fn next_manifest(
                     min_ess: f.proposal.posterior_from_ess,
                     centre: f.proposal.posterior_centre,
                     dof: f.proposal.posterior_dof,
-                    cover_pooled: f.proposal.posterior_covariance
-                        == crate::config::PosteriorCovariance::CoverPooled,
+                    covariance: f.proposal.posterior_covariance,
                 }),
             };
             let fit = match (f.proposal.kind, predictions(cfg, records, last)?) {
