@@ -12,19 +12,61 @@
 //! twisting moment. The twisting moment is kept as a scalar along the normal (YADE stores the
 //! vector `moment_twist`, which its first-order `ScGeom::rotate` keeps parallel to the normal).
 
+use super::lanes::{Real, F4};
 use super::math::Vec3;
 
-/// History carried by one contact between steps (incremental contact laws).
+/// History carried by one contact between steps (incremental contact laws); of several
+/// contacts in lanes ([`Real`]) inside the force pass.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ContactHistory {
+pub struct ContactHistory<R = f64> {
     /// Elastic tangential force on grain 2 (grain 1 gets the opposite) [N], in the contact plane.
-    pub shear_force: Vec3,
+    pub shear_force: Vec3<R>,
     /// Bending (rolling-resistance) moment on grain 2 [N m], in the contact plane.
-    pub bend_moment: Vec3,
+    pub bend_moment: Vec3<R>,
     /// Twisting moment on grain 2 along the contact normal [N m].
-    pub twist_moment: f64,
+    pub twist_moment: R,
     /// The contact's cohesive bond, when it has one (see [`Bond`]).
-    pub bond: Bond,
+    pub bond: Bond<R>,
+}
+
+impl<R: Real> ContactHistory<R> {
+    /// The history with the lanes where `m` holds cleared (a contact that ended).
+    #[inline(always)]
+    pub fn cleared_where(self, m: R::Mask) -> ContactHistory<R> {
+        let zero = ContactHistory::default();
+        ContactHistory {
+            shear_force: Vec3::select(m, zero.shear_force, self.shear_force),
+            bend_moment: Vec3::select(m, zero.bend_moment, self.bend_moment),
+            twist_moment: R::select(m, zero.twist_moment, self.twist_moment),
+            bond: self.bond.cleared_where(m),
+        }
+    }
+}
+
+impl ContactHistory<F4> {
+    /// The history of lane `l`.
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> ContactHistory {
+        ContactHistory {
+            shear_force: self.shear_force.lane(l),
+            bend_moment: self.bend_moment.lane(l),
+            twist_moment: self.twist_moment.0[l],
+            bond: Bond {
+                adhesion: self.bond.adhesion.0[l],
+                law_scalar: self.bond.law_scalar.0[l],
+            },
+        }
+    }
+
+    /// Sets lane `l` to `h`.
+    #[inline(always)]
+    pub fn set_lane(&mut self, l: usize, h: &ContactHistory) {
+        self.shear_force.set_lane(l, h.shear_force);
+        self.bend_moment.set_lane(l, h.bend_moment);
+        self.twist_moment.0[l] = h.twist_moment;
+        self.bond.adhesion.0[l] = h.bond.adhesion;
+        self.bond.law_scalar.0[l] = h.bond.law_scalar;
+    }
 }
 
 /// A fragile cohesive bond (YADE `CohFrictPhys` with `fragile = True`, formed by
@@ -33,31 +75,41 @@ pub struct ContactHistory {
 /// shear strength is `adhesion + tan(mu) Fn`; it breaks once, when either is exceeded, and
 /// never re-forms. A bonded pair stays in contact when the spheres separate.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Bond {
+pub struct Bond<R = f64> {
     /// Normal and shear adhesion [N]; 0 when the contact has no bond (or it broke).
-    pub adhesion: f64,
+    pub adhesion: R,
     /// The law's pair scalar when the bond formed ([`crate::dem::laws::ContactLaw::pair_scalar`]):
     /// the stiffness of a bonded pair pulled apart (HM's contact radius vanishes at zero
     /// overlap, so its tensile stiffness is the tangent one at formation).
-    pub law_scalar: f64,
+    pub law_scalar: R,
 }
 
-impl Bond {
-    /// Whether the bond holds.
+impl<R: Real> Bond<R> {
+    /// Whether the bond holds (per lane).
     #[inline(always)]
-    pub fn holds(&self) -> bool {
-        self.adhesion > 0.0
+    pub fn holds(&self) -> R::Mask {
+        self.adhesion.is_gt(R::splat(0.0))
+    }
+
+    /// The bond with the lanes where `m` holds cleared (broken, or no contact).
+    #[inline(always)]
+    pub fn cleared_where(self, m: R::Mask) -> Bond<R> {
+        let zero = R::splat(0.0);
+        Bond {
+            adhesion: R::select(m, zero, self.adhesion),
+            law_scalar: R::select(m, zero, self.law_scalar),
+        }
     }
 
     /// The pair scalar of the contact at overlap `un`: the law's (`law_scalar`) while the
     /// spheres overlap, the one kept at bonding for a bonded pair pulled apart.
     #[inline(always)]
-    pub fn pair_scalar(&self, un: f64, law_scalar: impl FnOnce() -> f64) -> f64 {
-        if un <= 0.0 && self.holds() {
-            self.law_scalar
-        } else {
-            law_scalar()
-        }
+    pub fn pair_scalar(&self, un: R, law_scalar: R) -> R {
+        R::select(
+            un.is_le(R::splat(0.0)) & self.holds(),
+            self.law_scalar,
+            law_scalar,
+        )
     }
 }
 

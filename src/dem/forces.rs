@@ -20,6 +20,7 @@
 use super::cell::PeriodicCell;
 use super::contacts::{ContactHistory, Pair};
 use super::grains::Grains;
+use super::lanes::{Real, F4, LANES};
 use super::laws::{ContactLaw, PairGeometry, PairMotion};
 use super::machine_code::MachineCode;
 use super::math::Vec3;
@@ -64,15 +65,12 @@ impl StiffnessSums {
     }
 }
 
-/// A touching pair found by the geometry pass: its index in the pair list, the distance (its
-/// square until the second loop), the inverse distance and the law's scalar. Kept small (32
-/// bytes): on large packings the force pass is limited by memory traffic.
+/// A touching pair found by the geometry pass: its index in the pair list and the squared
+/// distance. Kept small: on large packings the force pass is limited by memory traffic.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Touch {
     pair: u32,
-    dist: f64,
-    inv: f64,
-    scalar: f64,
+    dist2: f64,
 }
 
 /// What the force pass reads and writes: the grains (forces and torques must be zero on
@@ -92,9 +90,10 @@ pub struct ForceInputs<'a> {
 /// time-step stiffness sums (YADE `GlobalStiffnessTimeStepper::computeStiffnesses`, which skips
 /// contacts with zero force).
 ///
-/// Two passes: the first finds the touching pairs and their distances (independent square roots
-/// and divisions, so the processor overlaps them), the second runs the law on each contact in
-/// pair order. `touches` is scratch space reused between calls.
+/// Two passes: the first finds the touching pairs, the second runs the kinematics and the law on
+/// four contacts at a time in lanes ([`crate::dem::lanes`]; distances, square roots and
+/// divisions included), then adds the results to the grains contact by contact in pair order.
+/// `touches` is scratch space reused between calls.
 ///
 /// `code` picks the machine code ([`MachineCode`]); the results are the same bytes.
 pub fn contact_forces<L: ContactLaw, const STIFF: bool>(
@@ -135,10 +134,6 @@ fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInput
     } = io;
     let size = cell.size();
     let lg = cell.vel_grad();
-    let mut out = ForcePass {
-        volume: cell.volume(),
-        ..ForcePass::default()
-    };
     let Grains {
         pos,
         vel,
@@ -148,114 +143,357 @@ fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInput
         torque,
         ..
     } = grains;
-    // Pass 1: geometry.
+    find_touches(pairs, pos, radius, size, touches);
+    // Pass 2: kinematics and law, four contacts at a time in lanes; then the accumulation on
+    // the grains, contact by contact in pair order (so the sums keep their order and bytes).
+    let frame = Frame {
+        lg,
+        dt,
+        prevent_ratcheting,
+    };
+    let mut acc = Accumulator {
+        force,
+        torque,
+        stiff,
+        sum_f: 0.0,
+        fd_diag: Vec3::ZERO,
+        max_overlap_ratio: 0.0,
+        slip_dissipated: 0.0,
+        moment_dissipated: 0.0,
+        first: None,
+    };
+    let mut quads = touches.chunks_exact(LANES);
+    for quad in &mut quads {
+        let mut input = PairInput::<F4>::default();
+        let mut hist = ContactHistory::<F4>::default();
+        for (l, t) in quad.iter().enumerate() {
+            let p = &pairs[t.pair as usize];
+            input.set_lane(l, &gather(t, p, pos, vel, angvel, radius, size));
+            hist.set_lane(l, &p.hist);
+        }
+        let result = respond::<L, F4, STIFF>(law, &frame, &input, &mut hist);
+        for (l, t) in quad.iter().enumerate() {
+            let p = &mut pairs[t.pair as usize];
+            p.hist = hist.lane(l);
+            acc.add::<STIFF>(p.i as usize, p.j as usize, &result.lane(l));
+        }
+    }
+    for t in quads.remainder() {
+        let p = &mut pairs[t.pair as usize];
+        let input = gather(t, p, pos, vel, angvel, radius, size);
+        let result = respond::<L, f64, STIFF>(law, &frame, &input, &mut p.hist);
+        acc.add::<STIFF>(p.i as usize, p.j as usize, &result);
+    }
+    acc.write_back::<STIFF>();
+    ForcePass {
+        contacts: touches.len(),
+        sum_contact_force: acc.sum_f,
+        fd_diag: acc.fd_diag,
+        max_overlap_ratio: acc.max_overlap_ratio,
+        slip_dissipated: acc.slip_dissipated,
+        moment_dissipated: acc.moment_dissipated,
+        volume: cell.volume(),
+    }
+}
+
+/// The step's quantities every contact shares.
+struct Frame {
+    /// Velocity gradient of the cell (its diagonal) [1/s].
+    lg: Vec3,
+    /// Time step [s].
+    dt: f64,
+    /// YADE's `avoidGranularRatcheting`.
+    prevent_ratcheting: bool,
+}
+
+/// One touching pair's data gathered from the grains: branch vector, its squared length,
+/// radii, relative centre velocity (without the mean field) and spins.
+#[derive(Clone, Copy, Debug, Default)]
+struct PairInput<R = f64> {
+    d: Vec3<R>,
+    dist2: R,
+    r1: R,
+    r2: R,
+    dv: Vec3<R>,
+    w1: Vec3<R>,
+    w2: Vec3<R>,
+}
+
+/// What the accumulation adds to the grains and the pass for one pair.
+#[derive(Clone, Copy, Debug, Default)]
+struct PairResult<R = f64> {
+    /// Force on grain 2 (grain 1 gets the opposite).
+    force: Vec3<R>,
+    /// Torque subtracted from grain 1 and added to grain 2.
+    torque1: Vec3<R>,
+    torque2: Vec3<R>,
+    force_norm: R,
+    /// `F (x) d` diagonal.
+    fd: Vec3<R>,
+    overlap: R,
+    mean_radius: R,
+    normal_force: R,
+    slip_dissipated: R,
+    moment_dissipated: R,
+    /// Time-step stiffness terms (only with `STIFF`): translational, rotational of 1 and 2.
+    stiff_trans: Vec3<R>,
+    stiff_rot1: Vec3<R>,
+    stiff_rot2: Vec3<R>,
+}
+
+/// Pass 1, the geometry: lists the touching pairs with their squared distances, and clears the
+/// history of pairs that stopped touching (YADE's erasure of the interaction).
+pub(super) fn find_touches(
+    pairs: &mut [Pair],
+    pos: &[Vec3],
+    radius: &[f64],
+    size: Vec3,
+    touches: &mut Vec<Touch>,
+) {
     touches.clear();
     for (k, p) in pairs.iter_mut().enumerate() {
         let (i, j) = (p.i as usize, p.j as usize);
-        let mut d = pos[j] - pos[i];
-        if p.image != [0, 0, 0] {
-            d += Vec3::new(
-                p.image[0] as f64 * size.x,
-                p.image[1] as f64 * size.y,
-                p.image[2] as f64 * size.z,
-            );
-        }
         let rsum = radius[i] + radius[j];
-        let dist2 = d.norm2();
+        let dist2 = branch(p, pos, size).norm2();
         // A bonded pair stays in contact when the spheres separate (its law breaks it).
         if dist2 < rsum * rsum || p.hist.bond.holds() {
             p.touching = true;
             touches.push(Touch {
                 pair: k as u32,
-                dist: dist2,
-                inv: 0.0,
-                scalar: 0.0,
+                dist2,
             });
         } else if p.touching {
             p.touching = false;
             p.hist = ContactHistory::default();
         }
     }
-    for t in touches.iter_mut() {
-        let dist = t.dist.sqrt();
-        t.dist = dist;
-        t.inv = 1.0 / dist;
-        let p = &pairs[t.pair as usize];
-        let (r1, r2) = (radius[p.i as usize], radius[p.j as usize]);
-        let un = r1 + r2 - dist;
-        t.scalar = p.hist.bond.pair_scalar(un, || law.pair_scalar(r1, r2, un));
-    }
-    // Pass 2: kinematics, law, accumulation (the branch vector is recomputed: cheaper than
-    // storing it).
-    let mut sum_f = 0.0;
-    for t in touches.iter() {
-        let p = &mut pairs[t.pair as usize];
-        let (i, j) = (p.i as usize, p.j as usize);
-        let (r1, r2) = (radius[i], radius[j]);
-        let rsum = r1 + r2;
-        let mut d = pos[j] - pos[i];
-        if p.image != [0, 0, 0] {
-            d += Vec3::new(
-                p.image[0] as f64 * size.x,
-                p.image[1] as f64 * size.y,
-                p.image[2] as f64 * size.z,
-            );
-        }
-        let (dist, inv) = (t.dist, t.inv);
-        let n = d * inv;
-        let un = rsum - dist;
-        let (w1, w2) = (angvel[i], angvel[j]);
-        // Relative centre velocity including the mean field across the branch.
-        let vc = vel[j] - vel[i] + lg.mul_elem(d);
-        let (alpha, b1, b2) = if prevent_ratcheting {
-            (rsum * inv, r1, r2)
-        } else {
-            (1.0, r1 - 0.5 * un, r2 - 0.5 * un)
-        };
-        let rel = vc * alpha - (w2 * b2 + w1 * b1).cross(n);
-        let rel_t = rel - n * rel.dot(n);
-        let motion = PairMotion {
-            shear_increment: rel_t * dt,
-            rotation_increment: (w2 - w1) * dt,
-            normal_turn: n.cross(vc) * (dt * inv),
-            twist_turn: 0.5 * dt * n.dot(w1 + w2),
-        };
-        let geom = PairGeometry {
-            normal: n,
-            overlap: un,
-            r1,
-            r2,
-            law_scalar: t.scalar,
-        };
-        let resp = law.interact(&geom, &motion, &mut p.hist);
-        let f = resp.force;
-        // Torque of the tangential force about each centre (arm r - un/2 along the normal).
-        let nxf = n.cross(f);
-        force[i] -= f;
-        force[j] += f;
-        torque[i] -= nxf * (r1 - 0.5 * un) + resp.moment;
-        torque[j] += resp.moment - nxf * (r2 - 0.5 * un);
-        sum_f += f.norm();
-        out.fd_diag += f.mul_elem(d);
-        // Largest overlap ratio without a division per contact.
-        let rmean = 0.5 * rsum;
-        if un > out.max_overlap_ratio * rmean {
-            out.max_overlap_ratio = un / rmean;
-        }
-        out.slip_dissipated += resp.slip_dissipated;
-        out.moment_dissipated += resp.moment_dissipated;
-        if STIFF && resp.normal_force > 0.0 {
-            let nn = n.mul_elem(n);
-            let t = nn * (resp.kn - resp.ks) + Vec3::splat(resp.ks);
-            let rr = (Vec3::splat(1.0) - nn) * resp.ks;
-            let mm = nn * (resp.ktw - resp.kr) + Vec3::splat(resp.kr);
-            stiff.trans[i] += t;
-            stiff.trans[j] += t;
-            stiff.rot[i] += rr * (r1 * r1) + mm;
-            stiff.rot[j] += rr * (r2 * r2) + mm;
-        }
-    }
-    out.sum_contact_force = sum_f;
-    out.contacts = touches.len();
-    out
 }
+
+/// The branch vector `x_j + H image - x_i` of a pair (no shift added for the home image).
+#[inline(always)]
+fn branch(p: &Pair, pos: &[Vec3], size: Vec3) -> Vec3 {
+    let mut d = pos[p.j as usize] - pos[p.i as usize];
+    if p.image != [0, 0, 0] {
+        d += Vec3::new(
+            p.image[0] as f64 * size.x,
+            p.image[1] as f64 * size.y,
+            p.image[2] as f64 * size.z,
+        );
+    }
+    d
+}
+
+/// The pair's data, read from the grains (the periodic image shifts the branch vector).
+#[inline(always)]
+fn gather(
+    t: &Touch,
+    p: &Pair,
+    pos: &[Vec3],
+    vel: &[Vec3],
+    angvel: &[Vec3],
+    radius: &[f64],
+    size: Vec3,
+) -> PairInput {
+    let (i, j) = (p.i as usize, p.j as usize);
+    PairInput {
+        // Recomputed: cheaper than storing it in pass 1.
+        d: branch(p, pos, size),
+        dist2: t.dist2,
+        r1: radius[i],
+        r2: radius[j],
+        dv: vel[j] - vel[i],
+        w1: angvel[i],
+        w2: angvel[j],
+    }
+}
+
+/// Kinematics, law and the terms to accumulate, for one pair or for lanes of pairs.
+#[inline(always)]
+fn respond<L: ContactLaw, R: Real, const STIFF: bool>(
+    law: &L,
+    frame: &Frame,
+    c: &PairInput<R>,
+    hist: &mut ContactHistory<R>,
+) -> PairResult<R> {
+    let half = R::splat(0.5);
+    let dt = R::splat(frame.dt);
+    let (r1, r2) = (c.r1, c.r2);
+    let rsum = r1 + r2;
+    let dist = c.dist2.sqrt();
+    let inv = R::splat(1.0) / dist;
+    let n = c.d * inv;
+    let un = rsum - dist;
+    let law_scalar = hist.bond.pair_scalar(un, law.pair_scalar(r1, r2, un));
+    let (w1, w2) = (c.w1, c.w2);
+    // Relative centre velocity including the mean field across the branch.
+    let lg = Vec3::new(
+        R::splat(frame.lg.x),
+        R::splat(frame.lg.y),
+        R::splat(frame.lg.z),
+    );
+    let vc = c.dv + lg.mul_elem(c.d);
+    let (alpha, b1, b2) = if frame.prevent_ratcheting {
+        (rsum * inv, r1, r2)
+    } else {
+        (R::splat(1.0), r1 - half * un, r2 - half * un)
+    };
+    let rel = vc * alpha - (w2 * b2 + w1 * b1).cross(n);
+    let rel_t = rel - n * rel.dot(n);
+    let motion = PairMotion {
+        shear_increment: rel_t * dt,
+        rotation_increment: (w2 - w1) * dt,
+        normal_turn: n.cross(vc) * (dt * inv),
+        twist_turn: R::splat(0.5 * frame.dt) * n.dot(w1 + w2),
+    };
+    let geom = PairGeometry {
+        normal: n,
+        overlap: un,
+        r1,
+        r2,
+        law_scalar,
+    };
+    let resp = law.interact(&geom, &motion, hist);
+    let f = resp.force;
+    // Torque of the tangential force about each centre (arm r - un/2 along the normal).
+    let nxf = n.cross(f);
+    let mut result = PairResult {
+        force: f,
+        torque1: nxf * (r1 - half * un) + resp.moment,
+        torque2: resp.moment - nxf * (r2 - half * un),
+        force_norm: f.norm(),
+        fd: f.mul_elem(c.d),
+        overlap: un,
+        mean_radius: half * rsum,
+        normal_force: resp.normal_force,
+        slip_dissipated: resp.slip_dissipated,
+        moment_dissipated: resp.moment_dissipated,
+        ..PairResult::default()
+    };
+    if STIFF {
+        let nn = n.mul_elem(n);
+        let rr = (Vec3::splat(R::splat(1.0)) - nn) * resp.ks;
+        let mm = nn * (resp.ktw - resp.kr) + Vec3::splat(resp.kr);
+        result.stiff_trans = nn * (resp.kn - resp.ks) + Vec3::splat(resp.ks);
+        result.stiff_rot1 = rr * (r1 * r1) + mm;
+        result.stiff_rot2 = rr * (r2 * r2) + mm;
+    }
+    result
+}
+
+/// Adds each pair's result to the grains and the pass, in pair order.
+///
+/// The pairs come sorted by (i, j) with i < j, so the contacts of one first grain are
+/// consecutive: its sums (`first`) stay in registers while it lasts instead of going through
+/// memory once per contact. Each grain still receives its terms in pair order, so the sums are
+/// the same bytes; a pair whose second grain is the held one (not produced by the neighbour
+/// list, handled all the same) writes the held sums back first.
+struct Accumulator<'a> {
+    force: &'a mut [Vec3],
+    torque: &'a mut [Vec3],
+    stiff: &'a mut StiffnessSums,
+    /// The pass's sums, held here (not behind a reference) so they stay in registers.
+    sum_f: f64,
+    fd_diag: Vec3,
+    max_overlap_ratio: f64,
+    slip_dissipated: f64,
+    moment_dissipated: f64,
+    first: Option<FirstGrain>,
+}
+
+/// The sums of the first grain of the current run of pairs.
+#[derive(Clone, Copy)]
+struct FirstGrain {
+    index: usize,
+    force: Vec3,
+    torque: Vec3,
+    trans: Vec3,
+    rot: Vec3,
+}
+
+impl Accumulator<'_> {
+    #[inline(always)]
+    fn add<const STIFF: bool>(&mut self, i: usize, j: usize, r: &PairResult) {
+        if self.first.is_some_and(|g| g.index != i || g.index == j) {
+            self.write_back::<STIFF>();
+        }
+        let g = self.first.get_or_insert_with(|| FirstGrain {
+            index: i,
+            force: self.force[i],
+            torque: self.torque[i],
+            trans: if STIFF {
+                self.stiff.trans[i]
+            } else {
+                Vec3::ZERO
+            },
+            rot: if STIFF { self.stiff.rot[i] } else { Vec3::ZERO },
+        });
+        g.force -= r.force;
+        self.force[j] += r.force;
+        g.torque -= r.torque1;
+        self.torque[j] += r.torque2;
+        self.sum_f += r.force_norm;
+        self.fd_diag += r.fd;
+        // Largest overlap ratio without a division per contact.
+        if r.overlap > self.max_overlap_ratio * r.mean_radius {
+            self.max_overlap_ratio = r.overlap / r.mean_radius;
+        }
+        self.slip_dissipated += r.slip_dissipated;
+        self.moment_dissipated += r.moment_dissipated;
+        if STIFF && r.normal_force > 0.0 {
+            g.trans += r.stiff_trans;
+            self.stiff.trans[j] += r.stiff_trans;
+            g.rot += r.stiff_rot1;
+            self.stiff.rot[j] += r.stiff_rot2;
+        }
+    }
+
+    /// Stores the held grain's sums.
+    #[inline(always)]
+    fn write_back<const STIFF: bool>(&mut self) {
+        if let Some(g) = self.first.take() {
+            self.force[g.index] = g.force;
+            self.torque[g.index] = g.torque;
+            if STIFF {
+                self.stiff.trans[g.index] = g.trans;
+                self.stiff.rot[g.index] = g.rot;
+            }
+        }
+    }
+}
+
+impl PairInput<F4> {
+    #[inline(always)]
+    fn set_lane(&mut self, l: usize, c: &PairInput) {
+        self.d.set_lane(l, c.d);
+        self.dist2.0[l] = c.dist2;
+        self.r1.0[l] = c.r1;
+        self.r2.0[l] = c.r2;
+        self.dv.set_lane(l, c.dv);
+        self.w1.set_lane(l, c.w1);
+        self.w2.set_lane(l, c.w2);
+    }
+}
+
+impl PairResult<F4> {
+    #[inline(always)]
+    fn lane(&self, l: usize) -> PairResult {
+        PairResult {
+            force: self.force.lane(l),
+            torque1: self.torque1.lane(l),
+            torque2: self.torque2.lane(l),
+            force_norm: self.force_norm.0[l],
+            fd: self.fd.lane(l),
+            overlap: self.overlap.0[l],
+            mean_radius: self.mean_radius.0[l],
+            normal_force: self.normal_force.0[l],
+            slip_dissipated: self.slip_dissipated.0[l],
+            moment_dissipated: self.moment_dissipated.0[l],
+            stiff_trans: self.stiff_trans.lane(l),
+            stiff_rot1: self.stiff_rot1.lane(l),
+            stiff_rot2: self.stiff_rot2.lane(l),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

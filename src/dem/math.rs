@@ -1,47 +1,44 @@
-//! Small fixed-size linear algebra for the DEM engine: `Vec3` and `Mat3` (f64, `Copy`).
+//! Small fixed-size linear algebra for the DEM engine: `Vec3` and `Mat3` (f64, `Copy`; `Vec3`
+//! also of [`Real`] lanes, for the contact laws).
 //!
 //! Hand-written instead of a general crate so the hot loops see plain `f64` arithmetic in a
 //! fixed order (no hidden SIMD reductions whose order could change between builds).
 
 use std::ops::{Add, AddAssign, Index, IndexMut, Mul, MulAssign, Neg, Sub, SubAssign};
 
-/// A 3-vector of f64.
+use super::lanes::{Real, F4};
+
+/// A 3-vector of f64, or of [`Real`] lanes (one vector per contact of a
+/// [`crate::dem::lanes::F4`]) in the contact laws.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Vec3 {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
+pub struct Vec3<R = f64> {
+    pub x: R,
+    pub y: R,
+    pub z: R,
 }
 
-impl Vec3 {
-    /// The zero vector.
-    pub const ZERO: Vec3 = Vec3 {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-    };
-
+impl<R: Real> Vec3<R> {
     /// Builds a vector from its components.
     #[inline(always)]
-    pub const fn new(x: f64, y: f64, z: f64) -> Vec3 {
+    pub const fn new(x: R, y: R, z: R) -> Vec3<R> {
         Vec3 { x, y, z }
     }
 
     /// All three components equal to `v`.
     #[inline(always)]
-    pub const fn splat(v: f64) -> Vec3 {
+    pub const fn splat(v: R) -> Vec3<R> {
         Vec3 { x: v, y: v, z: v }
     }
 
     /// Scalar product.
     #[inline(always)]
-    pub fn dot(self, o: Vec3) -> f64 {
+    pub fn dot(self, o: Vec3<R>) -> R {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
 
     /// Vector product `self x o`.
     #[inline(always)]
-    pub fn cross(self, o: Vec3) -> Vec3 {
+    pub fn cross(self, o: Vec3<R>) -> Vec3<R> {
         Vec3 {
             x: self.y * o.z - self.z * o.y,
             y: self.z * o.x - self.x * o.z,
@@ -51,21 +48,40 @@ impl Vec3 {
 
     /// Squared Euclidean norm.
     #[inline(always)]
-    pub fn norm2(self) -> f64 {
+    pub fn norm2(self) -> R {
         self.dot(self)
     }
 
     /// Euclidean norm.
     #[inline(always)]
-    pub fn norm(self) -> f64 {
+    pub fn norm(self) -> R {
         self.norm2().sqrt()
     }
 
     /// Component-wise product.
     #[inline(always)]
-    pub fn mul_elem(self, o: Vec3) -> Vec3 {
+    pub fn mul_elem(self, o: Vec3<R>) -> Vec3<R> {
         Vec3::new(self.x * o.x, self.y * o.y, self.z * o.z)
     }
+
+    /// `a` in the lanes where `m` holds, `b` elsewhere.
+    #[inline(always)]
+    pub fn select(m: R::Mask, a: Vec3<R>, b: Vec3<R>) -> Vec3<R> {
+        Vec3::new(
+            R::select(m, a.x, b.x),
+            R::select(m, a.y, b.y),
+            R::select(m, a.z, b.z),
+        )
+    }
+}
+
+impl Vec3<f64> {
+    /// The zero vector.
+    pub const ZERO: Vec3 = Vec3 {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
 
     /// Component-wise quotient.
     #[inline(always)]
@@ -110,34 +126,50 @@ impl Vec3 {
     }
 }
 
-impl Add for Vec3 {
-    type Output = Vec3;
+impl Vec3<F4> {
+    /// The vector of lane `l`.
     #[inline(always)]
-    fn add(self, o: Vec3) -> Vec3 {
+    pub fn lane(&self, l: usize) -> Vec3 {
+        Vec3::new(self.x.0[l], self.y.0[l], self.z.0[l])
+    }
+
+    /// Sets lane `l` to `v`.
+    #[inline(always)]
+    pub fn set_lane(&mut self, l: usize, v: Vec3) {
+        self.x.0[l] = v.x;
+        self.y.0[l] = v.y;
+        self.z.0[l] = v.z;
+    }
+}
+
+impl<R: Real> Add for Vec3<R> {
+    type Output = Vec3<R>;
+    #[inline(always)]
+    fn add(self, o: Vec3<R>) -> Vec3<R> {
         Vec3::new(self.x + o.x, self.y + o.y, self.z + o.z)
     }
 }
 
-impl Sub for Vec3 {
-    type Output = Vec3;
+impl<R: Real> Sub for Vec3<R> {
+    type Output = Vec3<R>;
     #[inline(always)]
-    fn sub(self, o: Vec3) -> Vec3 {
+    fn sub(self, o: Vec3<R>) -> Vec3<R> {
         Vec3::new(self.x - o.x, self.y - o.y, self.z - o.z)
     }
 }
 
-impl Neg for Vec3 {
-    type Output = Vec3;
+impl<R: Real> Neg for Vec3<R> {
+    type Output = Vec3<R>;
     #[inline(always)]
-    fn neg(self) -> Vec3 {
+    fn neg(self) -> Vec3<R> {
         Vec3::new(-self.x, -self.y, -self.z)
     }
 }
 
-impl Mul<f64> for Vec3 {
-    type Output = Vec3;
+impl<R: Real> Mul<R> for Vec3<R> {
+    type Output = Vec3<R>;
     #[inline(always)]
-    fn mul(self, s: f64) -> Vec3 {
+    fn mul(self, s: R) -> Vec3<R> {
         Vec3::new(self.x * s, self.y * s, self.z * s)
     }
 }
@@ -150,30 +182,30 @@ impl Mul<Vec3> for f64 {
     }
 }
 
-impl AddAssign for Vec3 {
+impl<R: Real> AddAssign for Vec3<R> {
     #[inline(always)]
-    fn add_assign(&mut self, o: Vec3) {
-        self.x += o.x;
-        self.y += o.y;
-        self.z += o.z;
+    fn add_assign(&mut self, o: Vec3<R>) {
+        self.x = self.x + o.x;
+        self.y = self.y + o.y;
+        self.z = self.z + o.z;
     }
 }
 
-impl SubAssign for Vec3 {
+impl<R: Real> SubAssign for Vec3<R> {
     #[inline(always)]
-    fn sub_assign(&mut self, o: Vec3) {
-        self.x -= o.x;
-        self.y -= o.y;
-        self.z -= o.z;
+    fn sub_assign(&mut self, o: Vec3<R>) {
+        self.x = self.x - o.x;
+        self.y = self.y - o.y;
+        self.z = self.z - o.z;
     }
 }
 
-impl MulAssign<f64> for Vec3 {
+impl<R: Real> MulAssign<R> for Vec3<R> {
     #[inline(always)]
-    fn mul_assign(&mut self, s: f64) {
-        self.x *= s;
-        self.y *= s;
-        self.z *= s;
+    fn mul_assign(&mut self, s: R) {
+        self.x = self.x * s;
+        self.y = self.y * s;
+        self.z = self.z * s;
     }
 }
 

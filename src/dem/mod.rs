@@ -51,6 +51,7 @@ pub mod failure;
 pub mod forces;
 pub mod grains;
 pub mod integrator;
+pub mod lanes;
 pub mod laws;
 pub mod machine_code;
 pub mod math;

@@ -572,7 +572,7 @@ impl Simulation {
         let law_scalar = p
             .hist
             .bond
-            .pair_scalar(un, || self.law.pair_scalar(r1, r2, un));
+            .pair_scalar(un, self.law.pair_scalar(r1, r2, un));
         Some((
             PairGeometry {
                 normal: d * (1.0 / dist),

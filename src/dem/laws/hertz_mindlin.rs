@@ -24,10 +24,11 @@
 //!   Hertz stiffness vanishes at zero overlap. Moment caps use |Fn|, as YADE's cohesive law.
 
 use super::{
-    breaks_in_tension, carry_in_plane, elastic_plastic_moments, slip_with_bond, spring_dissipation,
-    ContactLaw, ContactResponse, PairGeometry, PairMotion,
+    breaks_in_tension, elastic_plastic_moments, tangential_force, ContactLaw, ContactResponse,
+    PairGeometry, PairMotion,
 };
 use crate::dem::contacts::ContactHistory;
+use crate::dem::lanes::Real;
 use crate::dem::params::{MicroParams, MomentMode};
 
 /// The HM law.
@@ -70,16 +71,17 @@ impl HertzMindlin {
     /// (kr, ktw, bending cap, twisting cap) for the given tangential stiffness and normal force;
     /// a cap of +infinity means uncapped.
     #[inline(always)]
-    fn moment_constants(&self, g: &PairGeometry, ks: f64, fn_: f64) -> (f64, f64, f64, f64) {
+    fn moment_constants<R: Real>(&self, g: &PairGeometry<R>, ks: R, fn_: R) -> (R, R, R, R) {
         match self.moment_mode {
             MomentMode::YadeCompatible => {
-                let cap = self.eta_m * 0.5 * (g.r1 + g.r2) * fn_.abs();
-                let cap = if cap > 0.0 { cap } else { f64::INFINITY };
-                (self.beta_m, self.beta_m, cap, f64::INFINITY)
+                let cap = R::splat(self.eta_m * 0.5) * (g.r1 + g.r2) * fn_.abs();
+                let cap = R::select(cap.is_gt(R::splat(0.0)), cap, R::splat(f64::INFINITY));
+                let beta = R::splat(self.beta_m);
+                (beta, beta, cap, R::splat(f64::INFINITY))
             }
             MomentMode::Scaled => {
-                let kr = self.beta_m * ks * g.r1 * g.r2;
-                let cap = self.eta_m * g.r1.min(g.r2) * fn_.abs();
+                let kr = R::splat(self.beta_m) * ks * g.r1 * g.r2;
+                let cap = R::splat(self.eta_m) * g.r1.min(g.r2) * fn_.abs();
                 (kr, kr, cap, cap)
             }
         }
@@ -88,39 +90,30 @@ impl HertzMindlin {
 
 impl ContactLaw for HertzMindlin {
     #[inline(always)]
-    fn pair_scalar(&self, r1: f64, r2: f64, overlap: f64) -> f64 {
+    fn pair_scalar<R: Real>(&self, r1: R, r2: R, overlap: R) -> R {
         (r1 * r2 / (r1 + r2) * overlap).sqrt()
     }
 
     #[inline(always)]
-    fn interact(
+    fn interact<R: Real>(
         &self,
-        g: &PairGeometry,
-        m: &PairMotion,
-        h: &mut ContactHistory,
-    ) -> ContactResponse {
+        g: &PairGeometry<R>,
+        m: &PairMotion<R>,
+        h: &mut ContactHistory<R>,
+    ) -> ContactResponse<R> {
         let n = g.normal;
         // For a bonded pair pulled apart, `a` is the contact radius when the bond formed.
         let a = g.law_scalar;
         let fn_ = self.normal_force(g);
-        if breaks_in_tension(fn_, &h.bond) {
-            *h = ContactHistory::default();
-            return ContactResponse::default();
-        }
-        let kn = 2.0 * self.e_star * a;
-        let ks = self.shear_coeff * a;
-        let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let (slipped, fn_) = slip_with_bond(&mut fs, fn_, self.tan_friction, &mut h.bond);
-        let slip_dissipated = if slipped {
-            spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
-        } else {
-            0.0
-        };
-        h.shear_force = fs;
+        let broken = breaks_in_tension(fn_, &h.bond);
+        let kn = R::splat(2.0 * self.e_star) * a;
+        let ks = R::splat(self.shear_coeff) * a;
+        let tan_friction = R::splat(self.tan_friction);
+        let (fn_, slip_dissipated) = tangential_force(h, n, m, ks, fn_, tan_friction);
         let (kr, ktw, bend_cap, twist_cap) = self.moment_constants(g, ks, fn_);
         let moment_dissipated = elastic_plastic_moments(h, n, m, kr, ktw, bend_cap, twist_cap);
-        ContactResponse {
-            force: n * fn_ + fs,
+        let response = ContactResponse {
+            force: n * fn_ + h.shear_force,
             normal_force: fn_,
             moment: h.bend_moment + n * h.twist_moment,
             kn,
@@ -129,17 +122,17 @@ impl ContactLaw for HertzMindlin {
             ktw,
             slip_dissipated,
             moment_dissipated,
-        }
+        };
+        *h = h.cleared_where(broken);
+        response.zeroed_where(broken)
     }
 
     #[inline(always)]
-    fn normal_force(&self, g: &PairGeometry) -> f64 {
-        if g.overlap >= 0.0 {
-            4.0 / 3.0 * self.e_star * g.law_scalar * g.overlap
-        } else {
-            // A bond's tension: the tangent stiffness at formation.
-            2.0 * self.e_star * g.law_scalar * g.overlap
-        }
+    fn normal_force<R: Real>(&self, g: &PairGeometry<R>) -> R {
+        let hertz = R::splat(4.0 / 3.0 * self.e_star) * g.law_scalar * g.overlap;
+        // A bond's tension: the tangent stiffness at formation.
+        let tension = R::splat(2.0 * self.e_star) * g.law_scalar * g.overlap;
+        R::select(g.overlap.is_ge(R::splat(0.0)), hertz, tension)
     }
 
     fn elastic_energy(&self, g: &PairGeometry, h: &ContactHistory) -> f64 {

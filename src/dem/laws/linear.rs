@@ -19,10 +19,11 @@
 //!   etaRoll Db)`, `maxTwistPl` likewise; YADE takes the norm of the normal force).
 
 use super::{
-    breaks_in_tension, carry_in_plane, elastic_plastic_moments, slip_with_bond, spring_dissipation,
-    ContactLaw, ContactResponse, PairGeometry, PairMotion,
+    breaks_in_tension, elastic_plastic_moments, tangential_force, ContactLaw, ContactResponse,
+    PairGeometry, PairMotion,
 };
 use crate::dem::contacts::ContactHistory;
+use crate::dem::lanes::Real;
 use crate::dem::params::MicroParams;
 
 /// The CL law (linear normal and tangential springs, Coulomb slip, rolling/twisting springs).
@@ -54,49 +55,39 @@ impl LinearMoment {
 
     /// Normal stiffness of a pair [N/m].
     #[inline(always)]
-    pub fn kn(&self, r1: f64, r2: f64) -> f64 {
-        2.0 * self.young_pa * r1 * r2 / (r1 + r2)
+    pub fn kn<R: Real>(&self, r1: R, r2: R) -> R {
+        R::splat(2.0 * self.young_pa) * r1 * r2 / (r1 + r2)
     }
 }
 
 impl ContactLaw for LinearMoment {
     #[inline(always)]
-    fn pair_scalar(&self, r1: f64, r2: f64, _overlap: f64) -> f64 {
+    fn pair_scalar<R: Real>(&self, r1: R, r2: R, _overlap: R) -> R {
         self.kn(r1, r2)
     }
 
     #[inline(always)]
-    fn interact(
+    fn interact<R: Real>(
         &self,
-        g: &PairGeometry,
-        m: &PairMotion,
-        h: &mut ContactHistory,
-    ) -> ContactResponse {
+        g: &PairGeometry<R>,
+        m: &PairMotion<R>,
+        h: &mut ContactHistory<R>,
+    ) -> ContactResponse<R> {
         let n = g.normal;
         let kn = g.law_scalar;
-        let ks = self.stiffness_ratio * kn;
+        let ks = R::splat(self.stiffness_ratio) * kn;
         // Negative only for a bonded pair pulled apart.
         let fn_ = kn * g.overlap;
-        if breaks_in_tension(fn_, &h.bond) {
-            *h = ContactHistory::default();
-            return ContactResponse::default();
-        }
-        // Tangential force: carry with the contact frame, add the elastic increment, cap.
-        let mut fs = carry_in_plane(h.shear_force, n, m) - m.shear_increment * ks;
-        let (slipped, fn_) = slip_with_bond(&mut fs, fn_, self.tan_friction, &mut h.bond);
-        let slip_dissipated = if slipped {
-            spring_dissipation(h.shear_force, fs, m.shear_increment, ks)
-        } else {
-            0.0
-        };
-        h.shear_force = fs;
+        let broken = breaks_in_tension(fn_, &h.bond);
+        let tan_friction = R::splat(self.tan_friction);
+        let (fn_, slip_dissipated) = tangential_force(h, n, m, ks, fn_, tan_friction);
         // Moments (always on for CL: always_use_moment_law).
-        let kr = self.beta_m * ks * g.r1 * g.r2;
+        let kr = R::splat(self.beta_m) * ks * g.r1 * g.r2;
         let ktw = kr;
-        let m_max = self.eta_m * g.r1.min(g.r2) * fn_.abs();
+        let m_max = R::splat(self.eta_m) * g.r1.min(g.r2) * fn_.abs();
         let moment_dissipated = elastic_plastic_moments(h, n, m, kr, ktw, m_max, m_max);
-        ContactResponse {
-            force: n * fn_ + fs,
+        let response = ContactResponse {
+            force: n * fn_ + h.shear_force,
             normal_force: fn_,
             moment: h.bend_moment + n * h.twist_moment,
             kn,
@@ -105,10 +96,13 @@ impl ContactLaw for LinearMoment {
             ktw,
             slip_dissipated,
             moment_dissipated,
-        }
+        };
+        *h = h.cleared_where(broken);
+        response.zeroed_where(broken)
     }
 
-    fn normal_force(&self, g: &PairGeometry) -> f64 {
+    #[inline(always)]
+    fn normal_force<R: Real>(&self, g: &PairGeometry<R>) -> R {
         self.kn(g.r1, g.r2) * g.overlap
     }
 
