@@ -243,6 +243,7 @@ struct PairResult<R = f64> {
 
 /// Pass 1, the geometry: lists the touching pairs with their squared distances, and clears the
 /// history of pairs that stopped touching (YADE's erasure of the interaction).
+#[inline(always)]
 pub(super) fn find_touches(
     pairs: &mut [Pair],
     pos: &[Vec3],
