@@ -132,7 +132,6 @@ fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInput
         stiff,
         touches,
     } = io;
-    let size = cell.size();
     let lg = cell.vel_grad();
     let Grains {
         pos,
@@ -143,7 +142,7 @@ fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInput
         torque,
         ..
     } = grains;
-    find_touches(pairs, pos, radius, size, touches);
+    find_touches(pairs, pos, radius, cell, touches);
     // Pass 2: kinematics and law, four contacts at a time in lanes; then the accumulation on
     // the grains, contact by contact in pair order (so the sums keep their order and bytes).
     let frame = Frame {
@@ -168,7 +167,7 @@ fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInput
         let mut hist = ContactHistory::<F4>::default();
         for (l, t) in quad.iter().enumerate() {
             let p = &pairs[t.pair as usize];
-            input.set_lane(l, &gather(t, p, pos, vel, angvel, radius, size));
+            input.set_lane(l, &gather(t, p, pos, vel, angvel, radius, cell));
             hist.set_lane(l, &p.hist);
         }
         let result = respond::<L, F4, STIFF>(law, &frame, &input, &mut hist);
@@ -180,7 +179,7 @@ fn contact_forces_body<L: ContactLaw, const STIFF: bool>(law: &L, io: ForceInput
     }
     for t in quads.remainder() {
         let p = &mut pairs[t.pair as usize];
-        let input = gather(t, p, pos, vel, angvel, radius, size);
+        let input = gather(t, p, pos, vel, angvel, radius, cell);
         let result = respond::<L, f64, STIFF>(law, &frame, &input, &mut p.hist);
         acc.add::<STIFF>(p.i as usize, p.j as usize, &result);
     }
@@ -248,14 +247,14 @@ pub(super) fn find_touches(
     pairs: &mut [Pair],
     pos: &[Vec3],
     radius: &[f64],
-    size: Vec3,
+    cell: &PeriodicCell,
     touches: &mut Vec<Touch>,
 ) {
     touches.clear();
     for (k, p) in pairs.iter_mut().enumerate() {
         let (i, j) = (p.i as usize, p.j as usize);
         let rsum = radius[i] + radius[j];
-        let dist2 = branch(p, pos, size).norm2();
+        let dist2 = branch(p, pos, cell).norm2();
         // A bonded pair stays in contact when the spheres separate (its law breaks it).
         if dist2 < rsum * rsum || p.hist.bond.holds() {
             p.touching = true;
@@ -272,14 +271,10 @@ pub(super) fn find_touches(
 
 /// The branch vector `x_j + H image - x_i` of a pair (no shift added for the home image).
 #[inline(always)]
-fn branch(p: &Pair, pos: &[Vec3], size: Vec3) -> Vec3 {
+fn branch(p: &Pair, pos: &[Vec3], cell: &PeriodicCell) -> Vec3 {
     let mut d = pos[p.j as usize] - pos[p.i as usize];
     if p.image != [0, 0, 0] {
-        d += Vec3::new(
-            p.image[0] as f64 * size.x,
-            p.image[1] as f64 * size.y,
-            p.image[2] as f64 * size.z,
-        );
+        d += cell.image_shift(p.image);
     }
     d
 }
@@ -293,12 +288,12 @@ fn gather(
     vel: &[Vec3],
     angvel: &[Vec3],
     radius: &[f64],
-    size: Vec3,
+    cell: &PeriodicCell,
 ) -> PairInput {
     let (i, j) = (p.i as usize, p.j as usize);
     PairInput {
         // Recomputed: cheaper than storing it in pass 1.
-        d: branch(p, pos, size),
+        d: branch(p, pos, cell),
         dist2: t.dist2,
         r1: radius[i],
         r2: radius[j],

@@ -10,18 +10,13 @@
 //! (`dem::tests::lanes` checks the laws lane by lane).
 
 use std::fmt::Debug;
-use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
 
 /// Contacts treated at once by [`F4`].
 pub const LANES: usize = 4;
 
 /// A lane mask: which lanes a comparison held in (`bool` for one contact).
-pub trait Mask:
-    Copy + Debug + BitAnd<Output = Self> + BitOr<Output = Self> + Not<Output = Self>
-{
-    /// True when any lane is set (for skipping work no lane needs).
-    fn any(self) -> bool;
-}
+pub trait Mask: Copy + Debug + BitAnd<Output = Self> + Not<Output = Self> {}
 
 /// A real number, or several in lanes: what a contact law computes with.
 pub trait Real:
@@ -61,12 +56,7 @@ pub trait Real:
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
 }
 
-impl Mask for bool {
-    #[inline(always)]
-    fn any(self) -> bool {
-        self
-    }
-}
+impl Mask for bool {}
 
 impl Real for f64 {
     type Mask = bool;
@@ -154,34 +144,13 @@ fn compare(a: F4, b: F4, f: impl Fn(f64, f64) -> bool) -> M4 {
     ])
 }
 
-impl F4 {
-    /// The lanes from a function of the lane index.
-    #[inline(always)]
-    pub fn from_fn(f: impl FnMut(usize) -> f64) -> F4 {
-        F4(std::array::from_fn(f))
-    }
-}
-
-impl Mask for M4 {
-    #[inline(always)]
-    fn any(self) -> bool {
-        self.0[0] | self.0[1] | self.0[2] | self.0[3]
-    }
-}
+impl Mask for M4 {}
 
 impl BitAnd for M4 {
     type Output = M4;
     #[inline(always)]
     fn bitand(self, o: M4) -> M4 {
         M4(std::array::from_fn(|l| self.0[l] & o.0[l]))
-    }
-}
-
-impl BitOr for M4 {
-    type Output = M4;
-    #[inline(always)]
-    fn bitor(self, o: M4) -> M4 {
-        M4(std::array::from_fn(|l| self.0[l] | o.0[l]))
     }
 }
 
@@ -310,7 +279,7 @@ mod tests {
         let m = a.is_gt(b);
         assert_eq!(m, M4([true, false, false, true]));
         assert_eq!(F4::select(m, a, b), F4([1.5, 0.0, 3.0, f64::INFINITY]));
-        assert!(m.any() && !(m & !m).any());
-        assert_eq!(m | !m, M4([true; LANES]));
+        assert_eq!(!m, M4([false, true, true, false]));
+        assert_eq!(m & !m, M4([false; LANES]));
     }
 }

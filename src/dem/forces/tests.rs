@@ -71,8 +71,7 @@ fn plain_pass<L: ContactLaw, const STIFF: bool>(
     stiff: &mut StiffnessSums,
 ) -> ForcePass {
     let mut touches = Vec::new();
-    let size = cell.size();
-    find_touches(pairs, &grains.pos, &grains.radius, size, &mut touches);
+    find_touches(pairs, &grains.pos, &grains.radius, cell, &mut touches);
     let frame = Frame {
         lg: cell.vel_grad(),
         dt,
@@ -87,7 +86,7 @@ fn plain_pass<L: ContactLaw, const STIFF: bool>(
     for t in &touches {
         let p = &mut pairs[t.pair as usize];
         let (i, j) = (p.i as usize, p.j as usize);
-        let input = gather(t, p, &g.pos, &g.vel, &g.angvel, &g.radius, size);
+        let input = gather(t, p, &g.pos, &g.vel, &g.angvel, &g.radius, cell);
         let r = respond::<L, f64, STIFF>(law, &frame, &input, &mut p.hist);
         g.force[i] -= r.force;
         g.force[j] += r.force;

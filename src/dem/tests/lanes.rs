@@ -86,7 +86,7 @@ struct Case {
 }
 
 fn lanes_of(cases: &[Case]) -> (PairGeometry<F4>, PairMotion<F4>, ContactHistory<F4>) {
-    let f = |g: &dyn Fn(&Case) -> f64| F4::from_fn(|l| g(&cases[l]));
+    let f = |g: &dyn Fn(&Case) -> f64| F4(std::array::from_fn(|l| g(&cases[l])));
     let v = |g: &dyn Fn(&Case) -> Vec3| {
         let mut out = Vec3::<F4>::default();
         for (l, c) in cases.iter().enumerate() {
