@@ -7,16 +7,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-/// Logit of a unit coordinate, clamped away from 0 and 1.
-pub fn logit(u: f64) -> f64 {
-    let u = u.clamp(1e-12, 1.0 - 1e-12);
-    (u / (1.0 - u)).ln()
-}
-
-/// Inverse logit.
-pub fn sigmoid(z: f64) -> f64 {
-    1.0 / (1.0 + (-z).exp())
-}
+pub use crate::filter::prior::{logit, sigmoid};
 
 /// A local optimum.
 #[derive(Debug, Clone, PartialEq)]

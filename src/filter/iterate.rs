@@ -45,6 +45,7 @@ use super::mixture::{
     covering_covariance, moments, posterior_kde, split_particles, Centre, Component, Covariance,
     Mixture, PosteriorShare, Role,
 };
+use super::prior::{logit, sigmoid};
 use super::resample::{KdeProposal, ProposalOptions};
 use super::FilterError;
 
@@ -320,7 +321,7 @@ pub fn next_proposal_moved(
     for (j, s) in samples.iter().enumerate() {
         if let (Some(p), true) = (&curves.predictions[j], lw[j] > f64::NEG_INFINITY) {
             members.push(super::kalman::Member {
-                z: s.unit.iter().map(|&u| logit_unit(u)).collect(),
+                z: s.unit.iter().map(|&u| logit(u)).collect(),
                 prediction: p.clone(),
                 weight: lw[j].exp(),
             });
@@ -335,7 +336,7 @@ pub fn next_proposal_moved(
     };
     let unit: Vec<Vec<f64>> = moved
         .iter()
-        .map(|z| z.iter().map(|&v| 1.0 / (1.0 + (-v).exp())).collect())
+        .map(|z| z.iter().map(|&v| sigmoid(v)).collect())
         .collect();
     let kde = KdeProposal::fit(&unit, &member_lw, &rule.kde)?;
     let lin = linearised_posterior(samples, &scores, curves).ok();
@@ -363,7 +364,7 @@ pub fn linearised_posterior(
         .filter_map(|(j, s)| {
             let p = curves.predictions[j].as_ref()?;
             (lw[j] > f64::NEG_INFINITY).then(|| super::kalman::Member {
-                z: s.unit.iter().map(|&u| logit_unit(u)).collect(),
+                z: s.unit.iter().map(|&u| logit(u)).collect(),
                 prediction: p.clone(),
                 weight: lw[j].exp(),
             })
@@ -371,11 +372,6 @@ pub fn linearised_posterior(
         .collect();
     let p0 = 3.0 / (std::f64::consts::PI * std::f64::consts::PI);
     super::kalman::linearised(&members, curves.observed, curves.sd, p0)
-}
-
-fn logit_unit(u: f64) -> f64 {
-    let u = u.clamp(1e-12, 1.0 - 1e-12);
-    (u / (1.0 - u)).ln()
 }
 
 /// The search kernel density alone, or blended with the posterior component once the
@@ -400,7 +396,7 @@ fn with_posterior(
     let unit: Vec<Vec<f64>> = samples.iter().map(|s| s.unit.clone()).collect();
     let z: Vec<Vec<f64>> = unit
         .iter()
-        .map(|u| u.iter().map(|&x| logit_unit(x)).collect())
+        .map(|u| u.iter().map(|&x| logit(x)).collect())
         .collect();
     let dim = z.first().map_or(0, Vec::len);
     let pooled_cov = (p.covariance == Covariance::CoverPooled && post.ess >= 2.0 * dim as f64)

@@ -8,6 +8,18 @@ use serde::{Deserialize, Serialize};
 
 use super::FilterError;
 
+/// Logit of a unit coordinate, `ln(u / (1 - u))`, with `u` clamped to [1e-12, 1 - 1e-12] (a
+/// Halton point or a particle on a face of the cube stays finite).
+pub fn logit(u: f64) -> f64 {
+    let u = u.clamp(1e-12, 1.0 - 1e-12);
+    (u / (1.0 - u)).ln()
+}
+
+/// Inverse of [`logit`]: `1 / (1 + e^-z)`.
+pub fn sigmoid(z: f64) -> f64 {
+    1.0 / (1.0 + (-z).exp())
+}
+
 /// The shape of one parameter's prior.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

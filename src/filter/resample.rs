@@ -27,6 +27,7 @@ use super::linalg::{
     cholesky, forward_solve, ln_det_from_cholesky, log_sum_exp, normalised_weights,
     weighted_mean_and_covariance,
 };
+use super::prior::{logit, sigmoid};
 use super::FilterError;
 use crate::rng::Rng;
 
@@ -91,11 +92,6 @@ pub struct KdeProposal {
     /// Degrees of freedom of Student-t kernels (same scale matrix); absent: Gaussian.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     student_dof: Option<u32>,
-}
-
-fn logit(u: f64) -> f64 {
-    let u = u.clamp(U_EPS, 1.0 - U_EPS);
-    (u / (1.0 - u)).ln()
 }
 
 fn check_unit(points: &[Vec<f64>], dim: usize, what: &str) -> Result<(), FilterError> {
@@ -266,7 +262,7 @@ impl KdeProposal {
                     .map(|a| {
                         let z = self.centers[c][a]
                             + (0..=a).map(|b| self.chol[a * d + b] * eps[b]).sum::<f64>();
-                        (1.0 / (1.0 + (-z).exp())).clamp(0.0, 1.0)
+                        sigmoid(z).clamp(0.0, 1.0)
                     })
                     .collect()
             })
@@ -363,7 +359,7 @@ mod tests {
             .with_student_tails(3)
             .unwrap();
         for z in [-4.0f64, -1.0, 0.0, 0.5, 2.5] {
-            let u = 1.0 / (1.0 + (-z).exp());
+            let u = sigmoid(z);
             let t3 = 2.0 / (std::f64::consts::PI * 3f64.sqrt() * (1.0 + z * z / 3.0).powi(2));
             let want = t3.ln() - (u * (1.0 - u)).ln();
             assert!((t.ln_density(&[u]).unwrap() - want).abs() < 1e-12, "z {z}");
@@ -431,7 +427,7 @@ mod tests {
         let integral: f64 = (0..n)
             .map(|i| {
                 let z: f64 = a + (i as f64 + 0.5) * h;
-                let u = 1.0 / (1.0 + (-z).exp());
+                let u = sigmoid(z);
                 q.ln_density(&[u]).unwrap().exp() * u * (1.0 - u) * h
             })
             .sum();
