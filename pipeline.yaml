@@ -22,6 +22,12 @@ experiment:
   masked_steps: [96, 97, 98, 99, 100]   # left out of the likelihood: interpolation artefact
   before_first_point: mask              # a curve starting after the first step (digitised): mask the steps
                                         # before its first point, or anchor (interpolate from 0 %, ratio 1)
+  # joint:                              # more tests calibrated at once, by label (README: "A joint
+  #   toyoura_0.5MPa:                   # calibration"): the same parameters, the product of the likelihoods
+  #     recording: data/toyoura_dtc_0.5MPa_obs100.dat
+  #     confining_stress_pa: 5.0e5
+  #     axial_strain_per_step: 0.001
+  #     masked_steps: []
 
 packings:
   grains: [1000]                        # one packing per grain count (paper: [1000, 2000, 5000])

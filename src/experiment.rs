@@ -7,6 +7,9 @@ use crate::config::{
 };
 use std::path::Path;
 
+pub mod program;
+pub use program::{LoadingProgram, TestSegment};
+
 /// The recording at the loading steps 1..=steps.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Recording {
@@ -318,7 +321,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
         grid,
         uncovered_steps,
         starts_late,
-        sha256: crate::stages::sha256_hex(&bytes),
+        sha256: crate::digest::sha256_hex(&bytes),
     })
 }
 

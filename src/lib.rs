@@ -9,6 +9,7 @@
 pub mod config;
 pub mod dem;
 pub mod diagnose;
+pub mod digest;
 pub mod error;
 pub mod experiment;
 pub mod filter;

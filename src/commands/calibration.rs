@@ -44,10 +44,10 @@ pub fn shear(
     grains: &Option<usize>,
 ) -> Result<()> {
     let cfg = ctx.load()?;
-    if *step == 0 || *step > cfg.config.experiment.steps {
+    if *step == 0 || *step > cfg.program.steps() {
         return Err(Error::input(format!(
-            "--step {step}: expected 1..={} (experiment.steps); step 0 is `demcal compact`",
-            cfg.config.experiment.steps
+            "--step {step}: expected 1..={} (the loading steps of the experiment); step 0 is `demcal compact`",
+            cfg.program.steps()
         )));
     }
     let (_lock, cfg) = claim(&cfg, part_access(particles), ctx.force)?;
@@ -65,10 +65,10 @@ pub fn shear(
 /// `demcal merge`.
 pub fn merge(ctx: &Ctx, step: &usize, grains: &Option<usize>) -> Result<()> {
     let cfg = ctx.load()?;
-    if *step > cfg.config.experiment.steps {
+    if *step > cfg.program.steps() {
         return Err(Error::input(format!(
             "--step {step}: expected 0..={} (0: compaction)",
-            cfg.config.experiment.steps
+            cfg.program.steps()
         )));
     }
     let (_lock, cfg) = claim(&cfg, Access::Exclusive, ctx.force)?;
@@ -161,7 +161,7 @@ pub fn slurm_script(
     out: &Option<PathBuf>,
 ) -> Result<()> {
     let cfg = ctx.load()?;
-    let steps = cfg.config.experiment.steps;
+    let steps = cfg.program.steps();
     let list: Vec<usize> = match step {
         Some(s) if *s > steps => {
             return Err(Error::input(format!(

@@ -30,8 +30,11 @@ pub struct Resolved {
     pub root_dir: PathBuf,
     /// The pass these stage files belong to, when it is not the first.
     pub iteration: Option<IterationScope>,
-    /// The recording on the loading steps.
+    /// The recording on the loading steps (of every test one after another in a joint
+    /// calibration).
     pub recording: crate::experiment::Recording,
+    /// The tests and their loading steps (`experiment` and `experiment.joint`).
+    pub program: crate::experiment::LoadingProgram,
     /// This command may replace the run's files made under another configuration (a stale
     /// ensemble is drawn anew rather than refused): `--force` was given, or the run's record
     /// already names this configuration (a change forced before). Set by
@@ -107,13 +110,13 @@ impl Resolved {
     /// The same configuration with its experiment replaced by `e` (the entry at key `key`,
     /// e.g. `diagnose.predict.<label>`) and that recording loaded; errors point at `key`.
     pub fn with_experiment(&self, key: &str, e: &Experiment) -> Result<Resolved> {
-        let rec_path = join_base(&self.base_dir, &e.recording);
-        let recording = crate::experiment::load(&rec_path, e)
-            .map_err(|m| self.key_error(&format!("{key}.recording"), &m))?;
+        let mut e = e.clone();
+        let (recording, program) =
+            load_tests(&self.base_dir, &mut e, key).map_err(|(k, m)| self.key_error(&k, &m))?;
         let mut out = self.clone();
-        out.config.experiment = e.clone();
-        mask_uncovered(&mut out.config.experiment, &recording);
+        out.config.experiment = e;
         out.recording = recording;
+        out.program = program;
         Ok(out)
     }
 
@@ -121,6 +124,50 @@ impl Resolved {
     pub fn config_sha256(&self) -> String {
         self.sections_sha256(&Section::ALL)
     }
+}
+
+/// Load the recordings of experiment section `e` (at key `key`) and of its joint tests,
+/// add each one's uncovered steps to its masks, and lay the tests out one after another.
+/// Errors: (key, message).
+fn load_tests(
+    base_dir: &Path,
+    e: &mut Experiment,
+    key: &str,
+) -> std::result::Result<
+    (
+        crate::experiment::Recording,
+        crate::experiment::LoadingProgram,
+    ),
+    (String, String),
+> {
+    let load_one = |e: &mut Experiment, key: &str| {
+        let recording =
+            crate::experiment::load(&join_base(base_dir, &e.recording), e).map_err(|m| {
+                let k = if m.contains("experiment.steps") {
+                    format!("{key}.steps")
+                } else {
+                    format!("{key}.recording")
+                };
+                (k, m)
+            })?;
+        mask_uncovered(e, &recording);
+        Ok::<_, (String, String)>(recording)
+    };
+    let main = load_one(e, key)?;
+    if e.joint.is_empty() {
+        return Ok((main, crate::experiment::LoadingProgram::of(e)));
+    }
+    let mut more = Vec::new();
+    for (label, t) in e.joint.iter_mut() {
+        more.push(load_one(t, &format!("{key}.joint.{label}"))?);
+    }
+    let program = crate::experiment::LoadingProgram::of(e);
+    let parts: Vec<_> = program
+        .tests
+        .iter()
+        .zip(std::iter::once(main).chain(more))
+        .collect();
+    Ok((crate::experiment::Recording::concatenate(&parts), program))
 }
 
 /// The steps before a recording's first point join `masked_steps`
@@ -223,9 +270,7 @@ fn join_base(base: &Path, p: &str) -> PathBuf {
 }
 
 /// Lower-case hex of a byte string.
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
+pub use crate::digest::hex;
 
 /// Read `path`, apply `--set` overrides in order, validate, and resolve the run directory.
 pub fn load(path: &Path, sets: &[String], run_dir: Option<&Path>) -> Result<Resolved> {
@@ -307,17 +352,9 @@ fn resolve(
             path, &text, sets, &key, &msg,
         )));
     }
-    let rec_path = join_base(&base_dir, &config.experiment.recording);
-    let recording = crate::experiment::load(&rec_path, &config.experiment).map_err(|m| {
-        let key = if m.contains("experiment.steps") {
-            "experiment.steps"
-        } else {
-            "experiment.recording"
-        };
-        Error::input(locate::describe(path, &text, sets, key, &m))
-    })?;
     let mut config = config;
-    mask_uncovered(&mut config.experiment, &recording);
+    let (recording, program) = load_tests(&base_dir, &mut config.experiment, "experiment")
+        .map_err(|(key, m)| Error::input(locate::describe(path, &text, sets, &key, &m)))?;
     Ok(Resolved {
         config,
         path: path.to_path_buf(),
@@ -326,6 +363,7 @@ fn resolve(
         run_dir,
         iteration: None,
         recording,
+        program,
         replace_stale: false,
         force: false,
         text,

@@ -56,6 +56,13 @@ pub struct Experiment {
     /// stress ratio 1). Absent from the stage keys while `mask`.
     #[serde(default, skip_serializing_if = "BeforeFirstPoint::is_mask")]
     pub before_first_point: BeforeFirstPoint,
+    /// More tests calibrated at once with this one (a joint calibration), by label: each an
+    /// experiment section of its own (its keys defaulting as here, not to this test's), run
+    /// from the same packing with the same parameters; the likelihood is the product over
+    /// the tests. Their loading steps follow this test's (`LoadingProgram`). Absent from the
+    /// stage keys while empty, so a single test keeps its files.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub joint: std::collections::BTreeMap<String, Experiment>,
 }
 
 /// What the loading steps before a recording's first point are given.
@@ -134,6 +141,7 @@ impl Default for Experiment {
             steps: 100,
             masked_steps: vec![96, 97, 98, 99, 100],
             before_first_point: BeforeFirstPoint::Mask,
+            joint: Default::default(),
         }
     }
 }

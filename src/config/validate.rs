@@ -98,6 +98,36 @@ fn prior(p: &mut Problems, key: &str, b: &PriorBounds) {
 pub fn check(c: &Config) -> Problems {
     let mut p = Problems::new();
     experiment(&mut p, "experiment", &c.experiment);
+    for (label, e) in &c.experiment.joint {
+        let key = format!("experiment.joint.{label}");
+        if let Some(m) = label_problem(label) {
+            p.push(("experiment.joint".into(), m));
+        } else if label == crate::experiment::program::MAIN_LABEL {
+            p.push((
+                "experiment.joint".into(),
+                format!("label '{label}' names `experiment` itself; choose another"),
+            ));
+        }
+        experiment(&mut p, &key, e);
+        if !e.joint.is_empty() {
+            p.push((
+                format!("{key}.joint"),
+                "a joint test cannot have joint tests of its own; list them all under experiment.joint".into(),
+            ));
+        }
+    }
+    if let Some(steps) = c
+        .experiment
+        .joint
+        .values()
+        .try_fold(c.experiment.steps, |n, e| n.checked_add(e.steps))
+        .filter(|&n| n > MAX_STEPS)
+    {
+        p.push((
+            "experiment.joint".into(),
+            format!("the tests have {steps} loading steps in all; expected at most {MAX_STEPS}"),
+        ));
+    }
     diagnose(&mut p, &c.diagnose);
 
     let k = &c.packings;
@@ -395,7 +425,17 @@ fn correlation_problem(r: &[Vec<f64>], m: usize) -> Option<String> {
     None
 }
 
-/// An experiment section (`experiment`, or one of `diagnose.predict`) at key `prefix`.
+/// What is wrong with a test's label, which names files and figure panels.
+fn label_problem(label: &str) -> Option<String> {
+    (label.is_empty()
+        || !label
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)))
+    .then(|| format!("label '{label}': expected letters, digits, '.', '_' or '-' (it names files)"))
+}
+
+/// An experiment section (`experiment`, one of `experiment.joint` or of `diagnose.predict`)
+/// at key `prefix`.
 fn experiment(p: &mut Problems, prefix: &str, e: &Experiment) {
     if e.recording.trim().is_empty() {
         p.push((
@@ -476,19 +516,16 @@ fn experiment(p: &mut Problems, prefix: &str, e: &Experiment) {
 
 fn diagnose(p: &mut Problems, d: &Diagnose) {
     for (label, e) in &d.predict {
-        if label.is_empty()
-            || !label
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
-        {
-            p.push((
-                "diagnose.predict".into(),
-                format!(
-                    "label '{label}': expected letters, digits, '.', '_' or '-' (it names files)"
-                ),
-            ));
+        if let Some(m) = label_problem(label) {
+            p.push(("diagnose.predict".into(), m));
         }
         experiment(p, &format!("diagnose.predict.{label}"), e);
+        if !e.joint.is_empty() {
+            p.push((
+                format!("diagnose.predict.{label}.joint"),
+                "a prediction is one test; give each its own label".into(),
+            ));
+        }
     }
     if d.prediction_particles == 0 {
         p.push((

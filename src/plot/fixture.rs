@@ -167,6 +167,7 @@ pub(crate) fn run(name: &str, n: usize, seed: u64, stiff: f64, noise_scale: f64)
                 top: top.iter().map(|&i| epsv_curves[i].clone()).collect(),
             },
         ],
+        tests: Vec::new(),
     };
     RunData {
         name: name.into(),

@@ -34,11 +34,16 @@ pub fn check_steps(
     from_step: Option<usize>,
     to_step: Option<usize>,
 ) -> Result<usize> {
-    let steps = cfg.config.experiment.steps;
+    let steps = cfg.program.steps();
     let last = to_step.unwrap_or(steps);
     if last == 0 || last > steps {
         return Err(Error::input(format!(
-            "--to-step {last}: expected 1..={steps} (experiment.steps)"
+            "--to-step {last}: expected 1..={steps} (experiment.steps{})",
+            if cfg.program.is_joint() {
+                " and those of experiment.joint"
+            } else {
+                ""
+            }
         )));
     }
     if let Some(f) = from_step {

@@ -127,7 +127,10 @@ pub(crate) fn step_base_of(
     ensemble: Ensemble,
 ) -> Result<StepBase> {
     let ckey = compact_key(cfg, grains)?;
-    let packing = if step == 0 && simulate {
+    // Step 0 compacts from the packing, and so does the first step of every later test of
+    // a joint calibration.
+    let starts_from_packing = step == 0 || cfg.program.starts_later_test(step).is_some();
+    let packing = if starts_from_packing && simulate {
         Some(super::prepare::load(cfg, grains)?)
     } else {
         None
@@ -346,9 +349,39 @@ pub(crate) fn advance_particles(
                 None,
             ),
             Start::Pruned { after_step, reason } => (Outcome::Pruned { after_step, reason }, None),
-            Start::Sim(sim) => advance(cfg, *sim, step),
+            Start::Sim(sim) => match (cfg.program.starts_later_test(step), &base.packing) {
+                (None, _) => advance(cfg, *sim, step),
+                // The test before is over: this test starts again from the packing.
+                (Some(t), Some(p)) => {
+                    let sigma = t.confining_stress_pa;
+                    match compact(cfg, p, &base.ensemble, i, sigma) {
+                        (Outcome::Ok(_), Some(sim)) => advance(cfg, sim, step),
+                        (Outcome::Failed { reason, .. }, _) => (
+                            Outcome::Failed {
+                                reason: format!("compaction of test {}: {reason}", t.label),
+                                loading_step: step,
+                            },
+                            None,
+                        ),
+                        (o, _) => (o, None),
+                    }
+                }
+                (Some(_), None) => (
+                    Outcome::Failed {
+                        reason: "no packing to start the next test from".into(),
+                        loading_step: step,
+                    },
+                    None,
+                ),
+            },
             Start::Compact => match base.packing.as_ref() {
-                Some(p) => compact(cfg, p, &base.ensemble, i),
+                Some(p) => compact(
+                    cfg,
+                    p,
+                    &base.ensemble,
+                    i,
+                    cfg.program.tests[0].confining_stress_pa,
+                ),
                 None => (
                     Outcome::Failed {
                         reason: "no state to continue from".into(),
@@ -570,12 +603,13 @@ pub fn record_failed_part(
     Ok(files.commit()?.0)
 }
 
-/// Isotropic compaction of particle `i` from the packing.
+/// Isotropic compaction of particle `i` from the packing to `sigma` [Pa].
 fn compact(
     cfg: &Resolved,
     p: &crate::packing::Packing,
     e: &Ensemble,
     i: usize,
+    sigma: f64,
 ) -> (Outcome, Option<Simulation>) {
     let params = setup::micro_params(cfg, &e.parameters[i]);
     let sim = setup::simulation(cfg, p, setup::law(cfg), setup::moment_mode(cfg), &params);
@@ -591,7 +625,7 @@ fn compact(
             )
         }
     };
-    if let Err(reason) = setup::apply_density_band(cfg, &mut sim) {
+    if let Err(reason) = setup::apply_density_band(cfg, &mut sim, sigma) {
         return (
             Outcome::Failed {
                 reason: format!("density scaling: {reason}"),
@@ -600,7 +634,6 @@ fn compact(
             None,
         );
     }
-    let sigma = cfg.config.experiment.confining_stress_pa;
     match triaxial::compact_isotropic(&mut sim, sigma, &setup::rates(cfg), &setup::tolerances(cfg))
     {
         Ok(rec) => {
@@ -611,9 +644,10 @@ fn compact(
     }
 }
 
-/// One axial strain increment of a restored simulation.
+/// One axial strain increment of a restored simulation, under the loading of the test that
+/// step `step` belongs to.
 fn advance(cfg: &Resolved, mut sim: Simulation, step: usize) -> (Outcome, Option<Simulation>) {
-    let e = &cfg.config.experiment;
+    let e = cfg.program.test_of(step);
     match triaxial::shear_increment(
         &mut sim,
         e.axial_strain_per_step,

@@ -101,7 +101,7 @@ fn recorded(cfg: &Resolved, o: &Observable, t: usize) -> f64 {
 pub(crate) fn recorded_series(cfg: &Resolved, o: &Observable, last: usize) -> Vec<f64> {
     (0..last)
         .map(|t| {
-            if cfg.config.experiment.masked_steps.contains(&(t + 1)) {
+            if cfg.program.masked_steps.contains(&(t + 1)) {
                 f64::NAN
             } else {
                 recorded(cfg, o, t)
@@ -132,6 +132,19 @@ pub(crate) fn fit_curves(
             })
             .collect(),
         observables,
+        tests: if cfg.program.is_joint() {
+            cfg.program
+                .tests
+                .iter()
+                .map(|t| crate::plot::data::FitTest {
+                    label: format!("{}: {}", t.label, t.recording),
+                    rows: t.first_step - 1..(t.first_step - 1 + t.steps).min(last),
+                })
+                .filter(|t| !t.rows.is_empty())
+                .collect()
+        } else {
+            Vec::new()
+        },
     }
 }
 
@@ -146,8 +159,7 @@ fn noise_sigma(cfg: &Resolved, o: &Observable, t: usize) -> f64 {
         .unwrap_or(0);
     let observed = setup::observed(cfg);
     match model.and_then(|m| {
-        m.covariance(&observed, t)
-            .map_err(|e| Error::failed(e.to_string()))
+        setup::covariance_at(cfg, &m, &observed, t).map_err(|e| Error::failed(e.to_string()))
     }) {
         Ok(crate::filter::Covariance::Diagonal(v)) => {
             v.get(k).map(|x| x.sqrt()).unwrap_or(f64::NAN)
@@ -200,7 +212,7 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
                 .sum()
         })
         .unwrap_or(0);
-    for t in 1..=cfg.config.experiment.steps {
+    for t in 1..=cfg.program.steps() {
         let key = layout::filter_key(cfg, &ckey, t);
         let fpath = layout::filter_file(cfg, grains, t);
         let Ok(r) = Reader::open(
@@ -389,7 +401,7 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
         .collect();
     let report = RunReport {
         data: data.clone(),
-        steps_planned: Some(cfg.config.experiment.steps as u32),
+        steps_planned: Some(cfg.program.steps() as u32),
         identified,
         best_particle: top.first().map(|&i| RankedParticle {
             index: i,

@@ -14,7 +14,7 @@ use std::path::Path;
 /// Replace the posterior, fit and identified parameters of `run` by the pooled ones when
 /// its calibration has more than one finished pass, and add the per-pass data.
 pub fn apply(cfg: &Resolved, grains: usize, run: &mut RunFiles) -> Result<()> {
-    let last = cfg.config.experiment.steps;
+    let last = cfg.program.steps();
     let (records, manifests) = iterations::read_calibration(cfg, grains, last)?;
     if records.len() < 2 {
         return Ok(());
@@ -141,10 +141,10 @@ fn quality(cfg: &Resolved, last: usize, h: &[[f64; 2]]) -> Vec<FitQuality> {
         .map(|k| {
             let (mut sq, mut m) = (0.0, 0usize);
             for (t, x) in h.iter().enumerate().take(last) {
-                if cfg.config.experiment.masked_steps.contains(&(t + 1)) {
+                if cfg.program.masked_steps.contains(&(t + 1)) {
                     continue;
                 }
-                let sd = match noise.covariance(&observed, t) {
+                let sd = match crate::stages::setup::covariance_at(cfg, &noise, &observed, t) {
                     Ok(crate::filter::Covariance::Diagonal(v)) => v[k].sqrt(),
                     _ => f64::NAN,
                 };
@@ -168,7 +168,7 @@ fn quality(cfg: &Resolved, last: usize, h: &[[f64; 2]]) -> Vec<FitQuality> {
 
 /// One point per pass (the pooled posterior after it) and every pooled particle.
 fn passes(cfg: &Resolved, records: &[PassRecord], manifests: &[Manifest]) -> Result<IterationData> {
-    let last = cfg.config.experiment.steps;
+    let last = cfg.program.steps();
     let mut points = Vec::new();
     let mut wall = 0.0;
     for k in 0..records.len() {

@@ -104,7 +104,7 @@ fn prune(
     let Some(rule) = &cfg.config.filter.pruning else {
         return Vec::new();
     };
-    if step >= cfg.config.experiment.steps {
+    if step >= cfg.program.steps() {
         return Vec::new();
     }
     let rule = crate::filter::PruneRule {
@@ -128,7 +128,7 @@ fn prune(
         .filter(|&i| alive[i].is_finite())
         .max_by(|&a, &b| alive[a].total_cmp(&alive[b]));
     let unmasked = (1..=step)
-        .filter(|t| !cfg.config.experiment.masked_steps.contains(t))
+        .filter(|t| !cfg.program.masked_steps.contains(t))
         .count();
     rule.select(step, unmasked, &alive, best)
         .into_iter()
@@ -179,10 +179,10 @@ pub(crate) fn prediction(cfg: &Resolved, o: &Outcome) -> Option<Vec<f64>> {
 /// weights at step - 1, the outcomes at step) and write `<run>/filter/N<g>/step_<t>.h5`: the
 /// command `demcal filter --step t` and the Slurm executor's merge job.
 pub fn run(cfg: &Resolved, grains: usize, step: usize) -> Result<FilterStep> {
-    if step == 0 || step > cfg.config.experiment.steps {
+    if step == 0 || step > cfg.program.steps() {
         return Err(Error::input(format!(
             "--step {step}: expected a loading step in 1..={}",
-            cfg.config.experiment.steps
+            cfg.program.steps()
         )));
     }
     let ensemble = sample::load(cfg)?;
@@ -220,7 +220,7 @@ pub(crate) fn weigh(
         )));
     }
     let predictions: Vec<Option<Vec<f64>>> = outcomes.iter().map(|o| prediction(cfg, o)).collect();
-    let masked = cfg.config.experiment.masked_steps.contains(&step);
+    let masked = cfg.program.masked_steps.contains(&step);
     let report = if masked {
         let failed: Vec<usize> = (0..n)
             .filter(|&i| predictions[i].is_none() && state.failed_at[i].is_none())
@@ -233,8 +233,7 @@ pub(crate) fn weigh(
         state.skip_masked()
     } else {
         let observed = setup::observed(cfg);
-        let cov = setup::noise_model(cfg)?
-            .covariance(&observed, step - 1)
+        let cov = setup::covariance_at(cfg, &setup::noise_model(cfg)?, &observed, step - 1)
             .map_err(|e| Error::failed(format!("loading step {step}: {e}")))?;
         let target = cfg.config.filter.ess_target.map(EssTarget::new);
         state

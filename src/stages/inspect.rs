@@ -378,6 +378,6 @@ fn manifest_summary(path: &Path) -> Result<Value> {
         "proposal_fit_ess": m.fit_ess,
         "posterior_ess_before": m.posterior_ess,
         "fitted_to": m.inputs.len(),
-        "sha256": super::sha256_hex(&bytes),
+        "sha256": crate::digest::sha256_hex(&bytes),
     }))
 }

@@ -144,13 +144,20 @@ fn pruning_inputs(cfg: &Resolved) -> String {
     let f = &cfg.config.filter;
     match &f.pruning {
         None => String::new(),
-        Some(p) => hash(&[
-            "pruning",
-            &json(p),
-            &json(&(&f.observables, &f.noise)),
-            &json(&cfg.config.experiment.masked_steps),
-            &cfg.recording.sha256,
-        ]),
+        Some(p) => {
+            let mut joint = String::new();
+            hash(&with_joint(
+                cfg,
+                &[
+                    "pruning",
+                    &json(p),
+                    &json(&(&f.observables, &f.noise)),
+                    &json(&cfg.config.experiment.masked_steps),
+                    &cfg.recording.sha256,
+                ],
+                &mut joint,
+            ))
+        }
     }
 }
 
@@ -165,30 +172,51 @@ pub fn compact_key(cfg: &Resolved, packing_inputs: &str) -> String {
     ])
 }
 
+/// The tests of a joint calibration (their loading, recordings and masks), for the keys of
+/// the stages they shape; a single test adds nothing, so its keys stay what they were.
+fn with_joint<'a>(cfg: &Resolved, parts: &[&'a str], joint: &'a mut String) -> Vec<&'a str> {
+    let mut all = parts.to_vec();
+    if cfg.program.is_joint() {
+        *joint = json(&cfg.config.experiment.joint);
+        all.push(joint.as_str());
+    }
+    all
+}
+
 /// Loading step t > 0 depends on step 0 and the loading program.
 pub fn shear_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
     let e = &cfg.config.experiment;
-    hash(&[
-        "shear",
-        compact_key,
-        &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
-        &step.to_string(),
-        &pruning_inputs(cfg),
-    ])
+    let mut joint = String::new();
+    hash(&with_joint(
+        cfg,
+        &[
+            "shear",
+            compact_key,
+            &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
+            &step.to_string(),
+            &pruning_inputs(cfg),
+        ],
+        &mut joint,
+    ))
 }
 
 /// Weights at step t depend on the DEM outputs up to t and the likelihood.
 pub fn filter_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
     let f = &cfg.config.filter;
     let e = &cfg.config.experiment;
-    hash(&[
-        "filter",
-        compact_key,
-        &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
-        &json(&(&f.observables, &f.noise, f.ess_target)),
-        &json(&e.masked_steps),
-        &cfg.recording.sha256,
-        &step.to_string(),
-        &pruning_inputs(cfg),
-    ])
+    let mut joint = String::new();
+    hash(&with_joint(
+        cfg,
+        &[
+            "filter",
+            compact_key,
+            &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
+            &json(&(&f.observables, &f.noise, f.ess_target)),
+            &json(&e.masked_steps),
+            &cfg.recording.sha256,
+            &step.to_string(),
+            &pruning_inputs(cfg),
+        ],
+        &mut joint,
+    ))
 }

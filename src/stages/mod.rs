@@ -33,7 +33,6 @@ pub mod vtk;
 use crate::config::Resolved;
 use crate::error::{Error, Result};
 use crate::store::{self, Header};
-use sha2::{Digest, Sha256};
 use std::path::Path;
 
 /// The header of a file written by `stage` whose content is fixed by `inputs_sha256` (the
@@ -77,11 +76,6 @@ pub fn lock_run_dir(
         }
     }
     Ok(Some(lock))
-}
-
-/// SHA-256 (hex) of a byte string, e.g. an input file's contents.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    crate::config::hex(&Sha256::digest(bytes))
 }
 
 /// The grain counts a command works on: all of `packings.grains`, or the one asked for.

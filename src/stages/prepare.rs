@@ -1,8 +1,8 @@
 //! `demcal prepare`: one stress-free packing per grain count, written to
 //! `<run>/prepare/packing_N<Ng>.h5`, made by random sequential addition or read from YADE.
 
-use super::sha256_hex;
 use crate::config::Resolved;
+use crate::digest::sha256_hex;
 use crate::error::{Error, Result};
 use crate::packing::{cloud, yade_text, Packing};
 use crate::store::packing_file;

@@ -65,7 +65,7 @@ impl Resident {
     ) -> Result<StepSummary> {
         let started = Instant::now();
         let step = self.next;
-        let base = dem_steps::step_base_of(cfg, grains, step, step == 0, ensemble.clone())?;
+        let base = dem_steps::step_base_of(cfg, grains, step, true, ensemble.clone())?;
         let n = base.ensemble.parameters.len();
         if self.starts.len() != n {
             return Err(Error::failed(format!(
@@ -130,7 +130,7 @@ pub fn prune_below(cfg: &Resolved, grains: usize, step: usize) {
 
 /// The refusal of `--from-step f` when the states of step f-1 are not on disk: which are.
 pub fn not_kept(cfg: &Resolved, grains: usize, compact_key: &str, from: usize, e: Error) -> Error {
-    let kept = kept_states(cfg, grains, compact_key, cfg.config.experiment.steps);
+    let kept = kept_states(cfg, grains, compact_key, cfg.program.steps());
     let list = if kept.is_empty() {
         "none".to_string()
     } else {

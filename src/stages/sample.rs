@@ -39,7 +39,7 @@ pub fn run(cfg: &Resolved) -> Result<(PathBuf, Ensemble)> {
     )?;
     let prior = setup::prior(cfg)?;
     let f = &cfg.config.filter;
-    let steps = cfg.config.experiment.steps;
+    let steps = cfg.program.steps();
     let (unit, initial_log_weights, prune_reference) = match &cfg.iteration {
         None => {
             let unit =

@@ -218,6 +218,22 @@ pub fn noise_model(cfg: &Resolved) -> Result<NoiseModel> {
     Ok(model)
 }
 
+/// The noise covariance of `noise` at 0-based row `row` of the recording's `observed` rows,
+/// taken within the rows of that row's test: a noise relative to a maximum is relative to
+/// its own test's in a joint calibration.
+pub fn covariance_at(
+    cfg: &Resolved,
+    noise: &NoiseModel,
+    observed: &[Vec<f64>],
+    row: usize,
+) -> std::result::Result<crate::filter::Covariance, crate::filter::FilterError> {
+    let (rows, local) = cfg.program.rows_of(row);
+    match observed.get(rows.clone()) {
+        Some(within) => noise.covariance(within, local),
+        None => noise.covariance(observed, row),
+    }
+}
+
 /// The recording's observables of `filter.observables`, one row per loading step.
 pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
     let r = &cfg.recording;
@@ -263,10 +279,12 @@ pub fn simulation(
 }
 
 /// Apply `dem.adaptive_density` to a fresh simulation: the density scaling that gives its
-/// inertial number at `dem.strain_rate_per_s` and the confining stress. Returns the factor used.
+/// inertial number at `dem.strain_rate_per_s` and the confining stress `sigma_pa`. Returns
+/// the factor used.
 pub fn apply_density_band(
     cfg: &Resolved,
     sim: &mut Simulation,
+    sigma_pa: f64,
 ) -> std::result::Result<f64, String> {
     let Some(target) = cfg
         .config
@@ -281,7 +299,7 @@ pub fn apply_density_band(
         sim,
         target,
         cfg.config.dem.strain_rate_per_s,
-        cfg.config.experiment.confining_stress_pa,
+        sigma_pa,
     )?;
     sim.set_density_scaling(f)?;
     Ok(f)

@@ -105,10 +105,10 @@ pub fn run(
 ) -> Result<TriaxRun> {
     let mut sim = setup::simulation(cfg, packing, law, mode, params)
         .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
-    let density_scaling = setup::apply_density_band(cfg, &mut sim)
+    let sigma = cfg.config.experiment.confining_stress_pa;
+    let density_scaling = setup::apply_density_band(cfg, &mut sim, sigma)
         .map_err(|e| Error::failed(format!("density scaling: {e}")))?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
-    let sigma = cfg.config.experiment.confining_stress_pa;
     let inertial_number = triaxial::inertial_number(&sim, rates.axial_per_s, sigma);
     let t0 = Instant::now();
     let compaction = triaxial::compact_isotropic(&mut sim, sigma, &rates, &tol)

@@ -107,6 +107,17 @@ pub struct FitCurves {
     pub top_particles: Vec<RankedParticle>,
     /// One entry per observable (stress ratio, volumetric strain, ...).
     pub observables: Vec<ObservableFit>,
+    /// The tests of a joint calibration, each a range of the steps above drawn in panels
+    /// of its own (empty: one test, every step).
+    pub tests: Vec<FitTest>,
+}
+
+/// One test of a joint calibration in Figure 3: its label and its steps (0-based rows of
+/// [`FitCurves::axial_strain_pct`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitTest {
+    pub label: String,
+    pub rows: std::ops::Range<usize>,
 }
 
 /// Everything drawn for one calibration run.
@@ -314,6 +325,19 @@ impl FitCurves {
             return Err(PlotError::invalid(
                 fig,
                 format!("band levels {lo}..{hi}; expected 0 <= low < high <= 1"),
+            ));
+        }
+        if let Some(t) = self
+            .tests
+            .iter()
+            .find(|t| t.rows.end > n || t.rows.is_empty())
+        {
+            return Err(PlotError::invalid(
+                fig,
+                format!(
+                    "test {} has steps {:?}; expected a non-empty range within the {n} steps",
+                    t.label, t.rows
+                ),
             ));
         }
         for o in &self.observables {

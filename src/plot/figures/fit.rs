@@ -6,7 +6,7 @@ use plotters::prelude::*;
 
 use super::{frame, frame_height, grid_cols, quantity_label};
 use crate::plot::axes::{Axis, Panel, PanelLayout};
-use crate::plot::data::{FitCurves, RunData};
+use crate::plot::data::{FitCurves, FitTest, RunData};
 use crate::plot::legend::Entry;
 use crate::plot::render::Figure;
 use crate::plot::style::{Marker, SeriesStyle, GREY, RECORDING};
@@ -97,37 +97,72 @@ impl Figure for Fit<'_> {
     }
 
     fn size(&self) -> (u32, u32) {
-        let n = self.fit.observables.len();
+        let n = self.fit.observables.len() * self.tests().len();
         let cols = grid_cols(n).min(2);
         let rows = n.div_ceil(cols) as u32;
         (WIDTH, frame_height(WIDTH, &self.legend, rows, PANEL_H))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), PlotError> {
-        let n = self.fit.observables.len();
+        let tests = self.tests();
+        let n = self.fit.observables.len() * tests.len();
         let title = format!(
             "{}: recording and simulations (weights of step {})",
             self.run.name, self.fit.weights_step
         );
         let areas = frame(root, &title, &self.legend, n, grid_cols(n).min(2))?;
-        let eps = &self.fit.axial_strain_pct;
-        for (obs, area) in self.fit.observables.iter().zip(&areas) {
+        // A joint calibration: one row of panels per test, its own steps only.
+        let panels = tests
+            .iter()
+            .flat_map(|t| self.fit.observables.iter().map(move |o| (t, o)));
+        for ((test, obs), area) in panels.zip(&areas) {
+            let rows = test.rows.clone();
+            let eps = &self.fit.axial_strain_pct[rows.clone()];
             let x = Axis::fit("axial strain εa [%]", eps, false, None).including(0.0);
-            let values = obs
-                .recorded
+            let (recorded, low, high) = (
+                clip_rows(&obs.recorded, &rows),
+                clip_rows(&obs.band_low, &rows),
+                clip_rows(&obs.band_high, &rows),
+            );
+            let values = recorded
                 .iter()
-                .chain(obs.band_low.iter())
-                .chain(obs.band_high.iter())
-                .chain(obs.top.iter().flatten());
+                .chain(low.iter())
+                .chain(high.iter())
+                .chain(obs.top.iter().flat_map(|c| clip_rows(c, &rows).iter()));
             let y = Axis::fit(quantity_label(&obs.name, &obs.unit), values, false, None);
-            let mut panel = Panel::new(area, Some(&obs.name), x, y, PanelLayout::default())?;
-            panel.band(eps, &obs.band_low, &obs.band_high, BAND_COLOR, BAND_ALPHA)?;
+            let title = if test.label.is_empty() {
+                obs.name.clone()
+            } else {
+                format!("{} ({})", obs.name, test.label)
+            };
+            let mut panel = Panel::new(area, Some(&title), x, y, PanelLayout::default())?;
+            panel.band(eps, low, high, BAND_COLOR, BAND_ALPHA)?;
             // Worst first so the best particle is drawn last, on top.
             for (i, curve) in obs.top.iter().enumerate().rev() {
-                panel.line(&eps[..curve.len()], curve, &particle_style(i))?;
+                let c = clip_rows(curve, &rows);
+                panel.line(&eps[..c.len()], c, &particle_style(i))?;
             }
-            panel.points(eps, &obs.recorded, &recording_style(), 3)?;
+            panel.points(eps, recorded, &recording_style(), 3)?;
         }
         Ok(())
+    }
+}
+
+/// The rows `rows` of a curve that may be shorter than the recording.
+fn clip_rows<'c>(c: &'c [f64], rows: &std::ops::Range<usize>) -> &'c [f64] {
+    &c[rows.start.min(c.len())..rows.end.min(c.len())]
+}
+
+impl Fit<'_> {
+    /// The tests drawn in panels of their own (one, unlabelled, for a single test).
+    fn tests(&self) -> Vec<FitTest> {
+        if self.fit.tests.is_empty() {
+            vec![FitTest {
+                label: String::new(),
+                rows: 0..self.fit.axial_strain_pct.len(),
+            }]
+        } else {
+            self.fit.tests.clone()
+        }
     }
 }

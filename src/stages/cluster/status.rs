@@ -12,7 +12,7 @@ use std::path::PathBuf;
 #[derive(Clone, Debug)]
 pub struct ChainStatus {
     pub grains: usize,
-    /// `experiment.steps`.
+    /// Loading steps of the whole program (`experiment.steps`, and the joint tests').
     pub steps: usize,
     pub compacted: bool,
     /// The last loading step k such that compaction and steps 1..=k are all done.
@@ -57,7 +57,7 @@ pub struct Status {
 }
 
 pub fn chain_status(cfg: &Resolved, grains: usize) -> ChainStatus {
-    let steps = cfg.config.experiment.steps;
+    let steps = cfg.program.steps();
     let particles = cfg.config.filter.particles;
     let ckey = dem_steps::compact_key(cfg, grains).ok();
     let done = |t: usize| {

@@ -54,7 +54,7 @@ pub fn write(root: &Path, m: &Manifest) -> Result<String> {
     if std::fs::read(&p).ok().as_deref() != Some(&bytes[..]) {
         crate::store::write_atomically(&p, &bytes)?;
     }
-    Ok(crate::stages::sha256_hex(&bytes))
+    Ok(crate::digest::sha256_hex(&bytes))
 }
 
 /// Read the manifest of `scope`, checked against the hash the configuration carries.
@@ -67,7 +67,7 @@ pub fn read(cfg: &Resolved, scope: &IterationScope) -> Result<Manifest> {
             scope.number
         ))
     })?;
-    let sha = crate::stages::sha256_hex(&bytes);
+    let sha = crate::digest::sha256_hex(&bytes);
     if sha != scope.manifest_sha256 {
         return Err(Error::input(format!(
             "{}: changed since this iteration's files were keyed (the passes before it were recomputed); run `demcal assimilate` again",
@@ -115,5 +115,5 @@ pub fn pass_config(cfg: &Resolved, grains: usize, iteration: usize) -> Result<Re
             m.iteration
         )));
     }
-    Ok(cfg.for_iteration(iteration, grains, &crate::stages::sha256_hex(&bytes)))
+    Ok(cfg.for_iteration(iteration, grains, &crate::digest::sha256_hex(&bytes)))
 }

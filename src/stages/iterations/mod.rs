@@ -62,6 +62,10 @@ pub struct BestParticle {
     pub rmse_stress_ratio: f64,
     /// A fraction.
     pub rmse_volumetric_strain: f64,
+    /// A joint calibration's: the RMSE over each test's unmasked steps (label, [stress
+    /// ratio, volumetric strain]); empty for one test.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rmse_per_test: Vec<(String, [f64; 2])>,
 }
 
 /// Where an iterative calibration of one grain count ended.
@@ -121,7 +125,7 @@ pub fn run(
         );
     }
     assimilate::run(cfg, from_in(1), to_step)?;
-    if last < cfg.config.experiment.steps {
+    if last < cfg.program.steps() {
         if k_max > 1 {
             eprintln!("--to-step {last}: pass 1 only; the later passes need it whole");
         }
@@ -358,13 +362,13 @@ fn predictions(
     if cfg.config.filter.observables != [Observable::StressRatio, Observable::VolumetricStrain] {
         return Ok(None);
     }
-    let masked = &cfg.config.experiment.masked_steps;
+    let masked = &cfg.program.masked_steps;
     let steps: Vec<usize> = (1..=last).filter(|t| !masked.contains(t)).collect();
     let observed_rows = setup::observed(cfg);
     let noise = setup::noise_model(cfg)?;
     let (mut observed, mut sd) = (Vec::new(), Vec::new());
     for &t in &steps {
-        let var = match noise.covariance(&observed_rows, t - 1) {
+        let var = match setup::covariance_at(cfg, &noise, &observed_rows, t - 1) {
             Ok(crate::filter::Covariance::Diagonal(v)) => v,
             _ => return Ok(None),
         };
@@ -487,6 +491,18 @@ fn result(
         ln_likelihood: r.ln_likelihood[i],
         rmse_stress_ratio: rmse[0],
         rmse_volumetric_strain: rmse[1],
+        rmse_per_test: if cfg.program.is_joint() {
+            cfg.program
+                .tests
+                .iter()
+                .map(|t| {
+                    let fit = pool::rmse_over(cfg, &r.histories[i], last, t.step_range());
+                    (t.label.clone(), fit.unwrap_or([f64::NAN; 2]))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        },
     };
     let params: Vec<Vec<f64>> = records
         .iter()

@@ -79,7 +79,7 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
     let ckey = dem_steps::compact_key(cfg, grains)?;
     let observed = setup::observed(cfg);
     let noise = setup::noise_model(cfg)?;
-    let masked = &cfg.config.experiment.masked_steps;
+    let masked = &cfg.program.masked_steps;
     let mut status = vec![Status::Ok; n];
     let mut histories = vec![Vec::with_capacity(last); n];
     let mut dem = vec![0u64; n];
@@ -125,8 +125,7 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
         let factor = if masked.contains(&t) {
             None
         } else {
-            let cov = noise
-                .covariance(&observed, t - 1)
+            let cov = setup::covariance_at(cfg, &noise, &observed, t - 1)
                 .map_err(|e| Error::failed(format!("loading step {t}: {e}")))?;
             Some(
                 cov.factor()
@@ -277,15 +276,25 @@ pub fn final_weights(
 /// observable [stress ratio, volumetric strain] (strain as a fraction); `None` when it did
 /// not reach the last step.
 pub fn rmse(cfg: &Resolved, history: &[[f64; 2]], last: usize) -> Option<[f64; 2]> {
+    rmse_over(cfg, history, last, 1..last + 1)
+}
+
+/// [`rmse`] over the loading steps `steps` (1-based) only, e.g. one test's of a joint
+/// calibration.
+pub fn rmse_over(
+    cfg: &Resolved,
+    history: &[[f64; 2]],
+    last: usize,
+    steps: std::ops::Range<usize>,
+) -> Option<[f64; 2]> {
     if history.len() < last {
         return None;
     }
     let r = &cfg.recording;
-    let masked = &cfg.config.experiment.masked_steps;
     let mut sum = [0.0; 2];
     let mut n = 0usize;
     for (t, h) in history.iter().take(last).enumerate() {
-        if masked.contains(&(t + 1)) {
+        if cfg.program.is_masked(t + 1) || !steps.contains(&(t + 1)) {
             continue;
         }
         sum[0] += (h[0] - r.stress_ratio[t]).powi(2);

@@ -9,19 +9,19 @@ use std::path::PathBuf;
 
 /// The summary of `results` as JSON.
 pub fn to_json(cfg: &Resolved, results: &[CalibrationResult]) -> Value {
-    let calibrations: Vec<Value> = results.iter().map(one).collect();
+    let calibrations: Vec<Value> = results.iter().map(|c| one(cfg, c)).collect();
     json!({
         "demcal_version": env!("CARGO_PKG_VERSION"),
         "recording": cfg.config.experiment.recording,
         "contact_law": cfg.config.dem.contact_law,
         "moment_law": cfg.config.dem.moment_law,
         "noise": cfg.config.filter.noise,
-        "masked_steps": cfg.config.experiment.masked_steps,
+        "masked_steps": cfg.program.masked_steps,
         "calibrations": calibrations,
     })
 }
 
-fn one(c: &CalibrationResult) -> Value {
+fn one(cfg: &Resolved, c: &CalibrationResult) -> Value {
     let posterior: serde_json::Map<String, Value> = c
         .summary
         .params
@@ -44,7 +44,7 @@ fn one(c: &CalibrationResult) -> Value {
             )
         })
         .collect();
-    json!({
+    let mut out = json!({
         "grains": c.grains,
         "weighting": c.weighting,
         "tempering_exponent": c.tempering_exponent,
@@ -68,7 +68,27 @@ fn one(c: &CalibrationResult) -> Value {
         "identification": c.identification,
         "iterations": c.iterations,
         "posterior_file": c.posterior_file,
-    })
+    });
+    // A joint calibration: each test's loading and the best particle's fit to it.
+    if cfg.program.is_joint() {
+        out["tests"] = cfg
+            .program
+            .tests
+            .iter()
+            .zip(&c.best.rmse_per_test)
+            .map(|(t, (_, r))| {
+                json!({
+                    "label": t.label,
+                    "recording": t.recording,
+                    "confining_stress_pa": t.confining_stress_pa,
+                    "axial_strain_per_step": t.axial_strain_per_step,
+                    "loading_steps": [t.first_step, t.first_step + t.steps - 1],
+                    "rmse": {"stress_ratio": r[0], "volumetric_strain": r[1]},
+                })
+            })
+            .collect();
+    }
+    out
 }
 
 /// Write `<run>/summary.json`.
