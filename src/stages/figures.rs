@@ -137,7 +137,8 @@ pub(crate) fn fit_curves(
                 .tests
                 .iter()
                 .map(|t| crate::plot::data::FitTest {
-                    label: format!("{}: {}", t.label, t.recording),
+                    // The label alone: a recording's path does not fit a panel's title.
+                    label: t.label.clone(),
                     rows: t.first_step - 1..(t.first_step - 1 + t.steps).min(last),
                 })
                 .filter(|t| !t.rows.is_empty())
