@@ -50,28 +50,16 @@ fn high_alone_args() -> Vec<String> {
     ])
 }
 
-fn run(dir: &Path, args: &[String], cmd: &str, env: &[(&str, &str)]) -> std::process::Output {
-    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"));
-    c.current_dir(dir)
-        .args(args)
-        .arg(cmd)
-        .env("SOURCE_DATE_EPOCH", "1797033600");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().unwrap()
-}
-
 fn prepared(args: &[String]) -> tempfile::TempDir {
     let dir = scratch(|y| y);
-    let o = run(dir.path(), args, "prepare", &[]);
+    let o = demcal_env(dir.path(), args, "prepare", &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     dir
 }
 
 fn calibrated(args: &[String]) -> tempfile::TempDir {
     let dir = prepared(args);
-    let o = run(dir.path(), args, "assimilate", &[]);
+    let o = demcal_env(dir.path(), args, "assimilate", &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     dir
 }
@@ -163,14 +151,14 @@ fn a_joint_run_killed_where_the_second_test_starts_resumes_with_the_same_bytes()
     let whole = calibrated(&joint_args());
     let args = joint_args();
     let dir = prepared(&args);
-    let o = run(
+    let o = demcal_env(
         dir.path(),
         &args,
         "assimilate",
         &[("DEMCAL_TEST_DIE_IN_STEP", "4")],
     );
     assert!(!o.status.success(), "the crash hook did not fire");
-    let o = run(dir.path(), &args, "assimilate", &[]);
+    let o = demcal_env(dir.path(), &args, "assimilate", &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let h5 = |d: &Path| {
         files(&d.join("stages"))
@@ -189,11 +177,16 @@ fn a_joint_run_killed_where_the_second_test_starts_resumes_with_the_same_bytes()
 }
 
 #[test]
-fn the_figures_and_the_summary_show_each_test() {
+fn the_fit_figure_has_panels_per_test_and_diagnose_refuses() {
     let dir = calibrated(&joint_args());
-    let o = run(dir.path(), &joint_args(), "plot", &[]);
+    let o = demcal_env(dir.path(), &joint_args(), "plot", &[]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(dir.path(), &joint_args(), "diagnose", &[]);
+    let svg = std::fs::read_to_string(dir.path().join("stages/figures/fig3_fit_hm_200_grains.svg"))
+        .unwrap();
+    for label in ["(main)", "(high)"] {
+        assert!(svg.contains(label), "Figure 3 has no panel titled {label}");
+    }
+    let o = demcal_env(dir.path(), &joint_args(), "diagnose", &[]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("experiment.joint"), "{}", stderr(&o));
 }
@@ -205,7 +198,7 @@ fn a_joint_test_is_checked_like_the_experiment() {
         "--set",
         "experiment.joint={high: {recording: data/toyoura_dtc_0.5MPa_obs100.dat, steps: 0}}",
     ]);
-    let o = run(dir.path(), &bad, "sample", &[]);
+    let o = demcal_env(dir.path(), &bad, "sample", &[]);
     assert!(!o.status.success());
     assert!(
         stderr(&o).contains("experiment.joint.high.steps"),
@@ -213,7 +206,7 @@ fn a_joint_test_is_checked_like_the_experiment() {
         stderr(&o)
     );
     let bad = with(&["--set", "experiment.joint={main: {}}"]);
-    let o = run(dir.path(), &bad, "sample", &[]);
+    let o = demcal_env(dir.path(), &bad, "sample", &[]);
     assert!(
         stderr(&o).contains("names `experiment` itself"),
         "{}",
@@ -223,7 +216,7 @@ fn a_joint_test_is_checked_like_the_experiment() {
         "--set",
         "experiment.joint={high: {recording: data/no_such_file.dat}}",
     ]);
-    let o = run(dir.path(), &bad, "sample", &[]);
+    let o = demcal_env(dir.path(), &bad, "sample", &[]);
     assert!(
         stderr(&o).contains("experiment.joint.high.recording"),
         "{}",

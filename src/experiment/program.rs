@@ -125,13 +125,6 @@ impl LoadingProgram {
         let r = t.first_step - 1..t.first_step - 1 + t.steps;
         (r.clone(), row - r.start)
     }
-
-    /// What the joint tests add to the stage keys (`None` for a single test, whose keys are
-    /// those of the configuration alone).
-    pub fn key(&self) -> Option<String> {
-        self.is_joint()
-            .then(|| serde_json::to_string(&self.tests).unwrap_or_default())
-    }
 }
 
 impl Recording {
@@ -212,7 +205,6 @@ mod tests {
         assert_eq!(p.starts_later_test(5).map(|t| t.steps), Some(3));
         assert_eq!(p.rows_of(3), (0..4, 3));
         assert_eq!(p.rows_of(4), (4..7, 0));
-        assert!(p.key().is_some());
     }
 
     #[test]
@@ -222,7 +214,6 @@ mod tests {
         assert!(!p.is_joint());
         assert_eq!(p.steps(), e.steps);
         assert_eq!(p.masked_steps, e.masked_steps);
-        assert_eq!(p.key(), None);
         assert_eq!(p.rows_of(10), (0..e.steps, 10));
     }
 }

@@ -144,20 +144,16 @@ fn pruning_inputs(cfg: &Resolved) -> String {
     let f = &cfg.config.filter;
     match &f.pruning {
         None => String::new(),
-        Some(p) => {
-            let mut joint = String::new();
-            hash(&with_joint(
-                cfg,
-                &[
-                    "pruning",
-                    &json(p),
-                    &json(&(&f.observables, &f.noise)),
-                    &json(&cfg.config.experiment.masked_steps),
-                    &cfg.recording.sha256,
-                ],
-                &mut joint,
-            ))
-        }
+        Some(p) => hash_with_joint(
+            cfg,
+            &[
+                "pruning",
+                &json(p),
+                &json(&(&f.observables, &f.noise)),
+                &json(&cfg.config.experiment.masked_steps),
+                &cfg.recording.sha256,
+            ],
+        ),
     }
 }
 
@@ -172,22 +168,23 @@ pub fn compact_key(cfg: &Resolved, packing_inputs: &str) -> String {
     ])
 }
 
-/// The tests of a joint calibration (their loading, recordings and masks), for the keys of
-/// the stages they shape; a single test adds nothing, so its keys stay what they were.
-fn with_joint<'a>(cfg: &Resolved, parts: &[&'a str], joint: &'a mut String) -> Vec<&'a str> {
-    let mut all = parts.to_vec();
-    if cfg.program.is_joint() {
-        *joint = json(&cfg.config.experiment.joint);
-        all.push(joint.as_str());
+/// [`hash`] of `parts`, and of the joint tests of a joint calibration (their loading,
+/// recordings and masks) for the stages they shape; a single test adds nothing, so its keys
+/// stay what they were.
+fn hash_with_joint(cfg: &Resolved, parts: &[&str]) -> String {
+    if !cfg.program.is_joint() {
+        return hash(parts);
     }
-    all
+    let joint = json(&cfg.config.experiment.joint);
+    let mut all = parts.to_vec();
+    all.push(&joint);
+    hash(&all)
 }
 
 /// Loading step t > 0 depends on step 0 and the loading program.
 pub fn shear_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
     let e = &cfg.config.experiment;
-    let mut joint = String::new();
-    hash(&with_joint(
+    hash_with_joint(
         cfg,
         &[
             "shear",
@@ -196,16 +193,14 @@ pub fn shear_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
             &step.to_string(),
             &pruning_inputs(cfg),
         ],
-        &mut joint,
-    ))
+    )
 }
 
 /// Weights at step t depend on the DEM outputs up to t and the likelihood.
 pub fn filter_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
     let f = &cfg.config.filter;
     let e = &cfg.config.experiment;
-    let mut joint = String::new();
-    hash(&with_joint(
+    hash_with_joint(
         cfg,
         &[
             "filter",
@@ -217,6 +212,5 @@ pub fn filter_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
             &step.to_string(),
             &pruning_inputs(cfg),
         ],
-        &mut joint,
-    ))
+    )
 }

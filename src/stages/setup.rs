@@ -228,10 +228,15 @@ pub fn covariance_at(
     row: usize,
 ) -> std::result::Result<crate::filter::Covariance, crate::filter::FilterError> {
     let (rows, local) = cfg.program.rows_of(row);
-    match observed.get(rows.clone()) {
-        Some(within) => noise.covariance(within, local),
-        None => noise.covariance(observed, row),
-    }
+    let within = observed.get(rows.clone()).ok_or_else(|| {
+        crate::filter::FilterError::InvalidInput(format!(
+            "noise model: steps {}..={} of a test asked, the recording has {} steps",
+            rows.start + 1,
+            rows.end,
+            observed.len()
+        ))
+    })?;
+    noise.covariance(within, local)
 }
 
 /// The recording's observables of `filter.observables`, one row per loading step.

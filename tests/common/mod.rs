@@ -70,6 +70,20 @@ pub fn demcal(dir: &Path, args: &[&str]) -> Output {
         .expect("run demcal")
 }
 
+/// Run demcal in `dir` with `args` then `cmd`, under a fixed `SOURCE_DATE_EPOCH` and the
+/// extra environment `env` (e.g. a crash hook).
+pub fn demcal_env(dir: &Path, args: &[String], cmd: &str, env: &[(&str, &str)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_demcal"));
+    c.current_dir(dir)
+        .args(args)
+        .arg(cmd)
+        .env("SOURCE_DATE_EPOCH", "1797033600");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run demcal")
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).to_string()
 }
