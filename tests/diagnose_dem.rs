@@ -2,7 +2,8 @@
 //! calibration (200 grains, 24 particles, 20 loading steps) whose weights diagnose must
 //! reproduce from the stored trajectories, then recordings made by the DEM
 //! itself from the best particle, with a hidden measurement mechanism (found, its value
-//! recovered, ln BF > 3) or without one (no discrepancy), and the figures and report.
+//! recovered, ln BF > 3), without one (no discrepancy), or with hidden bonds (ranked first
+//! from DEM runs, recalibrated through the stage pipeline), and the figures and report.
 
 mod common;
 use common::*;
@@ -162,6 +163,85 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
         "{:#}",
         c["report"]["summary"]
     );
+    assert_eq!(c["dem_level"], false);
+
+    // A DEM-level mechanism hidden: bonds of 1 MPa on the best particle. A single pass of 24
+    // prior particles is no converged calibration of this twin (the adequacy test below), so
+    // the check is switched off here (`diagnose.refine_particles=0`): what is tested is the
+    // DEM level's machinery. The DEM-level candidates are ranked from DEM runs at the best
+    // particle, and bonds, the leader, is recalibrated through the stage pipeline in a run
+    // directory of its own; its result comes back through the port.
+    let out = run(
+        d,
+        &[
+            "synth",
+            "--model",
+            "dem",
+            "--particle",
+            &best,
+            "--seed",
+            "3",
+            "--out",
+            "twin_b.dat",
+            "--mechanism",
+            "bonds=1",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let unchecked = ["--set", "diagnose.refine_particles=0"];
+    let diagnose_b = |extra: &[&str]| {
+        let mut a = vec!["--set", "experiment.recording=twin_b.dat"];
+        a.extend_from_slice(&unchecked);
+        a.extend_from_slice(extra);
+        a.extend(["diagnose", "--json"]);
+        let out = run(d, &a);
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str::<serde_json::Value>(&stdout(&out)).unwrap()
+    };
+    let b = diagnose_b(&[]);
+    assert_eq!(b["adequacy"]["converged"], true, "{:#}", b["adequacy"]);
+    assert_eq!(b["dem_level"], true);
+    assert_eq!(
+        b["report"]["candidates"][0]["mechanism"], "bonds",
+        "{:#}",
+        b["report"]["candidates"]
+    );
+    let ext = b["extensions"]
+        .as_array()
+        .and_then(|x| x.iter().find(|e| e["mechanism"] == "bonds"))
+        .unwrap_or_else(|| panic!("bonds not tried: {:#}", b["extensions"]));
+    assert!(ext["ln_bayes_factor"].as_f64().unwrap().is_finite());
+    let c_mpa = &ext["added_params"][0];
+    assert_eq!(c_mpa["name"], "bonds.c_mpa");
+    let (lo, hi) = (
+        c_mpa["q025"].as_f64().unwrap(),
+        c_mpa["q975"].as_f64().unwrap(),
+    );
+    assert!(
+        (0.0..=5.0).contains(&lo) && lo <= hi && hi <= 5.0,
+        "{c_mpa:#}"
+    );
+    let sub = d.join("stages/diagnose/N200/extend_bonds");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sub.join("summary.json")).unwrap()).unwrap();
+    let best_c = summary["calibrations"][0]["best"]["parameters"]["cohesion_pa"]
+        .as_f64()
+        .expect("the recalibration calibrates the bonds' cohesion");
+    assert!((0.0..=5e6).contains(&best_c));
+    // Its own run: `status` reads it; a second diagnosis reuses its files (the same verdict
+    // and ln BF, no pass run again).
+    let out = demcal(d, &["--run-dir", sub.to_str().unwrap(), "status"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let again = diagnose_b(&[]);
+    assert_eq!(again["extensions"], b["extensions"]);
+    // Switched off, only the measurement-level candidates are tried.
+    let off = diagnose_b(&["--set", "diagnose.dem_mechanisms=false"]);
+    assert_eq!(off["dem_level"], false);
+    assert!(off["report"]["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|c| c["mechanism"] != "bonds"));
 }
 
 /// Adequacy before attribution: a single pass of 24 prior particles on a DEM twin with no hidden

@@ -120,6 +120,29 @@ impl Resolved {
         Ok(out)
     }
 
+    /// This configuration with more `--set` overrides `extra` applied after its own, for the
+    /// run directory `root` (e.g. a diagnosis's recalibration under `<run>/diagnose/`): a
+    /// scheduler's jobs started with [`Resolved::sets`] and `--run-dir root` resolve the same.
+    pub fn derived(&self, extra: &[String], root: &Path) -> Result<Resolved> {
+        let mut config = self.config.clone();
+        for set in extra {
+            config = apply_set(config, set)?;
+        }
+        let mut sets = self.sets.clone();
+        sets.extend(extra.iter().cloned());
+        let mut origin = self.origin.clone();
+        origin.sets.extend(extra.iter().cloned());
+        resolve(
+            config,
+            &self.path,
+            self.text.clone(),
+            &sets,
+            self.base_dir.clone(),
+            root.to_path_buf(),
+            origin,
+        )
+    }
+
     /// SHA-256 of the whole resolved configuration (all sections but `run.dir`/`run.threads`).
     pub fn config_sha256(&self) -> String {
         self.sections_sha256(&Section::ALL)

@@ -710,6 +710,11 @@ pub struct Diagnose {
     /// The base counts as not converged when the refinement lowers the residual energy of
     /// the flagged blocks by at least this fraction.
     pub refine_improvement: f64,
+    /// Try the DEM-level mechanisms (the engine's cohesive bonds) once the base calibration
+    /// has converged: 1-2 DEM runs at the best particle for each one's signature, and for one
+    /// tried a calibration of its own through the stage pipeline, under
+    /// `<run>/diagnose/N<g>/extend_<mechanism>/`. false: measurement-level ones only.
+    pub dem_mechanisms: bool,
 }
 
 impl Default for Diagnose {
@@ -719,6 +724,7 @@ impl Default for Diagnose {
             prediction_particles: 4,
             refine_particles: 16,
             refine_improvement: 0.25,
+            dem_mechanisms: true,
         }
     }
 }

@@ -170,6 +170,41 @@ impl Ensemble {
         Ok(e)
     }
 
+    /// The same ensemble with its parameters (and unit-cube coordinates) in the order of
+    /// `names`, which must be a permutation of [`Ensemble::param_names`].
+    pub fn in_param_order(mut self, names: &[String]) -> Result<Ensemble, DiagnoseError> {
+        let idx = names
+            .iter()
+            .map(|n| self.param_names.iter().position(|m| m == n))
+            .collect::<Option<Vec<usize>>>()
+            .filter(|idx| idx.len() == self.param_names.len())
+            .ok_or_else(|| {
+                DiagnoseError::InvalidInput(format!(
+                    "ensemble: parameters {:?} cannot be reordered as {names:?}",
+                    self.param_names
+                ))
+            })?;
+        if self
+            .params
+            .iter()
+            .chain(&self.unit)
+            .any(|r| r.len() != idx.len())
+        {
+            return Err(DiagnoseError::InvalidInput(
+                "ensemble: a particle's parameters or unit point have the wrong length".into(),
+            ));
+        }
+        let permute = |rows: &mut Vec<Vec<f64>>| {
+            for r in rows.iter_mut() {
+                *r = idx.iter().map(|&j| r[j]).collect();
+            }
+        };
+        permute(&mut self.params);
+        permute(&mut self.unit);
+        self.param_names = names.to_vec();
+        Ok(self)
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.params.len()

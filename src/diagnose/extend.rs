@@ -124,8 +124,19 @@ fn warm_starts(
     Ok(out)
 }
 
+/// Recalibrates the base model with model-level mechanisms outside diagnose (the DEM: a
+/// calibration of its own through the stage pipeline) and hands the result back as a stored
+/// ensemble, so diagnose knows nothing of how the model runs.
+pub trait RecalibrationPort: Sync {
+    /// Calibrates base + the model-level `mechanisms` (catalogue names) from their priors (the
+    /// base prior, each mechanism's admissible range) on the diagnosis's recording and returns
+    /// the result weighted under the frozen noise, its parameters the base ones followed by
+    /// the mechanisms' `full_param_names`, by name.
+    fn recalibrate(&self, mechanisms: &[&str]) -> Result<Ensemble, DiagnoseError>;
+}
+
 /// How an extended model is recalibrated.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub enum Recalibration<'a> {
     /// Rerun the model for every particle ([`calibrate`]): the stand-in, cheap models.
     Rerun(&'a CalibrationOptions),
@@ -135,6 +146,10 @@ pub enum Recalibration<'a> {
         base: &'a Ensemble,
         opts: &'a StoredOptions,
     },
+    /// Model-level mechanisms through a [`RecalibrationPort`] (the DEM's own pipeline); the
+    /// measurement-level ones added before are not carried over, so the extension holds
+    /// model-level mechanisms only.
+    Port(&'a dyn RecalibrationPort),
 }
 
 /// Adds `candidate` to `base` + `added` and verifies it.
@@ -172,8 +187,40 @@ pub fn extend(
                 &starts,
             )?
         }
+        // `stored` may already carry model-level mechanisms (a port's ensemble): only the
+        // measurement-level ones are applied to its trajectories.
         Recalibration::Stored { base: stored, opts } => {
-            calibrate_stored(stored, layout, &names, observed, noise, opts)?
+            let mut measurement = Vec::new();
+            for n in &names {
+                let m = super::mechanisms::find(n)?;
+                if m.level() == super::mechanisms::Level::Measurement {
+                    measurement.push(*n);
+                } else if !m
+                    .full_param_names()
+                    .iter()
+                    .all(|p| stored.param_names.contains(p))
+                {
+                    return Err(DiagnoseError::InvalidInput(format!(
+                        "stored recalibration: the stored ensemble does not carry mechanism '{n}'"
+                    )));
+                }
+            }
+            calibrate_stored(stored, layout, &measurement, observed, noise, opts)?
+                .in_param_order(&ext.param_names())?
+        }
+        Recalibration::Port(port) => {
+            if names.iter().any(|n| {
+                super::mechanisms::find(n)
+                    .is_ok_and(|m| m.level() == super::mechanisms::Level::Measurement)
+            }) {
+                return Err(DiagnoseError::InvalidInput(format!(
+                    "{}: a model-level recalibration cannot carry the measurement-level \
+                     mechanisms added before ({added:?})",
+                    candidate.mechanism
+                )));
+            }
+            port.recalibrate(&names)?
+                .in_param_order(&ext.param_names())?
         }
     };
     let map_after = locate(&ensemble, observed, noise, layout, locate_opts)?;

@@ -23,6 +23,12 @@ pub trait DiagnosableModel: Sync {
     fn mechanisms_included(&self) -> Vec<String> {
         Vec::new()
     }
+    /// The recalibration of base + model-level mechanisms when the model is not rerun by
+    /// diagnose itself (the DEM); None: diagnose reruns it, or only measurement-level
+    /// mechanisms are tried.
+    fn recalibration_port(&self) -> Option<&dyn super::extend::RecalibrationPort> {
+        None
+    }
     /// Runs the model with base parameters `theta` and model-level terms (mechanism name,
     /// values); an empty `terms` is the base model.
     fn simulate_model(
@@ -333,7 +339,11 @@ mod tests {
         let base = StandinModel::new(TestLayout::toyoura_02()).unwrap();
         let theta = StandinParams::toyoura_like().to_vec();
         let reference = base.run(&theta, &StandinTerms::default()).unwrap();
-        let names: Vec<&str> = mechanisms::catalogue().iter().map(|m| m.name()).collect();
+        let names: Vec<&str> = mechanisms::catalogue()
+            .iter()
+            .filter(|m| m.level() == Level::Measurement || base.supports(m.name()))
+            .map(|m| m.name())
+            .collect();
         let ext = ExtendedModel::new(&base, &names).unwrap();
         let mut full = theta.clone();
         for m in ext.mechanisms() {

@@ -39,8 +39,9 @@ pub struct DiagnoseOptions {
     pub confound_threshold: f64,
     /// Candidates tried per round when the leader fails verification.
     pub max_tries_per_round: usize,
-    /// Rerun the model to recalibrate an extension (cheap models). When false (the DEM), only
-    /// measurement-level candidates are tried, on the stored base trajectories.
+    /// Rerun the model to recalibrate an extension (cheap models). When false (the DEM),
+    /// measurement-level candidates are tried on the stored trajectories, and model-level
+    /// ones only through the model's [`super::extend::RecalibrationPort`].
     pub rerun_base: bool,
     /// Options of the stored-trajectory recalibration.
     pub stored: StoredOptions,
@@ -157,6 +158,9 @@ pub fn diagnose(
     };
     let confounded = confounds(model, &base_ensemble, noise, opts.confound_threshold)?;
     let mut current = base_ensemble.clone();
+    // The trajectories measurement-level candidates are applied to: the base's, or those of
+    // the port's recalibration once a model-level mechanism is added.
+    let mut model_base = base_ensemble.clone();
     let mut added: Vec<String> = Vec::new();
     let mut rounds = Vec::new();
     let mut ambiguous_between = None;
@@ -196,18 +200,39 @@ pub fn diagnose(
         // (ambiguous); when one verifies clearly better, or only one verifies, it is added;
         // when neither does, the loop goes on to the next candidates.
         let tie = ranking.ambiguous.clone();
+        // How a candidate is recalibrated, None when it cannot be here: a model-level one
+        // without a rerun needs the port, and the port carries model-level mechanisms only.
+        let recalibration = |name: &str| -> Option<Recalibration> {
+            let level = mechanisms::find(name).ok()?.level();
+            if opts.rerun_base {
+                Some(Recalibration::Rerun(&opts.calibration))
+            } else if level == Level::Measurement {
+                Some(Recalibration::Stored {
+                    base: &model_base,
+                    opts: &opts.stored,
+                })
+            } else {
+                let only_model_level = added
+                    .iter()
+                    .all(|n| mechanisms::find(n).is_ok_and(|m| m.level() == Level::Model));
+                model
+                    .recalibration_port()
+                    .filter(|_| only_model_level)
+                    .map(Recalibration::Port)
+            }
+        };
         let supported: Vec<_> = ranking
             .candidates
             .iter()
             .filter(|c| c.has_support(ranking.n_cells))
-            .filter(|c| {
-                opts.rerun_base
-                    || mechanisms::find(&c.mechanism).is_ok_and(|m| m.level() == Level::Measurement)
-            })
+            .filter(|c| recalibration(&c.mechanism).is_some())
             .take(opts.max_tries_per_round + usize::from(tie.is_some()))
             .cloned()
             .collect();
         let try_one = |cand: &super::rank::Candidate| {
+            let how = recalibration(&cand.mechanism).ok_or_else(|| {
+                DiagnoseError::InvalidInput(format!("{}: no recalibration", cand.mechanism))
+            })?;
             extend(
                 model,
                 prior,
@@ -217,14 +242,7 @@ pub fn diagnose(
                 cand,
                 observed,
                 noise,
-                if opts.rerun_base {
-                    Recalibration::Rerun(&opts.calibration)
-                } else {
-                    Recalibration::Stored {
-                        base: &base_ensemble,
-                        opts: &opts.stored,
-                    }
-                },
+                how,
                 &opts.locate,
                 &opts.acceptance,
             )
@@ -254,9 +272,7 @@ pub fn diagnose(
                 ranking.candidates.iter().find(|c| {
                     c.mechanism == *other
                         && !round.tried.iter().any(|e| e.mechanism == c.mechanism)
-                        && (opts.rerun_base
-                            || mechanisms::find(&c.mechanism)
-                                .is_ok_and(|m| m.level() == Level::Measurement))
+                        && recalibration(&c.mechanism).is_some()
                 })
             });
             accepted = Some((cand.mechanism.clone(), ens));
@@ -283,6 +299,9 @@ pub fn diagnose(
             Some((name, ens)) => {
                 round.added = Some(name.clone());
                 rounds.push(round);
+                if mechanisms::find(&name).is_ok_and(|m| m.level() == Level::Model) {
+                    model_base = ens.clone();
+                }
                 added.push(name);
                 current = ens;
             }

@@ -458,3 +458,108 @@ fn confounded_pair_ties_at_one_stress_and_a_second_stress_resolves_it() {
     assert_eq!(d.added, vec!["debonding".to_string()]);
     assert!(d.ln_bayes_factor > 3.0);
 }
+
+/// A stand-in that diagnose does not rerun, recalibrated through a port instead (as the DEM
+/// is through its stage pipeline): the port's ensemble comes back with its parameters in
+/// another order, and is put in the extended model's.
+struct PortedStandin<'a> {
+    inner: &'a StandinModel,
+    observed: &'a [Vec<f64>],
+    noise: super::noise::FrozenNoise,
+    calls: std::sync::Mutex<Vec<Vec<String>>>,
+}
+
+impl super::model::DiagnosableModel for PortedStandin<'_> {
+    fn base_param_names(&self) -> Vec<String> {
+        self.inner.base_param_names()
+    }
+    fn layout(&self) -> &super::layout::TestLayout {
+        self.inner.layout()
+    }
+    fn supports(&self, name: &str) -> bool {
+        self.inner.supports(name)
+    }
+    fn recalibration_port(&self) -> Option<&dyn super::extend::RecalibrationPort> {
+        Some(self)
+    }
+    fn simulate_model(
+        &self,
+        theta: &[f64],
+        terms: &[(&str, &[f64])],
+    ) -> Result<Vec<Vec<f64>>, super::DiagnoseError> {
+        self.inner.simulate_model(theta, terms)
+    }
+}
+
+impl super::extend::RecalibrationPort for PortedStandin<'_> {
+    fn recalibrate(&self, mechanisms: &[&str]) -> Result<Ensemble, super::DiagnoseError> {
+        self.calls
+            .lock()
+            .unwrap()
+            .push(mechanisms.iter().map(|s| s.to_string()).collect());
+        let ext = ExtendedModel::new(self.inner, mechanisms)?;
+        let prior = super::calibrate::extended_prior(&StandinModel::base_prior(), &ext)?;
+        let e = calibrate(
+            &ext,
+            &prior,
+            self.observed,
+            &vec![false; self.observed.len()],
+            &self.noise,
+            &CalibrationOptions::default(),
+            &[],
+        )?;
+        let mut reversed = e.param_names.clone();
+        reversed.reverse();
+        e.in_param_order(&reversed)
+    }
+}
+
+#[test]
+fn a_model_level_mechanism_is_recalibrated_through_the_port() {
+    use super::model::DiagnosableModel;
+    let (m, t) = twin(SuiteLayout::TwoStress, &[("cohesion", &[8.0])], 91);
+    let masked = vec![false; t.layout.n_rows()];
+    let opts = DiagnoseOptions {
+        rerun_base: false,
+        ..DiagnoseOptions::default()
+    };
+    let base = calibrated(&m, &t);
+    let ported = PortedStandin {
+        inner: &m,
+        observed: &t.observed,
+        noise: t.noise.frozen(),
+        calls: Default::default(),
+    };
+    let run = |model: &dyn DiagnosableModel| {
+        diagnose(
+            model,
+            &StandinModel::base_prior(),
+            &t.observed,
+            &masked,
+            &t.noise.frozen(),
+            Some(base.clone()),
+            &opts,
+        )
+        .unwrap()
+    };
+    let d = run(&ported);
+    assert_eq!(d.verdict, Verdict::Extended, "{:?}", d.rounds[0].tried);
+    assert_eq!(d.added, vec!["cohesion".to_string()]);
+    assert_eq!(
+        ported.calls.lock().unwrap()[0],
+        vec!["cohesion".to_string()]
+    );
+    assert!(d.ln_bayes_factor > 3.0);
+    // Back in the extended model's order, base parameters first.
+    let names = ExtendedModel::new(&m, &["cohesion"]).unwrap().param_names();
+    assert_eq!(d.final_ensemble.param_names, names);
+    let p = &d.rounds[0].tried[0].added_params[0];
+    assert!(p.q025 <= 8.0 && 8.0 <= p.q975, "{p:?}");
+    // Without a port, a model diagnose does not rerun never tries a model-level mechanism.
+    let d = run(&m);
+    assert!(!d.added.iter().any(|a| a == "cohesion"), "{:?}", d.added);
+    assert!(d
+        .rounds
+        .iter()
+        .all(|r| r.tried.iter().all(|e| e.mechanism != "cohesion")));
+}

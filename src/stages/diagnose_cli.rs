@@ -117,6 +117,7 @@ pub fn synth_dem(
         layout: super::diagnose_dem::layout(cfg),
         names,
         run: Some((cfg, super::prepare::load(cfg, grains)?)),
+        port: None,
     };
     let noise = TwinNoise {
         shape: noise_shape(noise)?,

@@ -21,14 +21,16 @@ use crate::diagnose::DiagnoseError;
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// The DEM as a model of the diagnosis. Stored (`run: None`): its trajectories are on disk, so
-/// nothing is rerun (the diagnosis of a calibration). Runnable: one parameter set (ensemble
-/// order) through compaction and the experiment's loading steps on a packing (DEM twins).
-/// DEM-level mechanisms (cohesion, crushing, ...) are not implemented in the engine yet.
+/// The DEM as a model of the diagnosis. Its parameters are named `names` (ensemble order).
+/// With `run` it runs one parameter set through compaction and the experiment's loading steps
+/// on a packing (DEM twins, and the signatures of DEM-level mechanisms); without, nothing is
+/// rerun (its trajectories are on disk). With `port`, a DEM-level mechanism is recalibrated
+/// through the stage pipeline ([`super::diagnose_extension`]).
 pub struct DemModel<'a> {
     pub layout: TestLayout,
     pub names: Vec<String>,
     pub run: Option<(&'a Resolved, crate::packing::Packing)>,
+    pub port: Option<&'a dyn crate::diagnose::extend::RecalibrationPort>,
 }
 
 impl DiagnosableModel for DemModel<'_> {
@@ -40,8 +42,14 @@ impl DiagnosableModel for DemModel<'_> {
         &self.layout
     }
 
-    fn supports(&self, _name: &str) -> bool {
-        false
+    fn supports(&self, name: &str) -> bool {
+        self.run
+            .as_ref()
+            .is_some_and(|(cfg, _)| super::diagnose_extension::extends(cfg, name))
+    }
+
+    fn recalibration_port(&self) -> Option<&dyn crate::diagnose::extend::RecalibrationPort> {
+        self.port
     }
 
     fn simulate_model(
@@ -54,17 +62,26 @@ impl DiagnosableModel for DemModel<'_> {
                 "the DEM base is diagnosed from its stored trajectories; it is not rerun".into(),
             ));
         };
-        if !terms.is_empty() {
-            return Err(DiagnoseError::Model(
-                "the DEM implements no model-level mechanism yet".into(),
-            ));
+        // Every parameter by name: the base ones, then each mechanism's.
+        let mut names = self.names.clone();
+        let mut values = theta.to_vec();
+        for (name, phi) in terms {
+            if !self.supports(name) {
+                return Err(DiagnoseError::Model(format!(
+                    "the DEM does not implement mechanism '{name}' here"
+                )));
+            }
+            let m = crate::diagnose::mechanisms::find(name)?;
+            crate::diagnose::mechanisms::check_values(m, phi)?;
+            names.extend(m.full_param_names());
+            values.extend_from_slice(phi);
         }
         let run = super::triax::run(
             cfg,
             packing,
             setup::law(cfg),
             setup::moment_mode(cfg),
-            &setup::micro_params(cfg, theta),
+            &super::diagnose_extension::micro_params(cfg, &names, &values),
             cfg.config.experiment.steps,
         )
         .map_err(|e| DiagnoseError::Model(e.to_string()))?;
@@ -298,6 +315,13 @@ pub struct DemDiagnosis {
     pub sensitivity_tempering: f64,
     /// Whether the base calibration had converged before physics was named.
     pub adequacy: super::diagnose_adequacy::Adequacy,
+    /// Whether the DEM-level mechanisms were candidates (the base converged, the gate
+    /// flagged, `diagnose.dem_mechanisms`): their signatures from DEM runs, and the one tried
+    /// recalibrated under `diagnose/N<g>/extend_<mechanism>/`.
+    pub dem_level: bool,
+    /// Every extension tried, accepted or not, with its ln Bayes factor, the added
+    /// parameters' posterior and the reasons of a rejection.
+    pub extensions: Vec<crate::diagnose::extend::Extension>,
     pub report: Report,
     pub predictions: Vec<Prediction>,
 }
@@ -313,8 +337,9 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let names = ensemble.param_names.clone();
     let model = DemModel {
         layout: layout(cfg),
-        names,
+        names: names.clone(),
         run: None,
+        port: None,
     };
     let opts = DiagnoseOptions {
         rerun_base: false,
@@ -353,9 +378,41 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     } else {
         super::diagnose_adequacy::check(cfg, grains, &d, &base, &noise, (records, manifests))?
     };
+    let dem_level = adequacy.converged
+        && d.verdict != crate::diagnose::procedure::Verdict::NoDiscrepancy
+        && cfg.config.diagnose.dem_mechanisms
+        && super::diagnose_extension::DEM_MECHANISMS
+            .iter()
+            .any(|m| super::diagnose_extension::extends(cfg, m.mechanism));
     if !adequacy.converged {
         // The sampler, not the physics: nothing is added, no candidate is a finding.
         d.verdict = crate::diagnose::procedure::Verdict::NotConverged;
+    } else if dem_level {
+        // Converged and still flagged: the loop again, now with the DEM-level candidates
+        // (their signatures from DEM runs at the best particle, the one tried recalibrated
+        // through the stage pipeline).
+        let port = super::diagnose_extension::PipelinePort {
+            cfg,
+            grains,
+            noise,
+            base: &base,
+        };
+        let dem = DemModel {
+            layout: layout(cfg),
+            names,
+            run: Some((cfg, super::prepare::load(cfg, grains)?)),
+            port: Some(&port),
+        };
+        d = diagnose(
+            &dem,
+            &prior,
+            &observed(cfg),
+            &masked(cfg),
+            &noise,
+            Some(base.clone()),
+            &opts,
+        )
+        .map_err(|e| Error::failed(format!("diagnose N{grains} (DEM-level mechanisms): {e}")))?;
     }
     let mut rep = report::build(&d, &model.layout);
     if !adequacy.converged {
@@ -366,6 +423,12 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
         rep.ln_bayes_factor = None;
         rep.ambiguous_between = None;
     }
+    // Not converged: what was tried is no finding, and is not reported as one.
+    let extensions = if adequacy.converged {
+        d.rounds.iter().flat_map(|r| r.tried.clone()).collect()
+    } else {
+        Vec::new()
+    };
     let mut predictions = Vec::new();
     for (label, e) in &cfg.config.diagnose.predict {
         let other = cfg.with_experiment(&format!("diagnose.predict.{label}"), e)?;
@@ -386,6 +449,8 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
             base_log_evidence,
             sensitivity_tempering,
             adequacy,
+            dem_level,
+            extensions,
             report: rep,
             predictions,
         },
@@ -429,10 +494,11 @@ pub fn text(dd: &DemDiagnosis) -> String {
     ));
     out.push_str(&dd.report.text());
     out.push_str(
-        "\nOn a DEM calibration only the measurement-level candidates are tried, on the stored \
-         trajectories (no DEM rerun). DEM-level ones are not candidates yet: cohesive bonds are \
-         in the engine (dem.cohesion_pa, priors.cohesion_pa, a calibration of its own), the \
-         initial state e0, grain shape, crushing and rigid platens are not.\n",
+        "\nOn a DEM calibration the measurement-level candidates are tried on the stored \
+         trajectories (no DEM rerun). Once the base has converged, the DEM-level ones the \
+         engine has (cohesive bonds) are ranked from DEM runs at the best particle, and one \
+         tried is recalibrated through the stage pipeline under diagnose/N<g>/extend_<name>/; \
+         the initial state e0, grain shape, crushing and rigid platens are not candidates yet.\n",
     );
     for p in &dd.predictions {
         out.push_str(&format!(

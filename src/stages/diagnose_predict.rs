@@ -82,8 +82,7 @@ fn key(
     cfg: &Resolved,
     other: &Resolved,
     grains: usize,
-    particles: &[usize],
-    params: &[Vec<f64>],
+    (particles, params, names): (&[usize], &[Vec<f64>], &[String]),
 ) -> Result<String> {
     let e = &other.config.experiment;
     let test = serde_json::json!([e.confining_stress_pa, e.axial_strain_per_step, e.steps]);
@@ -96,6 +95,7 @@ fn key(
         &dem_steps::compact_key(cfg, grains)?,
         &test.to_string(),
         &ids.to_string(),
+        &names.join(","),
     ]))
 }
 
@@ -201,14 +201,14 @@ fn write_cache(
     Ok(())
 }
 
-/// Run (or read from the cache) the DEM of `particles` (indices into the pooled ensemble
-/// whose parameters are `params`, every pass's particles) on the other test.
+/// Run (or read from the cache `predict_<label>.h5`) the DEM of `particles` (indices into an
+/// ensemble whose parameters, named `names`, are `params`) on the other test.
 fn dem_runs(
     cfg: &Resolved,
     other: &Resolved,
     grains: usize,
     label: &str,
-    (particles, params): (&[usize], &[Vec<f64>]),
+    (particles, params, names): (&[usize], &[Vec<f64>], &[String]),
 ) -> Result<Runs> {
     let steps = other.config.experiment.steps;
     if let Some(&i) = particles.iter().find(|&&i| i >= params.len()) {
@@ -217,7 +217,7 @@ fn dem_runs(
             params.len()
         )));
     }
-    let key = key(cfg, other, grains, particles, params)?;
+    let key = key(cfg, other, grains, (particles, params, names))?;
     let path = cache_path(cfg, grains, label);
     if let Some(r) = read_cache(&path, &key, particles, steps) {
         return Ok(r);
@@ -229,7 +229,7 @@ fn dem_runs(
         &format!("N{grains} predict {label}"),
     );
     let results = map_longest_first(cfg.config.run.threads, particles.to_vec(), &[], &pb, |i| {
-        let params = setup::micro_params(cfg, &params[i]);
+        let params = super::diagnose_extension::micro_params(cfg, names, &params[i]);
         match triax::run(other, &packing, law, mode, &params, steps) {
             Ok(run) => match run.failure {
                 Some((t, reason)) => Err(format!("loading step {t}: {reason}")),
@@ -301,7 +301,13 @@ pub fn predict(
     let k = cfg.config.diagnose.prediction_particles;
     let base_w = d.base.weights();
     let base_top = top(&base_w, k);
-    let sources = if d.added.is_empty() {
+    // A DEM-level mechanism added: the extended model's particles are not stored ones, and
+    // are run themselves (below).
+    let model_level = d
+        .added
+        .iter()
+        .any(|n| mechanisms::find(n).is_ok_and(|m| m.level() == mechanisms::Level::Model));
+    let sources = if d.added.is_empty() || model_level {
         Vec::new()
     } else {
         pair_sources(&d.base, &d.final_ensemble)?
@@ -311,7 +317,7 @@ pub fn predict(
     for ((i, _), w) in sources.iter().zip(d.final_ensemble.weights()) {
         ext_w[*i] += w;
     }
-    let ext_top = if d.added.is_empty() {
+    let ext_top = if d.added.is_empty() || model_level {
         Vec::new()
     } else {
         top(&ext_w, k)
@@ -319,7 +325,13 @@ pub fn predict(
     let mut run_set: Vec<usize> = base_top.iter().chain(&ext_top).copied().collect();
     run_set.sort_unstable();
     run_set.dedup();
-    let runs = dem_runs(cfg, other, grains, label, (&run_set, &d.base.params))?;
+    let runs = dem_runs(
+        cfg,
+        other,
+        grains,
+        label,
+        (&run_set, &d.base.params, &d.base.param_names),
+    )?;
     let e = &other.config.experiment;
     let layout = diagnose_dem::layout(other);
     let observed: Vec<[f64; 2]> = diagnose_dem::observed(other)
@@ -339,7 +351,9 @@ pub fn predict(
     })?;
     let (energy_base, rmse_sd_base, cells) = misfit(&observed, &base, &masked, noise);
     let mut extended = None;
-    if !d.added.is_empty() {
+    if model_level {
+        extended = extended_dem_prediction(cfg, other, grains, label, d)?;
+    } else if !d.added.is_empty() {
         let mechs: Vec<_> = d
             .added
             .iter()
@@ -386,4 +400,53 @@ pub fn predict(
         base,
         extended,
     })
+}
+
+/// The extended model's prediction when it holds a DEM-level mechanism: its particles of
+/// largest weight run through the DEM with their own parameters (cached in
+/// `predict_<label>_extended.h5`), then its measurement-level mechanisms, by parameter name.
+fn extended_dem_prediction(
+    cfg: &Resolved,
+    other: &Resolved,
+    grains: usize,
+    label: &str,
+    d: &Diagnosis,
+) -> Result<Option<Vec<[f64; 2]>>> {
+    let e = &d.final_ensemble;
+    let w = e.weights();
+    let picked = top(&w, cfg.config.diagnose.prediction_particles);
+    let runs = dem_runs(
+        cfg,
+        other,
+        grains,
+        &format!("{label}_extended"),
+        (&picked, &e.params, &e.param_names),
+    )?;
+    let layout = diagnose_dem::layout(other);
+    let mut members = Vec::new();
+    for &i in &picked {
+        let Some(Ok(h)) = runs.get(&i) else { continue };
+        let mut rows: Vec<Vec<f64>> = h.iter().map(|r| r.to_vec()).collect();
+        for name in &d.added {
+            let m = mechanisms::find(name).map_err(|e| Error::failed(e.to_string()))?;
+            if m.level() != mechanisms::Level::Measurement {
+                continue;
+            }
+            let phi = m
+                .full_param_names()
+                .iter()
+                .map(|p| {
+                    e.param_names
+                        .iter()
+                        .position(|n| n == p)
+                        .map(|j| e.params[i][j])
+                        .ok_or_else(|| Error::failed(format!("predict {label}: no parameter {p}")))
+                })
+                .collect::<Result<Vec<f64>>>()?;
+            m.apply_measurement(&phi, &layout, &mut rows)
+                .map_err(|err| Error::failed(format!("predict {label}: {err}")))?;
+        }
+        members.push((rows.iter().map(|r| [r[0], r[1]]).collect(), w[i]));
+    }
+    Ok(weighted_mean(&members, other.config.experiment.steps))
 }

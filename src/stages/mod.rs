@@ -8,6 +8,7 @@ pub mod densify;
 pub mod diagnose_adequacy;
 pub mod diagnose_cli;
 pub mod diagnose_dem;
+pub mod diagnose_extension;
 pub mod diagnose_figures;
 pub mod diagnose_predict;
 pub mod export;

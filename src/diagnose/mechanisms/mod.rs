@@ -4,16 +4,16 @@
 //! file implementing [`Mechanism`] plus one line there.
 //!
 //! Measurement-level mechanisms (compliance, membrane penetration, localisation, debonding,
-//! end artefact) map the base model's history to the measured one, so any model's stored trajectories can be
-//! extended without rerunning it. Model-level ones (cohesion, crushing, rolling resistance,
-//! start stiffness) change
-//! the constitutive response: the model itself implements them
-//! ([`crate::diagnose::model::DiagnosableModel::supports`]); the stand-in model calls the
-//! formulas kept in their files.
+//! end artefact) map the base model's history to the measured one, so any model's stored
+//! trajectories can be extended without rerunning it. Model-level ones (cohesion, crushing,
+//! rolling resistance, start stiffness, bonds) change the constitutive response: the model
+//! itself implements them ([`crate::diagnose::model::DiagnosableModel::supports`]); the
+//! stand-in model calls the formulas kept in their files, the DEM runs its bonds.
 //!
 //! Histories in diagnose have two columns: [`RATIO`] (sigma_a/sigma_r) and [`EPS_V`]
 //! (volumetric strain, fraction, compression positive), one row per loading step.
 
+pub mod bonds;
 pub mod cohesion;
 pub mod compliance;
 pub mod crushing;
@@ -125,6 +125,7 @@ pub fn catalogue() -> Vec<&'static dyn Mechanism> {
         &crushing::Crushing,
         &rolling_resistance::RollingResistance,
         &start_stiffness::StartStiffness,
+        &bonds::Bonds,
     ]
 }
 

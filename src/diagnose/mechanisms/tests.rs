@@ -32,6 +32,9 @@ fn peak_step(h: &[Vec<f64>]) -> usize {
 fn every_null_value_reproduces_the_base_model_exactly() {
     let (m, theta, h) = base();
     for mech in catalogue() {
+        if mech.level() == Level::Model && !m.supports(mech.name()) {
+            continue; // a DEM-only mechanism (bonds)
+        }
         let null = mech.null_values();
         assert!(mech.is_null(&null), "{}", mech.name());
         check_values(mech, &null).unwrap();

@@ -1,0 +1,311 @@
+//! DEM-level mechanisms of `demcal diagnose`: the engine's parameter behind each one, and
+//! the recalibration port that calibrates base + mechanism through the ordinary stage
+//! pipeline, in a run directory of its own under `<run>/diagnose/N<g>/extend_<mechanism>/`
+//! (resumable, iterative like the main calibration, its own `summary.json`), and hands the
+//! result back to diagnose as a stored ensemble.
+
+use super::diagnose_dem;
+use super::setup;
+use crate::config::Resolved;
+use crate::diagnose::ensemble::Ensemble;
+use crate::diagnose::extend::RecalibrationPort;
+use crate::diagnose::mechanisms::{self, bonds};
+use crate::diagnose::noise::FrozenNoise;
+use crate::diagnose::DiagnoseError;
+use crate::error::{Error, Result};
+use crate::store::packing_file;
+use std::path::PathBuf;
+
+/// A model-level catalogue mechanism the engine implements: its parameter, the engine's
+/// parameter (ensemble name, `priors` key) and the engine's units per unit of the
+/// mechanism's.
+pub struct DemMechanism {
+    pub mechanism: &'static str,
+    pub param: &'static str,
+    pub dem_param: &'static str,
+    pub prior_key: &'static str,
+    pub dem_units_per_unit: f64,
+}
+
+/// Every mechanism the DEM implements.
+pub const DEM_MECHANISMS: [DemMechanism; 1] = [DemMechanism {
+    mechanism: "bonds",
+    param: "bonds.c_mpa",
+    dem_param: setup::COHESION,
+    prior_key: "priors.cohesion_pa",
+    dem_units_per_unit: bonds::PA_PER_UNIT,
+}];
+
+/// The engine's entry for mechanism `name`.
+pub fn dem_mechanism(name: &str) -> Option<&'static DemMechanism> {
+    DEM_MECHANISMS.iter().find(|m| m.mechanism == name)
+}
+
+/// Whether the engine can take mechanism `name` as an extension of `cfg`'s model: it
+/// implements it and the configuration neither calibrates nor fixes its parameter already.
+pub fn extends(cfg: &Resolved, name: &str) -> bool {
+    dem_mechanism(name).is_some_and(|m| {
+        m.dem_param == setup::COHESION
+            && cfg.config.priors.cohesion_pa.is_none()
+            && cfg.config.dem.cohesion_pa == 0.0
+    })
+}
+
+/// The engine's parameters of a particle whose parameters `values` are named `names`
+/// (an ensemble's, possibly with mechanisms' parameters such as `bonds.c_mpa`).
+pub fn micro_params(
+    cfg: &Resolved,
+    names: &[String],
+    values: &[f64],
+) -> crate::dem::params::MicroParams {
+    let mut dem_names: Vec<&str> = Vec::with_capacity(names.len());
+    let mut dem_values = Vec::with_capacity(values.len());
+    for (n, v) in names.iter().zip(values) {
+        match DEM_MECHANISMS.iter().find(|m| m.param == n) {
+            Some(m) => {
+                dem_names.push(m.dem_param);
+                dem_values.push(v * m.dem_units_per_unit);
+            }
+            None => {
+                dem_names.push(n.as_str());
+                dem_values.push(*v);
+            }
+        }
+    }
+    setup::named_micro_params(&dem_names, &dem_values, cfg.config.dem.cohesion_pa)
+}
+
+/// The recalibration's run directory.
+pub fn run_dir(cfg: &Resolved, grains: usize, mechanisms: &[&str]) -> PathBuf {
+    diagnose_dem::out_dir(cfg, grains).join(format!("extend_{}", mechanisms.join("+")))
+}
+
+/// The part of the base prior the recalibration searches: per base parameter, an interval
+/// [a, b] of its unit cube around the base posterior (its 1-99 % weighted quantiles under the
+/// likelihood tempered to an ESS of 3p, `sensitivity::regression_weights`, widened on each
+/// side by half its width and at least 0.1, within [0, 1]).
+///
+/// Why: a calibration of base + mechanism from the whole prior does not get as close as the
+/// base's own did with the same budget (a 1 MPa bonds twin, 200 grains: RMSE 0.29 against the
+/// base's 0.155 in stress ratio after 12 passes), so its evidence would be the sampler's, not
+/// the model's. The base parameters move once the mechanism is added, hence the margin. The
+/// recalibration's prior is the base prior truncated to this box, and its evidence is put
+/// back on the whole prior by the box's prior mass, prod (b - a): exact when the likelihood
+/// outside the box is negligible (checked: [`edge_mass`]).
+pub fn search_box(base: &Ensemble) -> Result<Vec<[f64; 2]>> {
+    let p = base.param_names.len();
+    let (w, _) = crate::diagnose::sensitivity::regression_weights(base, p)
+        .map_err(|e| Error::failed(format!("diagnose: the search box: {e}")))?;
+    (0..p)
+        .map(|j| {
+            let mut pts: Vec<(f64, f64)> = base
+                .unit
+                .iter()
+                .zip(&w)
+                .filter(|(_, w)| **w > 0.0)
+                .map(|(u, w)| (u[j], *w))
+                .collect();
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let quantile = |q: f64| {
+                let mut acc = 0.0;
+                for (u, w) in &pts {
+                    acc += w;
+                    if acc >= q {
+                        return *u;
+                    }
+                }
+                pts.last().map_or(0.5, |x| x.0)
+            };
+            let (lo, hi) = (quantile(0.01), quantile(0.99));
+            let margin = (0.5 * (hi - lo)).max(0.1);
+            Ok([(lo - margin).max(0.0), (hi + margin).min(1.0)])
+        })
+        .collect()
+}
+
+/// Posterior mass of `e` (unit coordinates of the box's own prior) within 2 % of the box's
+/// width from a face of `bx` that is not a face of the whole prior: the evidence's
+/// truncation is negligible only when this is.
+pub fn edge_mass(e: &Ensemble, bx: &[[f64; 2]]) -> f64 {
+    let w = e.weights();
+    e.unit
+        .iter()
+        .zip(&w)
+        .filter(|(u, _)| {
+            bx.iter()
+                .zip(u.iter())
+                .any(|([a, b], x)| (*a > 0.0 && *x < 0.02) || (*b < 1.0 && *x > 0.98))
+        })
+        .map(|(_, w)| w)
+        .sum()
+}
+
+/// The configuration of the recalibration: the diagnosis's, with the base prior truncated to
+/// `bx` ([`search_box`]) and each mechanism's parameter calibrated on the mechanism's
+/// admissible range (as `--set` overrides, so the run's record and a scheduler's jobs carry
+/// them), one grain count, in [`run_dir`].
+pub fn extension_config(
+    cfg: &Resolved,
+    grains: usize,
+    names: &[&str],
+    bx: &[[f64; 2]],
+) -> Result<Resolved> {
+    let mut sets = vec![format!("packings.grains=[{grains}]")];
+    let prior = setup::prior(cfg)?;
+    let lows: Vec<f64> = bx.iter().map(|b| b[0]).collect();
+    let highs: Vec<f64> = bx.iter().map(|b| b[1]).collect();
+    let (lo, hi) = prior
+        .from_unit(&lows)
+        .and_then(|l| prior.from_unit(&highs).map(|h| (l, h)))
+        .map_err(|e| Error::failed(format!("diagnose: the search box: {e}")))?;
+    let p = &cfg.config.priors;
+    let shapes = [
+        &p.log10_young_pa,
+        &p.poisson,
+        &p.rolling_stiffness,
+        &p.rolling_strength,
+        &p.friction_deg,
+    ];
+    for (j, name) in setup::BASE_PARAM_NAMES.iter().enumerate() {
+        let kind = match shapes[j].kind {
+            crate::config::PriorShape::Uniform => "uniform",
+            crate::config::PriorShape::LogUniform => "log_uniform",
+        };
+        sets.push(format!(
+            "priors.{name}={{kind: {kind}, lower: {:e}, upper: {:e}}}",
+            lo[j], hi[j]
+        ));
+    }
+    for n in names {
+        let m = dem_mechanism(n)
+            .filter(|_| extends(cfg, n))
+            .ok_or_else(|| {
+                Error::failed(format!(
+                    "diagnose: the DEM cannot be extended with '{n}' under this configuration"
+                ))
+            })?;
+        let mech = mechanisms::find(n).map_err(|e| Error::failed(e.to_string()))?;
+        let p = mech
+            .params()
+            .into_iter()
+            .find(|p| format!("{n}.{}", p.name) == m.param)
+            .ok_or_else(|| Error::failed(format!("internal: {n} has no parameter {}", m.param)))?;
+        sets.push(format!(
+            "{}={{kind: uniform, lower: {:e}, upper: {:e}}}",
+            m.prior_key,
+            p.lower * m.dem_units_per_unit,
+            p.upper * m.dem_units_per_unit
+        ));
+    }
+    let root = run_dir(cfg, grains, names);
+    sets.push(format!("run.dir={}", root.display()));
+    cfg.derived(&sets, &root)
+}
+
+/// The port: calibrations of base + DEM-level mechanisms through the stage pipeline, read
+/// back under the diagnosis's frozen noise.
+pub struct PipelinePort<'a> {
+    pub cfg: &'a Resolved,
+    pub grains: usize,
+    pub noise: FrozenNoise,
+    /// The base calibration (pooled), whose posterior bounds the search ([`search_box`]).
+    pub base: &'a Ensemble,
+}
+
+impl PipelinePort<'_> {
+    fn run(&self, names: &[&str]) -> Result<Ensemble> {
+        if self.base.param_names != setup::param_name_strings(self.cfg) {
+            return Err(Error::failed(format!(
+                "diagnose: the base ensemble's parameters {:?} are not the configuration's",
+                self.base.param_names
+            )));
+        }
+        let bx = search_box(self.base)?;
+        let sub = extension_config(self.cfg, self.grains, names, &bx)?;
+        std::fs::create_dir_all(&sub.root_dir)
+            .map_err(|e| Error::failed(format!("{}: {e}", sub.root_dir.display())))?;
+        let _lock = super::lock_run_dir(&sub, crate::store::Access::Exclusive, "demcal diagnose")?;
+        // The diagnosis's own folder: a calibration under another recording or prior is
+        // replaced as its stages reach it.
+        let sub = super::recorded::claim(&sub, true)?;
+        super::recorded::flush()?;
+        // The same packing (its key does not depend on the priors): copied, not prepared again.
+        let (from, to) = (
+            packing_file::path(&self.cfg.root_dir, self.grains),
+            packing_file::path(&sub.root_dir, self.grains),
+        );
+        if !to.exists() {
+            let bytes = std::fs::read(&from)
+                .map_err(|e| Error::failed(format!("{}: {e}", from.display())))?;
+            if let Some(dir) = to.parent() {
+                std::fs::create_dir_all(dir)
+                    .map_err(|e| Error::failed(format!("{}: {e}", dir.display())))?;
+            }
+            crate::store::write_atomically(&to, &bytes)?;
+        }
+        super::prepare::run_missing(&sub)?;
+        eprintln!(
+            "diagnose N{}: recalibrating the model with {} in {} (the stage pipeline; an \
+             interrupted diagnosis resumes there)",
+            self.grains,
+            names.join(" + "),
+            sub.root_dir.display()
+        );
+        let results = super::iterations::run(&sub, None, None)?;
+        super::iterations::summary::write(&sub, &results)?;
+        let steps = sub.config.experiment.steps;
+        let passes = super::iterations::read_calibration(&sub, self.grains, steps)?;
+        let (mut e, _failed) =
+            diagnose_dem::stored_ensemble(&sub, self.grains, &self.noise, (&passes.0, &passes.1))?;
+        let near_edge = edge_mass(&e, &bx);
+        if near_edge > 0.01 {
+            eprintln!(
+                "diagnose N{}: {:.0} % of the recalibration's posterior lies at a face of its \
+                 search box: its evidence may be too low",
+                self.grains,
+                100.0 * near_edge
+            );
+        }
+        // Back on the whole base prior: unit coordinates, and the box's prior mass in the
+        // evidence and in every particle's ln(prior / proposal).
+        let ln_mass: f64 = bx.iter().map(|[a, b]| (b - a).ln()).sum();
+        for u in &mut e.unit {
+            for (x, [a, b]) in u.iter_mut().zip(&bx) {
+                *x = a + *x * (b - a);
+            }
+        }
+        e.log_evidence += ln_mass;
+        for l in &mut e.initial_log_weights {
+            *l += ln_mass;
+        }
+        // Back to the mechanisms' names and units.
+        for m in DEM_MECHANISMS
+            .iter()
+            .filter(|m| names.contains(&m.mechanism))
+        {
+            let j = e
+                .param_names
+                .iter()
+                .position(|n| n == m.dem_param)
+                .ok_or_else(|| {
+                    Error::failed(format!(
+                        "internal: no {} in {}",
+                        m.dem_param,
+                        sub.root_dir.display()
+                    ))
+                })?;
+            e.param_names[j] = m.param.to_string();
+            for p in &mut e.params {
+                p[j] /= m.dem_units_per_unit;
+            }
+        }
+        Ok(e)
+    }
+}
+
+impl RecalibrationPort for PipelinePort<'_> {
+    fn recalibrate(&self, mechanisms: &[&str]) -> std::result::Result<Ensemble, DiagnoseError> {
+        self.run(mechanisms)
+            .map_err(|e| DiagnoseError::Model(e.to_string()))
+    }
+}
