@@ -136,3 +136,4 @@ diagnose:                               # `demcal diagnose` after a calibration 
       axial_strain_per_step: 0.001      # 100 steps of 0.1 %
       masked_steps: []
   prediction_particles: 4               # particles of largest weight run through the DEM per prediction
+  dem_mechanisms: true                  # once converged, try DEM-level ones (bonds): a calibration of its own under diagnose/N<g>/

@@ -84,8 +84,13 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
     );
     let best = real["best_particle"].as_u64().unwrap().to_string();
 
-    // A DEM twin of the best particle with hidden membrane penetration of 0.3 %.
-    for (file, mech, seed) in [("twin_m.dat", "membrane=0.3", "1"), ("twin_0.dat", "", "2")] {
+    // DEM twins of the best particle: hidden membrane penetration of 0.3 %, none, and (the
+    // DEM level, below) bonds of 1 MPa.
+    for (file, mech, seed) in [
+        ("twin_m.dat", "membrane=0.3", "1"),
+        ("twin_0.dat", "", "2"),
+        ("twin_b.dat", "bonds=1", "3"),
+    ] {
         let mut args = vec![
             "synth",
             "--model",
@@ -165,29 +170,12 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
     );
     assert_eq!(c["dem_level"], false);
 
-    // A DEM-level mechanism hidden: bonds of 1 MPa on the best particle. A single pass of 24
+    // The DEM-level mechanism hidden: bonds of 1 MPa on the best particle. A single pass of 24
     // prior particles is no converged calibration of this twin (the adequacy test below), so
     // the check is switched off here (`diagnose.refine_particles=0`): what is tested is the
     // DEM level's machinery. The DEM-level candidates are ranked from DEM runs at the best
     // particle, and bonds, the leader, is recalibrated through the stage pipeline in a run
     // directory of its own; its result comes back through the port.
-    let out = run(
-        d,
-        &[
-            "synth",
-            "--model",
-            "dem",
-            "--particle",
-            &best,
-            "--seed",
-            "3",
-            "--out",
-            "twin_b.dat",
-            "--mechanism",
-            "bonds=1",
-        ],
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
     let unchecked = ["--set", "diagnose.refine_particles=0"];
     let diagnose_b = |extra: &[&str]| {
         let mut a = vec!["--set", "experiment.recording=twin_b.dat"];

@@ -10,9 +10,8 @@
 //! the grain-scale bond, so only a model with a DEM implements it. Parameter: C in MPa
 //! (null 0). Model level: the model is rerun with the bonds.
 
-use super::{needs_model, Level, Mechanism, MechanismParam, ParamRole};
+use super::{Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
-use crate::diagnose::DiagnoseError;
 
 /// The bonded-contact mechanism (model level, DEM only).
 pub struct Bonds;
@@ -50,14 +49,5 @@ impl Mechanism for Bonds {
     fn plausibility(&self, _layout: &TestLayout) -> f64 {
         // A clean sand is rarely cemented (as for the cohesion intercept).
         0.08
-    }
-
-    fn apply_measurement(
-        &self,
-        _phi: &[f64],
-        _layout: &TestLayout,
-        _history: &mut [Vec<f64>],
-    ) -> Result<(), DiagnoseError> {
-        Err(needs_model(self.name()))
     }
 }

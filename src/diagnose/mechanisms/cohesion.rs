@@ -7,9 +7,8 @@
 //!
 //! Parameter: c in kPa (null 0). Model level: the model is rerun with the term.
 
-use super::{needs_model, Level, Mechanism, MechanismParam, ParamRole};
+use super::{Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
-use crate::diagnose::DiagnoseError;
 
 /// The cohesion mechanism (model level).
 pub struct Cohesion;
@@ -53,14 +52,5 @@ impl Mechanism for Cohesion {
     fn plausibility(&self, _layout: &TestLayout) -> f64 {
         // A clean sand is rarely cemented.
         0.08
-    }
-
-    fn apply_measurement(
-        &self,
-        _phi: &[f64],
-        _layout: &TestLayout,
-        _history: &mut [Vec<f64>],
-    ) -> Result<(), DiagnoseError> {
-        Err(needs_model(self.name()))
     }
 }

@@ -5,9 +5,8 @@
 //! Parameter: the crushing contraction rate b, d eps_v/d eps_a at the reference stress
 //! 0.2 MPa and full mobilisation (null 0); it scales with sigma_r / 0.2 MPa. Model level.
 
-use super::{needs_model, Level, Mechanism, MechanismParam, ParamRole};
+use super::{Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
-use crate::diagnose::DiagnoseError;
 
 /// Reference stress of the crushing rate, Pa.
 pub const REFERENCE_PA: f64 = 0.2e6;
@@ -53,14 +52,5 @@ impl Mechanism for Crushing {
             .map(|s| s.confining_pa)
             .fold(0.0, f64::max);
         (0.05 + 0.3 * (max_pa / 5e6)).min(0.5)
-    }
-
-    fn apply_measurement(
-        &self,
-        _phi: &[f64],
-        _layout: &TestLayout,
-        _history: &mut [Vec<f64>],
-    ) -> Result<(), DiagnoseError> {
-        Err(needs_model(self.name()))
     }
 }

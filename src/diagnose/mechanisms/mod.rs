@@ -83,13 +83,16 @@ pub trait Mechanism: Send + Sync {
     /// stress level), used in the ranking's log-odds.
     fn plausibility(&self, layout: &TestLayout) -> f64;
     /// Measurement-level mechanisms: turn the base history (rows x [ratio, eps_v]) into the
-    /// measured one, in place. Model-level mechanisms return an error (the model applies them).
+    /// measured one, in place. Model-level mechanisms keep this default, an error (the model
+    /// applies them).
     fn apply_measurement(
         &self,
-        phi: &[f64],
-        layout: &TestLayout,
-        history: &mut [Vec<f64>],
-    ) -> Result<(), DiagnoseError>;
+        _phi: &[f64],
+        _layout: &TestLayout,
+        _history: &mut [Vec<f64>],
+    ) -> Result<(), DiagnoseError> {
+        Err(needs_model(self.name()))
+    }
 
     /// Whether `phi` is the null value (mechanism switched off).
     fn is_null(&self, phi: &[f64]) -> bool {

@@ -9,9 +9,8 @@
 //!
 //! Parameter: dphi_r in degrees (null 0). Model level.
 
-use super::{needs_model, Level, Mechanism, MechanismParam, ParamRole};
+use super::{Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
-use crate::diagnose::DiagnoseError;
 
 /// The rolling-resistance mechanism (model level).
 pub struct RollingResistance;
@@ -44,14 +43,5 @@ impl Mechanism for RollingResistance {
     fn plausibility(&self, _layout: &TestLayout) -> f64 {
         // Angular natural sands: moments matter whenever the base law has none.
         0.25
-    }
-
-    fn apply_measurement(
-        &self,
-        _phi: &[f64],
-        _layout: &TestLayout,
-        _history: &mut [Vec<f64>],
-    ) -> Result<(), DiagnoseError> {
-        Err(needs_model(self.name()))
     }
 }

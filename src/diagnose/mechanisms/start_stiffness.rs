@@ -5,9 +5,8 @@
 //!
 //! Parameter: s, log10 of the small-strain stiffness factor (null 0). Model level.
 
-use super::{needs_model, Level, Mechanism, MechanismParam, ParamRole};
+use super::{Level, Mechanism, MechanismParam, ParamRole};
 use crate::diagnose::layout::TestLayout;
-use crate::diagnose::DiagnoseError;
 
 /// Axial strain over which the start's extra stiffness fades (fraction).
 pub const FADE_STRAIN: f64 = 0.003;
@@ -50,14 +49,5 @@ impl Mechanism for StartStiffness {
 
     fn plausibility(&self, _layout: &TestLayout) -> f64 {
         0.15
-    }
-
-    fn apply_measurement(
-        &self,
-        _phi: &[f64],
-        _layout: &TestLayout,
-        _history: &mut [Vec<f64>],
-    ) -> Result<(), DiagnoseError> {
-        Err(needs_model(self.name()))
     }
 }
