@@ -309,3 +309,78 @@ impl RecalibrationPort for PipelinePort<'_> {
             .map_err(|e| DiagnoseError::Model(e.to_string()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 40 particles on a 5-parameter unit cube, their one-row histories fitting the
+    /// recording best near u = 0.3 in every parameter.
+    fn ensemble() -> Ensemble {
+        let mut rng = crate::rng::Rng::seed_from(7);
+        let unit: Vec<Vec<f64>> = (0..40)
+            .map(|_| (0..5).map(|_| rng.uniform()).collect())
+            .collect();
+        let histories = unit
+            .iter()
+            .map(|u| {
+                let d: f64 = u.iter().map(|x| (x - 0.3).powi(2)).sum();
+                Some(vec![vec![1.0 + d, 0.0]])
+            })
+            .collect();
+        let noise = FrozenNoise {
+            ratio_sd: 0.1,
+            eps_v_sd: 0.01,
+        };
+        Ensemble::from_prior_samples(
+            (0..5).map(|j| format!("p{j}")).collect(),
+            unit.clone(),
+            unit,
+            histories,
+            &[vec![1.0, 0.0]],
+            vec![false],
+            &noise,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_search_box_holds_the_posterior_with_a_margin() {
+        let e = ensemble();
+        let bx = search_box(&e).unwrap();
+        assert_eq!(bx.len(), 5);
+        let w = e.weights();
+        for (j, [a, b]) in bx.iter().enumerate() {
+            assert!(0.0 <= *a && a < b && *b <= 1.0, "{j}: [{a}, {b}]");
+            assert!(
+                b - a >= 0.2 - 1e-12 || *a == 0.0 || *b == 1.0,
+                "{j}: margin"
+            );
+            assert!(
+                (a..=b).contains(&&0.3),
+                "{j}: [{a}, {b}] misses the best point"
+            );
+            // The particles carrying the (untempered) posterior are inside.
+            let heavy = e.unit.iter().zip(&w).filter(|(_, w)| **w > 0.05);
+            for (u, _) in heavy {
+                assert!((a..=b).contains(&&u[j]), "{j}: {} outside [{a}, {b}]", u[j]);
+            }
+        }
+    }
+
+    #[test]
+    fn edge_mass_counts_only_the_faces_inside_the_prior() {
+        let mut e = ensemble();
+        // Every weight on one particle at the box's lower face in parameter 0.
+        e.unit[0][0] = 0.01;
+        e.log_weights = vec![f64::NEG_INFINITY; e.len()];
+        e.log_weights[0] = 0.0;
+        let inner = vec![[0.2, 0.8]; 5];
+        assert_eq!(edge_mass(&e, &inner), 1.0);
+        // The same face on the prior's own bound truncates nothing.
+        let mut on_prior = inner.clone();
+        on_prior[0] = [0.0, 0.8];
+        e.unit[0].iter_mut().skip(1).for_each(|x| *x = 0.5);
+        assert_eq!(edge_mass(&e, &on_prior), 0.0);
+    }
+}
