@@ -194,6 +194,11 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
         "{:#}",
         b["report"]["candidates"]
     );
+    let bonds = &b["rankings"][0]
+        .as_array()
+        .and_then(|c| c.iter().find(|c| c["mechanism"] == "bonds").cloned())
+        .expect("bonds ranked");
+    assert!(bonds["model_runs"].as_u64().unwrap() >= 1, "{bonds:#}");
     let ext = b["extensions"]
         .as_array()
         .and_then(|x| x.iter().find(|e| e["mechanism"] == "bonds"))

@@ -322,6 +322,9 @@ pub struct DemDiagnosis {
     /// Every extension tried, accepted or not, with its ln Bayes factor, the added
     /// parameters' posterior and the reasons of a rejection.
     pub extensions: Vec<crate::diagnose::extend::Extension>,
+    /// Every candidate ranked, per round of the loop (the report keeps the top three), with
+    /// its score, sign, estimate and the model runs its signature took.
+    pub rankings: Vec<Vec<crate::diagnose::rank::Candidate>>,
     pub report: Report,
     pub predictions: Vec<Prediction>,
 }
@@ -451,6 +454,11 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
             adequacy,
             dem_level,
             extensions,
+            rankings: d
+                .rounds
+                .iter()
+                .filter_map(|r| r.ranking.as_ref().map(|k| k.candidates.clone()))
+                .collect(),
             report: rep,
             predictions,
         },
