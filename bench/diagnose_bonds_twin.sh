@@ -5,7 +5,9 @@
 # pruning), then diagnosed: the DEM-level candidates ranked from DEM runs at the best particle,
 # the one tried recalibrated through the stage pipeline under diagnose/N200/extend_bonds/.
 # Run by hand from the repository root:
-#   bench/diagnose_bonds_twin.sh [C_MPA] [SEED] [WORKDIR]
+#   [EXTRA='--set KEY=VALUE ...'] bench/diagnose_bonds_twin.sh [C_MPA] [SEED] [WORKDIR]
+# (EXTRA's overrides come after the script's own, e.g. a model error in the filter and in the
+# diagnosis: EXTRA='--set filter.noise.stress_ratio.model_error=0.12 --set diagnose.with_model_error=true')
 # Prints the base calibration's and the extension's best fits, the ranking and the verdict.
 set -euo pipefail
 C=${1:-1}
@@ -20,6 +22,8 @@ S=(--set 'packings.grains=[200]' --set filter.particles=24 --set experiment.step
    --set 'diagnose.predict={}' --set filter.noise.stress_ratio.model_error=0
    --set filter.noise.volumetric_strain.model_error=0 --set filter.pruning=null
    --set dem.moment_law=scaled --set filter.proposal.ess_fraction=0.3)
+# shellcheck disable=SC2206
+S+=(${EXTRA:-})
 P=(--param Ec=2e9 --param nu=0.25 --param beta_m=0.3 --param eta_m=0.4 --param mu=28)
 "$B" "${S[@]}" prepare > prepare.log 2>&1
 "$B" "${S[@]}" synth --model dem "${P[@]}" --mechanism "bonds=$C" --seed "$SEED" --out twin.dat > synth.log 2>&1

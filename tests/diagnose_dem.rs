@@ -169,6 +169,26 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
         c["report"]["summary"]
     );
     assert_eq!(c["dem_level"], false);
+    assert_eq!(c["noise"]["ratio_sd"].as_f64(), Some(0.04));
+    // The model's own error joins the frozen noise in quadrature when asked.
+    let out = run(
+        d,
+        &[
+            "--set",
+            "experiment.recording=twin_0.dat",
+            "--set",
+            "filter.noise.stress_ratio.model_error=0.3",
+            "--set",
+            "diagnose.with_model_error=true",
+            "diagnose",
+            "--json",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let wide: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    let sd = wide["noise"]["ratio_sd"].as_f64().unwrap();
+    assert!((sd - 0.04f64.hypot(0.3)).abs() < 1e-12, "{sd}");
+    assert_eq!(wide["noise"]["eps_v_sd"].as_f64(), Some(0.0009));
 
     // The DEM-level mechanism hidden: bonds of 1 MPa on the best particle. A single pass of 24
     // prior particles is no converged calibration of this twin (the adequacy test below), so

@@ -715,6 +715,10 @@ pub struct Diagnose {
     /// tried a calibration of its own through the stage pipeline, under
     /// `<run>/diagnose/N<g>/extend_<mechanism>/`. false: measurement-level ones only.
     pub dem_mechanisms: bool,
+    /// Weigh misfits against the measurement noise and the model's own error together
+    /// (`filter.noise.<observable>.model_error`, in quadrature, as the filter does) instead of
+    /// the measurement alone: for a DEM whose chaotic scatter exceeds the recording's noise.
+    pub with_model_error: bool,
 }
 
 impl Default for Diagnose {
@@ -725,6 +729,7 @@ impl Default for Diagnose {
             refine_particles: 16,
             refine_improvement: 0.25,
             dem_mechanisms: true,
+            with_model_error: false,
         }
     }
 }

@@ -117,7 +117,8 @@ pub fn masked(cfg: &Resolved) -> Vec<bool> {
 }
 
 /// The filter's noise as the diagnosis freezes it: one standard deviation per observable,
-/// constant over the steps (absolute, or relative to the recording's maximum).
+/// constant over the steps (absolute, or relative to the recording's maximum), the model's own
+/// error added in quadrature with `diagnose.with_model_error`.
 pub fn frozen_noise(cfg: &Resolved) -> Result<FrozenNoise> {
     let f = &cfg.config.filter;
     for o in [Observable::StressRatio, Observable::VolumetricStrain] {
@@ -135,17 +136,27 @@ pub fn frozen_noise(cfg: &Resolved) -> Result<FrozenNoise> {
         ));
     }
     let obs = observed(cfg);
-    let sd = |col: usize, key: &str, t: &crate::config::NoiseTerm| -> Result<f64> {
-        match t.kind {
-            NoiseKind::Absolute => Ok(t.value),
-            NoiseKind::RelativeToMax => {
-                Ok(t.value * obs.iter().map(|r| r[col].abs()).fold(0.0, f64::max))
-            }
-            NoiseKind::RelativeToMeasurement => Err(cfg.key_error(
-                key,
-                "diagnose needs a noise that does not change with the step: absolute or relative_to_max",
-            )),
+    let model_error = |t: &crate::config::NoiseTerm| {
+        if cfg.config.diagnose.with_model_error {
+            t.model_error
+        } else {
+            0.0
         }
+    };
+    let sd = |col: usize, key: &str, t: &crate::config::NoiseTerm| -> Result<f64> {
+        let measurement = match t.kind {
+            NoiseKind::Absolute => t.value,
+            NoiseKind::RelativeToMax => {
+                t.value * obs.iter().map(|r| r[col].abs()).fold(0.0, f64::max)
+            }
+            NoiseKind::RelativeToMeasurement => {
+                return Err(cfg.key_error(
+                    key,
+                    "diagnose needs a noise that does not change with the step: absolute or relative_to_max",
+                ))
+            }
+        };
+        Ok(measurement.hypot(model_error(t)))
     };
     let noise = FrozenNoise {
         ratio_sd: sd(0, "filter.noise.stress_ratio", &f.noise.stress_ratio)?,
