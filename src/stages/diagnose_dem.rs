@@ -1,9 +1,11 @@
 //! `demcal diagnose` on a DEM calibration: the stored ensemble (parameters, every particle's
 //! history from the shear files, weights under the frozen noise) goes through the loop of
 //! `diagnose::procedure` with the measurement-level candidates, recalibrated on the stored
-//! trajectories (no DEM rerun); then the recordings of `diagnose.predict` are predicted by
-//! the base and the extended model (`diagnose_predict`), and the outputs are written to
-//! `<run>/diagnose/N<g>/` (`diagnosis.json`, `diagnosis.txt`, figures).
+//! trajectories (no DEM rerun). Once the base has converged (`diagnose_adequacy`), the loop
+//! runs again with the DEM-level ones (`diagnose_extension`: signatures from DEM runs, the
+//! recalibration through the stage pipeline). Then the recordings of `diagnose.predict` are
+//! predicted by the base and the extended model (`diagnose_predict`), and the outputs are
+//! written to `<run>/diagnose/N<g>/` (`diagnosis.json`, `diagnosis.txt`, figures).
 
 use super::dem_steps;
 use super::diagnose_predict::{self, Prediction};
