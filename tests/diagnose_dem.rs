@@ -208,6 +208,11 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
     };
     let b = diagnose_b(&[]);
     assert_eq!(b["adequacy"]["converged"], true, "{:#}", b["adequacy"]);
+    let text = std::fs::read_to_string(out_dir.join("diagnosis.txt")).unwrap();
+    assert!(
+        text.contains("bonds") && text.contains("DEM run(s)"),
+        "{text}"
+    );
     assert_eq!(b["dem_level"], true);
     assert_eq!(
         b["report"]["candidates"][0]["mechanism"], "bonds",

@@ -521,6 +521,39 @@ pub fn text(dd: &DemDiagnosis) -> String {
          tried is recalibrated through the stage pipeline under diagnose/N<g>/extend_<name>/; \
          the initial state e0, grain shape, crushing and rigid platens are not candidates yet.\n",
     );
+    if !dd.dem_level {
+        out.push_str(
+            "The DEM-level pass did not run (the base has not converged, the gate flags \
+             nothing, or diagnose.dem_mechanisms is false).\n",
+        );
+    }
+    for (k, ranking) in dd.rankings.iter().enumerate() {
+        let line: Vec<String> = ranking
+            .iter()
+            .map(|c| {
+                format!(
+                    "{} {:.1}{}{}",
+                    c.mechanism,
+                    c.score,
+                    if c.sign_ok {
+                        ""
+                    } else {
+                        " (sign outside its range)"
+                    },
+                    if c.model_runs > 0 {
+                        format!(" [signature from {} DEM run(s)]", c.model_runs)
+                    } else {
+                        String::new()
+                    }
+                )
+            })
+            .collect();
+        out.push_str(&format!(
+            "Every candidate of round {}, in ranking order, with its score: {}.\n",
+            k + 1,
+            line.join(", ")
+        ));
+    }
     for p in &dd.predictions {
         out.push_str(&format!(
             "\nPrediction of {} ({}, {} steps of {} % at {} MPa; DEM runs of particles {:?}{}):\n  base model: residual energy {:.1} over {} cells (RMSE {:.2} sd in stress ratio, {:.2} sd in eps_v)\n",
