@@ -445,3 +445,60 @@ fn a_killed_array_task_is_retried_then_recorded_as_failed_and_the_run_goes_on() 
         "{st}"
     );
 }
+
+/// `demcal diagnose` with no `--config` reads the run's record; its refinement pass (the
+/// adequacy check) then runs through the run's Slurm executor as jobs that load the recorded
+/// file with every override, the refinement's own included, and gives the bytes of the same
+/// pass run locally.
+#[test]
+fn a_diagnosis_from_the_record_runs_its_refinement_pass_through_slurm() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    if !slurm_here("a_diagnosis_from_the_record_runs_its_refinement_pass_through_slurm") {
+        return;
+    }
+    let sets: Vec<String> = [
+        "packings.grains=[200]",
+        "filter.particles=16",
+        "experiment.steps=4",
+        "experiment.axial_strain_per_step=0.005",
+        "experiment.masked_steps=[]",
+        "diagnose.predict={}",
+        "diagnose.refine_particles=4",
+        "filter.pruning=null",
+        "run.slurm.poll_seconds=0.3",
+    ]
+    .iter()
+    .flat_map(|s| ["--set".to_string(), s.to_string()])
+    .collect();
+    let with = |extra: &[&str]| {
+        let mut a = sets.clone();
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let cluster = scratch(|y| y);
+    let local = scratch(|y| y);
+    run_ok(
+        cluster.path(),
+        &with(&["--set", "run.executor=slurm", "run"]),
+    );
+    run_ok(local.path(), &with(&["run"]));
+    // The record only: no --config, no --set.
+    let out = run_ok(cluster.path(), &["diagnose".to_string()]);
+    assert!(stdout(&out).contains("iteration 2"), "{}", stdout(&out));
+    let slurm_logs = cluster
+        .path()
+        .join("stages/iterations/N200/iteration_02/slurm");
+    assert!(slurm_logs.exists(), "the refinement pass ran as Slurm jobs");
+    run_ok(local.path(), &with(&["diagnose"]));
+    let pass = |root: &Path| h5_files(&root.join("stages/iterations/N200/iteration_02"));
+    let (a, b) = (pass(cluster.path()), pass(local.path()));
+    assert!(a.len() >= 6, "{:?}", a.keys().collect::<Vec<_>>());
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (p, bytes) in &a {
+        assert!(
+            b[p] == *bytes,
+            "{} differs from the local pass",
+            p.display()
+        );
+    }
+}

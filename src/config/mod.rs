@@ -83,6 +83,12 @@ impl Resolved {
         &self.origin
     }
 
+    /// Whether it was read back from a run's record (`from_record`): its `path` is then the
+    /// record, not a configuration file a command could load.
+    pub fn read_from_record(&self) -> bool {
+        self.text.is_empty()
+    }
+
     /// SHA-256 (hex) of the sections a stage depends on, in canonical JSON.
     ///
     /// Stages hash only what shapes their output, so changing the filter's noise does not

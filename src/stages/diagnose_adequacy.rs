@@ -143,9 +143,6 @@ pub fn check(
         return Ok(a);
     };
     let base_energy = flagged_energy(d, &observed, &masked, noise, base_h);
-    // The refinement: the calibration's next pass, from the proposal fitted to all of it.
-    let mut c = cfg.clone();
-    c.config.filter.particles_per_iteration = Some(cfg.config.diagnose.refine_particles);
     let (records, manifests) = if records.is_empty() {
         // A calibration made before the iterative stages: pass 1 only.
         (
@@ -156,6 +153,21 @@ pub fn check(
         (records, manifests)
     };
     let k = records.len() + 1;
+    // The refinement: the calibration's next pass, from the proposal fitted to all of it. Its
+    // particle count and pass number go in as overrides, so that Slurm jobs, which load the
+    // configuration afresh, run the same pass (neither enters a stage key).
+    let mut c = cfg.derived(
+        &[
+            format!(
+                "filter.particles_per_iteration={}",
+                cfg.config.diagnose.refine_particles
+            ),
+            format!("filter.iterations={}", k.max(cfg.config.filter.iterations)),
+        ],
+        &cfg.root_dir,
+    )?;
+    c.replace_stale = cfg.replace_stale;
+    c.force = cfg.force;
     let m = iterations::next_manifest(&c, grains, k, last, &records, &manifests)?;
     let sha = manifest::write(&cfg.root_dir, &m)?;
     let ck = c.for_iteration(k, grains, &sha);

@@ -152,7 +152,11 @@ pub fn claim(cfg: &Resolved, force: bool) -> Result<Resolved> {
     if let Some(r) = &recorded {
         let differ = diff::in_files(&r.config, &cfg.config);
         agreed = differ.is_empty();
-        if !agreed && !force && holds_stage_files(root) {
+        // A job of the run's own Slurm chain goes on under the configuration its driver
+        // handed it (e.g. the overrides of diagnose's refinement pass): the driver claimed
+        // the run under its lock.
+        if !agreed && !force && holds_stage_files(root) && !super::cluster::scripts::in_own_job(cfg)
+        {
             return Err(Error::input(format!(
                 "{}: the files of this run were made under a different configuration:\n{}\n  pass --force to go on under the given one (the files that depend on what changed are recomputed and replaced as the stages reach them), or --run-dir DIR for a separate run",
                 path(root).display(),

@@ -59,13 +59,34 @@ impl Launch {
                 sh(&exe.display().to_string())
             }
         };
+        // A configuration read from the run's record (e.g. `diagnose` given no --config, whose
+        // refinement pass and recalibrations run as jobs too): the jobs load the file it
+        // came from with every override since, which must still be the file recorded.
+        let (config, sets) = if cfg.read_from_record() {
+            let o = cfg.origin();
+            let bytes = std::fs::read(&o.file).map_err(|e| {
+                Error::input(format!(
+                    "{}: the run's configuration file, which its Slurm jobs load, cannot be read ({e}); pass --config FILE",
+                    o.file.display()
+                ))
+            })?;
+            if crate::digest::sha256_hex(&bytes) != o.file_sha256 {
+                return Err(Error::input(format!(
+                    "{}: changed since the run recorded it, so Slurm jobs would load another configuration; pass --config FILE",
+                    o.file.display()
+                )));
+            }
+            (absolute(&o.file)?, o.sets.clone())
+        } else {
+            (absolute(&cfg.path)?, cfg.sets().to_vec())
+        };
         Ok(Launch {
             demcal,
-            config: absolute(&cfg.path)?,
+            config,
             run_dir: absolute(&cfg.root_dir)?,
             stage_dir: absolute(&cfg.run_dir)?,
             iteration: cfg.iteration.as_ref().map(|i| i.number),
-            sets: cfg.sets().to_vec(),
+            sets,
         })
     }
 
