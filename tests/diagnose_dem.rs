@@ -246,11 +246,25 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
         .as_f64()
         .expect("the recalibration calibrates the bonds' cohesion");
     assert!((0.0..=5e6).contains(&best_c));
-    // Its own run: `status` reads it; a second diagnosis reuses its files (the same verdict
-    // and ln BF, no pass run again).
+    // Its own run: `status` reads it; a second diagnosis reuses its DEM and filter stage files
+    // (none is written again: the same modification times; the posterior summary under
+    // calibration/ is recomputed from them) and gives the same extensions.
     let out = demcal(d, &["--run-dir", sub.to_str().unwrap(), "status"]);
     assert!(out.status.success(), "{}", stderr(&out));
+    let stamps = || -> Vec<(std::path::PathBuf, std::time::SystemTime)> {
+        files(&sub)
+            .into_keys()
+            .filter(|p| p.extension().is_some_and(|e| e == "h5") && !p.starts_with("calibration"))
+            .map(|p| {
+                let t = std::fs::metadata(sub.join(&p)).unwrap().modified().unwrap();
+                (p, t)
+            })
+            .collect()
+    };
+    let before = stamps();
+    assert!(before.len() > 5, "{before:?}");
     let again = diagnose_b(&[]);
+    assert_eq!(stamps(), before, "the second diagnosis rewrote stage files");
     assert_eq!(again["extensions"], b["extensions"]);
     // Switched off, only the measurement-level candidates are tried.
     let off = diagnose_b(&["--set", "diagnose.dem_mechanisms=false"]);

@@ -83,12 +83,6 @@ impl Resolved {
         &self.origin
     }
 
-    /// Whether it was read back from a run's record (`from_record`): its `path` is then the
-    /// record, not a configuration file a command could load.
-    pub fn read_from_record(&self) -> bool {
-        self.text.is_empty()
-    }
-
     /// SHA-256 (hex) of the sections a stage depends on, in canonical JSON.
     ///
     /// Stages hash only what shapes their output, so changing the filter's noise does not
@@ -128,7 +122,8 @@ impl Resolved {
 
     /// This configuration with more `--set` overrides `extra` applied after its own, for the
     /// run directory `root` (e.g. a diagnosis's recalibration under `<run>/diagnose/`): a
-    /// scheduler's jobs started with [`Resolved::sets`] and `--run-dir root` resolve the same.
+    /// scheduler's jobs started from its [`Resolved::origin`] and `--run-dir root` resolve the
+    /// same. What this command may replace (`replace_stale`, `force`) carries over.
     pub fn derived(&self, extra: &[String], root: &Path) -> Result<Resolved> {
         let mut config = self.config.clone();
         for set in extra {
@@ -138,7 +133,7 @@ impl Resolved {
         sets.extend(extra.iter().cloned());
         let mut origin = self.origin.clone();
         origin.sets.extend(extra.iter().cloned());
-        resolve(
+        let mut out = resolve(
             config,
             &self.path,
             self.text.clone(),
@@ -146,7 +141,10 @@ impl Resolved {
             self.base_dir.clone(),
             root.to_path_buf(),
             origin,
-        )
+        )?;
+        out.replace_stale = self.replace_stale;
+        out.force = self.force;
+        Ok(out)
     }
 
     /// SHA-256 of the whole resolved configuration (all sections but `run.dir`/`run.threads`).

@@ -156,7 +156,7 @@ pub fn check(
     // The refinement: the calibration's next pass, from the proposal fitted to all of it. Its
     // particle count and pass number go in as overrides, so that Slurm jobs, which load the
     // configuration afresh, run the same pass (neither enters a stage key).
-    let mut c = cfg.derived(
+    let c = cfg.derived(
         &[
             format!(
                 "filter.particles_per_iteration={}",
@@ -166,8 +166,6 @@ pub fn check(
         ],
         &cfg.root_dir,
     )?;
-    c.replace_stale = cfg.replace_stale;
-    c.force = cfg.force;
     let m = iterations::next_manifest(&c, grains, k, last, &records, &manifests)?;
     let sha = manifest::write(&cfg.root_dir, &m)?;
     let ck = c.for_iteration(k, grains, &sha);

@@ -44,11 +44,10 @@ pub fn dem_mechanism(name: &str) -> Option<&'static DemMechanism> {
 /// Whether the engine can take mechanism `name` as an extension of `cfg`'s model: it
 /// implements it and the configuration neither calibrates nor fixes its parameter already.
 pub fn extends(cfg: &Resolved, name: &str) -> bool {
-    dem_mechanism(name).is_some_and(|m| {
-        m.dem_param == setup::COHESION
-            && cfg.config.priors.cohesion_pa.is_none()
-            && cfg.config.dem.cohesion_pa == 0.0
-    })
+    // The one DEM mechanism, bonds, has the cohesion as its parameter.
+    dem_mechanism(name).is_some()
+        && cfg.config.priors.cohesion_pa.is_none()
+        && cfg.config.dem.cohesion_pa == 0.0
 }
 
 /// The engine's parameters of a particle whose parameters `values` are named `names`
@@ -98,24 +97,8 @@ pub fn search_box(base: &Ensemble) -> Result<Vec<[f64; 2]>> {
         .map_err(|e| Error::failed(format!("diagnose: the search box: {e}")))?;
     (0..p)
         .map(|j| {
-            let mut pts: Vec<(f64, f64)> = base
-                .unit
-                .iter()
-                .zip(&w)
-                .filter(|(_, w)| **w > 0.0)
-                .map(|(u, w)| (u[j], *w))
-                .collect();
-            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let quantile = |q: f64| {
-                let mut acc = 0.0;
-                for (u, w) in &pts {
-                    acc += w;
-                    if acc >= q {
-                        return *u;
-                    }
-                }
-                pts.last().map_or(0.5, |x| x.0)
-            };
+            let u: Vec<f64> = base.unit.iter().map(|u| u[j]).collect();
+            let quantile = |q| crate::diagnose::stats::weighted_quantile(&u, &w, q);
             let (lo, hi) = (quantile(0.01), quantile(0.99));
             let margin = (0.5 * (hi - lo)).max(0.1);
             Ok([(lo - margin).max(0.0), (hi + margin).min(1.0)])
@@ -158,22 +141,14 @@ pub fn extension_config(
         .from_unit(&lows)
         .and_then(|l| prior.from_unit(&highs).map(|h| (l, h)))
         .map_err(|e| Error::failed(format!("diagnose: the search box: {e}")))?;
-    let p = &cfg.config.priors;
-    let shapes = [
-        &p.log10_young_pa,
-        &p.poisson,
-        &p.rolling_stiffness,
-        &p.rolling_strength,
-        &p.friction_deg,
-    ];
-    for (j, name) in setup::BASE_PARAM_NAMES.iter().enumerate() {
-        let kind = match shapes[j].kind {
-            crate::config::PriorShape::Uniform => "uniform",
-            crate::config::PriorShape::LogUniform => "log_uniform",
-        };
+    for (j, q) in prior.params().iter().enumerate() {
+        let kind = serde_json::to_value(q.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
         sets.push(format!(
-            "priors.{name}={{kind: {kind}, lower: {:e}, upper: {:e}}}",
-            lo[j], hi[j]
+            "priors.{}={{kind: {kind}, lower: {:e}, upper: {:e}}}",
+            q.name, lo[j], hi[j]
         ));
     }
     for n in names {

@@ -59,8 +59,8 @@ fn top(weights: &[f64], k: usize) -> Vec<usize> {
 }
 
 /// The stored particle each pair of the extended ensemble came from (its base parameters are
-/// the particle's, copied), with the pair's mechanism values.
-fn pair_sources(base: &Ensemble, ext: &Ensemble) -> Result<Vec<(usize, Vec<f64>)>> {
+/// the particle's, copied).
+fn pair_sources(base: &Ensemble, ext: &Ensemble) -> Result<Vec<usize>> {
     let p = base.param_names.len();
     ext.params
         .iter()
@@ -68,7 +68,6 @@ fn pair_sources(base: &Ensemble, ext: &Ensemble) -> Result<Vec<(usize, Vec<f64>)
             base.params
                 .iter()
                 .position(|b| b[..] == x[..p])
-                .map(|i| (i, x[p..].to_vec()))
                 .ok_or_else(|| {
                     Error::failed("internal: an extended particle matches no stored particle")
                 })
@@ -314,7 +313,7 @@ pub fn predict(
     };
     // The extended model's best stored particles: pair weights summed per particle.
     let mut ext_w = vec![0.0; d.base.len()];
-    for ((i, _), w) in sources.iter().zip(d.final_ensemble.weights()) {
+    for (i, w) in sources.iter().zip(d.final_ensemble.weights()) {
         ext_w[*i] += w;
     }
     let ext_top = if d.added.is_empty() || model_level {
@@ -354,25 +353,20 @@ pub fn predict(
     if model_level {
         extended = extended_dem_prediction(cfg, other, grains, label, d)?;
     } else if !d.added.is_empty() {
-        let mechs: Vec<_> = d
-            .added
-            .iter()
-            .map(|n| mechanisms::find(n))
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|e| Error::failed(e.to_string()))?;
+        let fe = &d.final_ensemble;
         let mut members = Vec::new();
-        for ((i, phi), w) in sources.iter().zip(d.final_ensemble.weights()) {
+        for (j, (i, w)) in sources.iter().zip(fe.weights()).enumerate() {
             let Some(h) = ok(*i).filter(|_| ext_top.contains(i) && w > 0.0) else {
                 continue;
             };
             let mut rows: Vec<Vec<f64>> = h.iter().map(|r| r.to_vec()).collect();
-            let mut at = 0;
-            for m in &mechs {
-                let n = m.params().len();
-                m.apply_measurement(&phi[at..at + n], &layout, &mut rows)
-                    .map_err(|e| Error::failed(format!("predict {label}: {e}")))?;
-                at += n;
-            }
+            apply_measurements(
+                &d.added,
+                (&fe.param_names, &fe.params[j]),
+                &layout,
+                &mut rows,
+            )
+            .map_err(|e| Error::failed(format!("predict {label}: {e}")))?;
             members.push((rows.iter().map(|r| [r[0], r[1]]).collect(), w));
         }
         extended = weighted_mean(&members, e.steps);
@@ -427,26 +421,43 @@ fn extended_dem_prediction(
     for &i in &picked {
         let Some(Ok(h)) = runs.get(&i) else { continue };
         let mut rows: Vec<Vec<f64>> = h.iter().map(|r| r.to_vec()).collect();
-        for name in &d.added {
-            let m = mechanisms::find(name).map_err(|e| Error::failed(e.to_string()))?;
-            if m.level() != mechanisms::Level::Measurement {
-                continue;
-            }
-            let phi = m
-                .full_param_names()
-                .iter()
-                .map(|p| {
-                    e.param_names
-                        .iter()
-                        .position(|n| n == p)
-                        .map(|j| e.params[i][j])
-                        .ok_or_else(|| Error::failed(format!("predict {label}: no parameter {p}")))
-                })
-                .collect::<Result<Vec<f64>>>()?;
-            m.apply_measurement(&phi, &layout, &mut rows)
-                .map_err(|err| Error::failed(format!("predict {label}: {err}")))?;
-        }
+        apply_measurements(&d.added, (&e.param_names, &e.params[i]), &layout, &mut rows)
+            .map_err(|err| Error::failed(format!("predict {label}: {err}")))?;
         members.push((rows.iter().map(|r| [r[0], r[1]]).collect(), w[i]));
     }
     Ok(weighted_mean(&members, other.config.experiment.steps))
+}
+
+/// The measurement-level mechanisms among `added` applied to `rows`, in catalogue order (as
+/// the extended model applies them), at the values of a particle whose parameters, named
+/// `names`, are `theta`.
+fn apply_measurements(
+    added: &[String],
+    (names, theta): (&[String], &[f64]),
+    layout: &crate::diagnose::layout::TestLayout,
+    rows: &mut [Vec<f64>],
+) -> std::result::Result<(), crate::diagnose::DiagnoseError> {
+    let mut mechs = added
+        .iter()
+        .map(|n| mechanisms::find(n))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    mechs.retain(|m| m.level() == mechanisms::Level::Measurement);
+    mechs.sort_by_key(|m| mechanisms::catalogue_index(m.name()));
+    for m in mechs {
+        let phi = m
+            .full_param_names()
+            .iter()
+            .map(|p| {
+                names
+                    .iter()
+                    .position(|n| n == p)
+                    .map(|j| theta[j])
+                    .ok_or_else(|| {
+                        crate::diagnose::DiagnoseError::InvalidInput(format!("no parameter {p}"))
+                    })
+            })
+            .collect::<std::result::Result<Vec<f64>, _>>()?;
+        m.apply_measurement(&phi, layout, rows)?;
+    }
+    Ok(())
 }

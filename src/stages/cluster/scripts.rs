@@ -59,27 +59,23 @@ impl Launch {
                 sh(&exe.display().to_string())
             }
         };
-        // A configuration read from the run's record (e.g. `diagnose` given no --config, whose
-        // refinement pass and recalibrations run as jobs too): the jobs load the file it
-        // came from with every override since, which must still be the file recorded.
-        let (config, sets) = if cfg.read_from_record() {
-            let o = cfg.origin();
-            let bytes = std::fs::read(&o.file).map_err(|e| {
-                Error::input(format!(
-                    "{}: the run's configuration file, which its Slurm jobs load, cannot be read ({e}); pass --config FILE",
-                    o.file.display()
-                ))
-            })?;
-            if crate::digest::sha256_hex(&bytes) != o.file_sha256 {
-                return Err(Error::input(format!(
-                    "{}: changed since the run recorded it, so Slurm jobs would load another configuration; pass --config FILE",
-                    o.file.display()
-                )));
-            }
-            (absolute(&o.file)?, o.sets.clone())
-        } else {
-            (absolute(&cfg.path)?, cfg.sets().to_vec())
-        };
+        // The jobs load the file the configuration came from with every override since (for
+        // one read from the run's record, e.g. `diagnose` given no --config, the record's own
+        // path is no configuration file), so the file must still be the one read.
+        let o = cfg.origin();
+        let bytes = std::fs::read(&o.file).map_err(|e| {
+            Error::input(format!(
+                "{}: the configuration file, which the Slurm jobs load, cannot be read ({e}); pass --config FILE",
+                o.file.display()
+            ))
+        })?;
+        if crate::digest::sha256_hex(&bytes) != o.file_sha256 {
+            return Err(Error::input(format!(
+                "{}: changed since it was read, so the Slurm jobs would load another configuration; pass --config FILE",
+                o.file.display()
+            )));
+        }
+        let (config, sets) = (absolute(&o.file)?, o.sets.clone());
         Ok(Launch {
             demcal,
             config,
