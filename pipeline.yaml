@@ -135,5 +135,5 @@ diagnose:                               # `demcal diagnose` after a calibration 
       confining_stress_pa: 5.0e5
       axial_strain_per_step: 0.001      # 100 steps of 0.1 %
       masked_steps: []
-  prediction_particles: 4               # particles of largest weight run through the DEM per prediction
+  prediction_particles: 8               # particles of largest weight run through the DEM per prediction (mean and 5-95 % band)
   dem_mechanisms: true                  # once converged, try DEM-level ones (bonds): a calibration of its own under diagnose/N<g>/

@@ -121,7 +121,8 @@ pub enum Command {
         /// Packing: a demcal packing (.h5) or a YADE text packing (default: the prepared one).
         #[arg(long)]
         packing: Option<PathBuf>,
-        /// Loading steps (default: experiment.steps).
+        /// Loading steps (default: experiment.steps; more run on into experiment.joint's
+        /// tests, each compacted afresh at its stress).
         #[arg(long)]
         steps: Option<usize>,
         /// Write the curve as CSV.

@@ -247,14 +247,15 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
         .expect("the recalibration calibrates the bonds' cohesion");
     assert!((0.0..=5e6).contains(&best_c));
     // Its own run: `status` reads it; a second diagnosis reuses its DEM and filter stage files
-    // (none is written again: the same modification times; the posterior summary under
-    // calibration/ is recomputed from them) and gives the same extensions.
+    // (none is written again: the same modification times, the pooled posterior under
+    // calibration/ too, recomputed from them with the same bytes) and gives the same
+    // extensions.
     let out = demcal(d, &["--run-dir", sub.to_str().unwrap(), "status"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let stamps = || -> Vec<(std::path::PathBuf, std::time::SystemTime)> {
         files(&sub)
             .into_keys()
-            .filter(|p| p.extension().is_some_and(|e| e == "h5") && !p.starts_with("calibration"))
+            .filter(|p| p.extension().is_some_and(|e| e == "h5"))
             .map(|p| {
                 let t = std::fs::metadata(sub.join(&p)).unwrap().modified().unwrap();
                 (p, t)

@@ -78,6 +78,36 @@ fn ln_likelihood(dir: &Path, step: usize) -> Vec<f64> {
         .0
 }
 
+/// Each particle's ln likelihood after the joint run's last step (6) is the sum of the two
+/// tests' alone (step 3 of each), to 1e-9; a particle lost in either is lost in the joint
+/// run. Returns the particles with a finite sum.
+fn assert_joint_is_the_sum(joint: &Path, low: &Path, high: &Path) -> usize {
+    let (j, a, b) = (
+        ln_likelihood(joint, 6),
+        ln_likelihood(low, 3),
+        ln_likelihood(high, 3),
+    );
+    let mut compared = 0;
+    for i in 0..j.len() {
+        let sum = a[i] + b[i];
+        if sum.is_finite() {
+            assert!(
+                (j[i] - sum).abs() <= 1e-9 * sum.abs().max(1.0),
+                "particle {i}: {} against {sum}",
+                j[i]
+            );
+            compared += 1;
+        } else {
+            assert!(
+                !j[i].is_finite() || j[i] < -1e300,
+                "particle {i}: {} against {sum}",
+                j[i]
+            );
+        }
+    }
+    compared
+}
+
 #[test]
 fn each_test_runs_as_alone_and_the_likelihood_is_their_product() {
     let low = calibrated(&with(&[]));
@@ -123,27 +153,8 @@ fn each_test_runs_as_alone_and_the_likelihood_is_their_product() {
             r.axial_strain
         );
     }
-    let (j, a, b) = (
-        ln_likelihood(joint.path(), 6),
-        ln_likelihood(low.path(), 3),
-        ln_likelihood(high.path(), 3),
-    );
-    for i in 0..j.len() {
-        let sum = a[i] + b[i];
-        if sum.is_finite() {
-            assert!(
-                (j[i] - sum).abs() <= 1e-9 * sum.abs().max(1.0),
-                "particle {i}: {} against {sum}",
-                j[i]
-            );
-        } else {
-            assert!(
-                !j[i].is_finite() || j[i] < -1e300,
-                "particle {i}: {} against {sum}",
-                j[i]
-            );
-        }
-    }
+    let compared = assert_joint_is_the_sum(joint.path(), low.path(), high.path());
+    assert!(compared > 0, "no particle to compare");
 }
 
 #[test]
@@ -177,7 +188,7 @@ fn a_joint_run_killed_where_the_second_test_starts_resumes_with_the_same_bytes()
 }
 
 #[test]
-fn the_fit_figure_has_panels_per_test_and_diagnose_refuses() {
+fn the_fit_figure_has_panels_per_test() {
     let dir = calibrated(&joint_args());
     let o = demcal_env(dir.path(), &joint_args(), "plot", &[]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -186,9 +197,159 @@ fn the_fit_figure_has_panels_per_test_and_diagnose_refuses() {
     for label in ["(main)", "(high)"] {
         assert!(svg.contains(label), "Figure 3 has no panel titled {label}");
     }
-    let o = demcal_env(dir.path(), &joint_args(), "diagnose", &[]);
+}
+
+/// A joint run of 6 steps per test (the diagnosis needs 4 per test), diagnosed at the
+/// filter's own noise (model error included), with the high test also predicted.
+fn diagnosable(extra: &[&str]) -> Vec<String> {
+    let high = HIGH.replace("steps: 3", "steps: 6");
+    let mut args = with(&[
+        "--set",
+        "experiment.steps=6",
+        "--set",
+        &format!("experiment.joint={{high: {high}}}"),
+        "--set",
+        "diagnose.with_model_error=true",
+        "--set",
+        "diagnose.refine_particles=0",
+        "--set",
+        "diagnose.dem_mechanisms=false",
+        "--set",
+        &format!("diagnose.predict={{again: {high}}}"),
+        "--set",
+        "diagnose.prediction_particles=2",
+        "--set",
+        "filter.particles=24",
+    ]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+#[test]
+fn a_joint_run_is_diagnosed_one_segment_per_test() {
+    let args = diagnosable(&[]);
+    let dir = calibrated(&args);
+    let mut diagnose = args.clone();
+    diagnose.push("diagnose".into());
+    let o = demcal_env(dir.path(), &diagnose, "--json", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let d: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    // Both tests, at their places in the sequence.
+    let tests = d["tests"].as_array().expect("tests[]");
+    assert_eq!(tests.len(), 2);
+    assert_eq!(tests[0]["label"], "main");
+    assert_eq!(tests[1]["label"], "high");
+    assert_eq!(tests[1]["first_step"], 7);
+    // The diagnosis weighs both tests' rows at the filter's noise, so its ln evidence is the
+    // filter's after the last step of the second test.
+    let o = demcal_env(
+        dir.path(),
+        &["inspect".into(), "stages/filter/N200/step_012.h5".into()],
+        "--json",
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let filter: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let filter_ln_z = filter["filter"]["log_evidence"].as_f64().unwrap();
+    let ln_z = d["base_log_evidence"].as_f64().unwrap();
+    assert!(
+        (ln_z - filter_ln_z).abs() < 1e-6 * filter_ln_z.abs().max(1.0),
+        "diagnose ln evidence {ln_z} against the filter's {filter_ln_z}"
+    );
+    // Each test has its overlay and its residual maps.
+    let out = dir.path().join("stages/diagnose/N200");
+    for f in [
+        "overlay.png",
+        "overlay_1.png",
+        "residual_maps.png",
+        "prediction_0.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} not written");
+    }
+    let svg = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+    assert!(svg("overlay_1.svg").contains("high (0.50 MPa)"));
+    let maps = svg("residual_maps.svg");
+    for label in ["main (0.20 MPa)", "high (0.50 MPa)"] {
+        assert!(maps.contains(label), "no residual map of {label}");
+    }
+    // The prediction of a test left out of the calibration.
+    let pred = &d["predictions"][0];
+    assert_eq!(pred["label"], "again");
+    assert!(pred["energy_base"].as_f64().unwrap().is_finite());
+    assert_eq!(pred["base"].as_array().unwrap().len(), 6);
+    // Its band: the 5 and 95 % weighted quantiles of the particles run, about the mean.
+    let col = |k: &str, t: usize, c: usize| pred[k][t][c].as_f64().unwrap();
+    assert_eq!(pred["base_particles"], 2);
+    for t in 0..6 {
+        for c in 0..2 {
+            let (lo, mid, hi) = (
+                col("base_lower", t, c),
+                col("base", t, c),
+                col("base_upper", t, c),
+            );
+            assert!(
+                lo <= mid + 1e-12 && mid <= hi + 1e-12,
+                "row {t}: {lo} {mid} {hi}"
+            );
+        }
+    }
+    assert!(
+        col("base_upper", 5, 0) > col("base_lower", 5, 0),
+        "a band of two runs is not empty"
+    );
+    assert!(svg("prediction_0.svg").contains("5-95 % of its 2 particles run"));
+}
+
+#[test]
+fn a_test_of_its_own_noise_weighs_its_steps_and_diagnose_asks_for_one_noise() {
+    // The second test's stress ratio at twice the filter's noise: its steps' ln likelihood is
+    // that of the test calibrated alone at that noise, the first test's unchanged.
+    let noisy = "{stress_ratio: {kind: absolute, value: 0.08, model_error: 0.35}}";
+    let high = HIGH.replace(
+        "masked_steps: []",
+        &format!("masked_steps: [], noise: {noisy}"),
+    );
+    let joint = calibrated(&with(&[
+        "--set",
+        &format!("experiment.joint={{high: {high}}}"),
+    ]));
+    let low = calibrated(&with(&[]));
+    let mut alone = high_alone_args();
+    alone.extend([
+        "--set".into(),
+        "filter.noise.stress_ratio.value=0.08".into(),
+    ]);
+    let high_alone = calibrated(&alone);
+    let compared = assert_joint_is_the_sum(joint.path(), low.path(), high_alone.path());
+    assert!(compared > 0, "no particle to compare");
+    // The summary states each test's noise.
+    let o = demcal_env(
+        joint.path(),
+        &with(&["--set", &format!("experiment.joint={{high: {high}}}")]),
+        "run",
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(joint.path().join("stages/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let tests = summary["calibrations"][0]["tests"].as_array().unwrap();
+    assert_eq!(tests[1]["noise"]["stress_ratio"]["value"], 0.08);
+    assert_eq!(tests[0]["noise"]["stress_ratio"]["value"], 0.04);
+    // The diagnosis freezes one noise: it says which test differs and what to give.
+    let args = diagnosable(&[
+        "--set",
+        "experiment.joint.high.noise={stress_ratio: {kind: absolute, value: 0.08}}",
+    ]);
+    let dir = calibrated(&args);
+    let o = demcal_env(dir.path(), &args, "diagnose", &[]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("experiment.joint"), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("test high") && err.contains("one noise"),
+        "{err}"
+    );
 }
 
 #[test]

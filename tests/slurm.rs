@@ -34,6 +34,15 @@ fn slurm_here(test: &str) -> bool {
     false
 }
 
+/// `--set` arguments of each of `sets`, then `extra`.
+fn overrides(sets: &[&str], extra: &[&str]) -> Vec<String> {
+    sets.iter()
+        .flat_map(|s| ["--set", s])
+        .chain(extra.iter().copied())
+        .map(String::from)
+        .collect()
+}
+
 /// 200 grains, 4 particles, as the issue's small assimilation.
 fn small() -> Vec<String> {
     ["packings.grains=[200]", "filter.particles=4"]
@@ -456,7 +465,7 @@ fn a_diagnosis_from_the_record_runs_its_refinement_pass_through_slurm() {
     if !slurm_here("a_diagnosis_from_the_record_runs_its_refinement_pass_through_slurm") {
         return;
     }
-    let sets: Vec<String> = [
+    let sets = [
         "packings.grains=[200]",
         "filter.particles=16",
         "experiment.steps=4",
@@ -466,15 +475,8 @@ fn a_diagnosis_from_the_record_runs_its_refinement_pass_through_slurm() {
         "diagnose.refine_particles=4",
         "filter.pruning=null",
         "run.slurm.poll_seconds=0.3",
-    ]
-    .iter()
-    .flat_map(|s| ["--set".to_string(), s.to_string()])
-    .collect();
-    let with = |extra: &[&str]| {
-        let mut a = sets.clone();
-        a.extend(extra.iter().map(|s| s.to_string()));
-        a
-    };
+    ];
+    let with = |extra: &[&str]| overrides(&sets, extra);
     let cluster = scratch(|y| y);
     let local = scratch(|y| y);
     run_ok(
@@ -500,5 +502,62 @@ fn a_diagnosis_from_the_record_runs_its_refinement_pass_through_slurm() {
             "{} differs from the local pass",
             p.display()
         );
+    }
+}
+
+#[test]
+fn a_joint_calibration_through_slurm_gives_the_bytes_of_a_local_one() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    if !slurm_here("a_joint_calibration_through_slurm_gives_the_bytes_of_a_local_one") {
+        return;
+    }
+    // Two tests; the second's loading, recording and noise reach the jobs through the
+    // override the driver was given (braces, spaces and a colon in one argument).
+    let sets = [
+        "packings.grains=[200]",
+        "filter.particles=4",
+        "experiment.steps=3",
+        "experiment.masked_steps=[]",
+        "experiment.joint={high: {recording: data/toyoura_dtc_0.5MPa_obs100.dat, \
+         confining_stress_pa: 5.0e5, axial_strain_per_step: 0.001, steps: 3, masked_steps: [], \
+         noise: {stress_ratio: {kind: absolute, value: 0.08, model_error: 0.35}}}}",
+        "filter.pruning=null",
+        "diagnose.predict={}",
+        "run.slurm.poll_seconds=0.3",
+    ];
+    let with = |extra: &[&str]| overrides(&sets, extra);
+    let cluster = scratch(|y| y);
+    let local = scratch(|y| y);
+    for d in [&cluster, &local] {
+        run_ok(d.path(), &with(&["prepare"]));
+    }
+    run_ok(
+        cluster.path(),
+        &with(&["--set", "run.executor=slurm", "assimilate"]),
+    );
+    run_ok(local.path(), &with(&["assimilate"]));
+    // The second test's steps ran as Slurm jobs.
+    let l = ledger(cluster.path());
+    assert!(
+        l["chains"]["200"]["6"]["merges"]
+            .as_array()
+            .is_some_and(|m| !m.is_empty()),
+        "step 6 has no Slurm merge job: {l}"
+    );
+    let (a, b) = (
+        h5_files(&cluster.path().join("stages")),
+        h5_files(&local.path().join("stages")),
+    );
+    // Both tests' shear and filter files, step 6 the second test's last.
+    for f in ["shear/N200/step_006.h5", "filter/N200/step_006.h5"] {
+        assert!(
+            a.keys().any(|p| p.ends_with(f)),
+            "{f} missing: {:?}",
+            a.keys().collect::<Vec<_>>()
+        );
+    }
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (p, bytes) in &a {
+        assert!(b[p] == *bytes, "{} differs from the local run", p.display());
     }
 }

@@ -64,14 +64,6 @@ pub fn diagnose(ctx: &Ctx, twin_suite: &bool, seeds: &Option<usize>, json: &bool
         // configuration unless another is given (then with the same trajectories; its
         // recording, noise and `diagnose` section may differ).
         let cfg = ctx.read(Scope::Trajectories)?;
-        if cfg.program.is_joint() {
-            return Err(Error::input(format!(
-                "demcal diagnose: this run calibrates {} tests at once (experiment.joint), and the \
-                 diagnosis reads one recording; diagnose a calibration of one test, and predict the \
-                 others with diagnose.predict",
-                cfg.program.tests.len()
-            )));
-        }
         let _lock = lock(&cfg, Access::Exclusive)?;
         stages::recorded::claim_diagnosis(&cfg)?;
         for &g in &cfg.config.packings.grains {

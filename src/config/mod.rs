@@ -147,6 +147,35 @@ impl Resolved {
         Ok(out)
     }
 
+    /// The experiment section of test `i` of the loading program: 0 is `experiment`, then
+    /// `experiment.joint`'s in label order.
+    pub fn test_experiment(&self, i: usize) -> &Experiment {
+        let e = &self.config.experiment;
+        match i.checked_sub(1) {
+            None => e,
+            Some(j) => e.joint.values().nth(j).unwrap_or(e),
+        }
+    }
+
+    /// The noise of test `i` of the loading program: `filter.noise` with the test's own
+    /// terms in place.
+    pub fn test_noise(&self, i: usize) -> Noise {
+        self.config
+            .filter
+            .noise
+            .for_test(self.test_experiment(i).noise.as_ref())
+    }
+
+    /// The key test `i`'s noise comes from: `filter.noise`, or the test's own
+    /// (`experiment.noise`, `experiment.joint.<label>.noise`) when it states one.
+    pub fn test_noise_key(&self, i: usize) -> String {
+        match (i, &self.test_experiment(i).noise) {
+            (_, None) => "filter.noise".into(),
+            (0, Some(_)) => "experiment.noise".into(),
+            _ => format!("experiment.joint.{}.noise", self.program.tests[i].label),
+        }
+    }
+
     /// SHA-256 of the whole resolved configuration (all sections but `run.dir`/`run.threads`).
     pub fn config_sha256(&self) -> String {
         self.sections_sha256(&Section::ALL)

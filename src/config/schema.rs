@@ -56,6 +56,11 @@ pub struct Experiment {
     /// stress ratio 1). Absent from the stage keys while `mask`.
     #[serde(default, skip_serializing_if = "BeforeFirstPoint::is_mask")]
     pub before_first_point: BeforeFirstPoint,
+    /// This test's own noise, per observable, in place of `filter.noise`'s (each one absent
+    /// keeps `filter.noise`'s; the correlation is always `filter.noise`'s). Absent from the
+    /// stage keys while absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<TestNoise>,
     /// More tests calibrated at once with this one (a joint calibration), by label: each an
     /// experiment section of its own (its keys defaulting as here, not to this test's), run
     /// from the same packing with the same parameters; the likelihood is the product over
@@ -141,6 +146,7 @@ impl Default for Experiment {
             steps: 100,
             masked_steps: vec![96, 97, 98, 99, 100],
             before_first_point: BeforeFirstPoint::Mask,
+            noise: None,
             joint: Default::default(),
         }
     }
@@ -420,6 +426,38 @@ pub struct NoiseTerm {
     /// model_error^2. `demcal diagnose` weighs misfits against the measurement alone.
     #[serde(default)]
     pub model_error: f64,
+}
+
+/// One test's own noise (`experiment.noise`, `experiment.joint.<label>.noise`): the terms
+/// given replace `filter.noise`'s for that test's loading steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TestNoise {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stress_ratio: Option<NoiseTerm>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub volumetric_strain: Option<NoiseTerm>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub radial_strain: Option<NoiseTerm>,
+}
+
+impl Noise {
+    /// This noise with the terms `test` gives in place of its own (a test's noise).
+    pub fn for_test(&self, test: Option<&TestNoise>) -> Noise {
+        let mut n = self.clone();
+        if let Some(t) = test {
+            for (mine, theirs) in [
+                (&mut n.stress_ratio, &t.stress_ratio),
+                (&mut n.volumetric_strain, &t.volumetric_strain),
+                (&mut n.radial_strain, &t.radial_strain),
+            ] {
+                if let Some(x) = theirs {
+                    *mine = x.clone();
+                }
+            }
+        }
+        n
+    }
 }
 
 /// Observation noise, per observable (diagonal covariance, or with `correlation`).
@@ -725,7 +763,7 @@ impl Default for Diagnose {
     fn default() -> Self {
         Diagnose {
             predict: Default::default(),
-            prediction_particles: 4,
+            prediction_particles: 8,
             refine_particles: 16,
             refine_improvement: 0.25,
             dem_mechanisms: true,

@@ -497,6 +497,27 @@ fn experiment(p: &mut Problems, prefix: &str, e: &Experiment) {
             "expected a volumetric_strain column".into(),
         ));
     }
+    if let Some(n) = &e.noise {
+        for (name, t) in [
+            ("stress_ratio", &n.stress_ratio),
+            ("volumetric_strain", &n.volumetric_strain),
+            ("radial_strain", &n.radial_strain),
+        ] {
+            let Some(t) = t else { continue };
+            positive(
+                p,
+                &format!("{prefix}.noise.{name}.value"),
+                t.value,
+                "noise level",
+            );
+            if !(t.model_error >= 0.0 && t.model_error.is_finite()) {
+                p.push((
+                    format!("{prefix}.noise.{name}.model_error"),
+                    format!("expected a standard deviation >= 0, got {}", t.model_error),
+                ));
+            }
+        }
+    }
     // Masked steps beyond `steps` are allowed (ignored), so a shortened run keeps the file's mask.
     if e.masked_steps.contains(&0) {
         p.push((

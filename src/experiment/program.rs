@@ -14,7 +14,7 @@ use crate::config::Experiment;
 use std::ops::Range;
 
 /// One test of the program, at its place in the sequence of loading steps.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TestSegment {
     /// The test's label: `main` for `experiment` itself, else its key in `experiment.joint`.
     pub label: String,
@@ -105,11 +105,15 @@ impl LoadingProgram {
 
     /// The test sequence step `step` belongs to (step 0, the compaction, is the first test's).
     pub fn test_of(&self, step: usize) -> &TestSegment {
+        &self.tests[self.test_index_of(step)]
+    }
+
+    /// The index in `tests` of the test sequence step `step` belongs to.
+    pub fn test_index_of(&self, step: usize) -> usize {
         self.tests
             .iter()
-            .rev()
-            .find(|t| t.first_step <= step)
-            .unwrap_or(&self.tests[0])
+            .rposition(|t| t.first_step <= step)
+            .unwrap_or(0)
     }
 
     /// The test whose first loading step is `step`, when it is not the first test: its DEM

@@ -177,6 +177,7 @@ pub(crate) fn run(name: &str, n: usize, seed: u64, stiff: f64, noise_scale: f64)
         snapshots,
         fit: Some(fit),
         iterations: None,
+        test_starts: Vec::new(),
     }
 }
 
@@ -235,6 +236,7 @@ pub(crate) fn overlay() -> OverlayData {
         axial_strain_pct: eps,
         before_label: "CL, best particle".into(),
         after_label: "CL + localisation, best particle".into(),
+        band_label: String::new(),
         observables: vec![
             OverlayObservable {
                 name: "stress ratio σa/σr".into(),
@@ -242,6 +244,7 @@ pub(crate) fn overlay() -> OverlayData {
                 recorded: recorded_r,
                 before: truth_r,
                 after: Some(after_r),
+                before_band: None,
             },
             OverlayObservable {
                 name: "volumetric strain εv".into(),
@@ -249,6 +252,7 @@ pub(crate) fn overlay() -> OverlayData {
                 recorded: recorded_v,
                 before: truth_v,
                 after: Some(after_v),
+                before_band: None,
             },
         ],
         flagged_ranges_pct: vec![(4.3, 8.5)],

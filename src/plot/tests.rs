@@ -423,3 +423,28 @@ fn a_single_parameter_run_draws_every_figure() {
         assert!(ink > 0.01, "{}: {:.1} % ink", fig.file_stem, 100.0 * ink);
     }
 }
+
+#[test]
+fn the_per_step_figures_mark_where_a_later_test_starts() {
+    let mut runs = fixture::two_runs();
+    let plain = figures::filter_health(&runs, Format::Svg).unwrap();
+    assert!(!std::str::from_utf8(&plain)
+        .unwrap()
+        .contains("toyoura_0.5MPa"));
+    runs[0].test_starts = vec![(40, "toyoura_0.5MPa".into())];
+    for (what, svg) in [
+        (
+            "health",
+            figures::filter_health(&runs, Format::Svg).unwrap(),
+        ),
+        (
+            "evolution",
+            figures::parameter_evolution(&runs, Format::Svg).unwrap(),
+        ),
+    ] {
+        assert_svg(&svg, &[" toyoura_0.5MPa"], what);
+    }
+    let png = figures::filter_health(&runs, Format::Png).unwrap();
+    keep("filter_health_joint.png", &png);
+    assert_png_has_plot(&png, 1, "filter health, joint");
+}

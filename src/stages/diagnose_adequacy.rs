@@ -112,7 +112,7 @@ pub fn check(
     noise: &FrozenNoise,
     (records, manifests): (Vec<iterations::PassRecord>, Vec<manifest::Manifest>),
 ) -> Result<Adequacy> {
-    let last = cfg.config.experiment.steps;
+    let last = cfg.program.steps();
     let threshold = cfg.config.diagnose.refine_improvement;
     let (pooled_ess, last_shift) = if records.is_empty() {
         (base.ess(), None)

@@ -14,7 +14,7 @@ use super::sample;
 use super::setup;
 use crate::config::{NoiseKind, Observable, Resolved};
 use crate::diagnose::ensemble::Ensemble;
-use crate::diagnose::layout::TestLayout;
+use crate::diagnose::layout::{Segment, TestLayout};
 use crate::diagnose::model::DiagnosableModel;
 use crate::diagnose::noise::FrozenNoise;
 use crate::diagnose::procedure::{diagnose, DiagnoseOptions, Diagnosis};
@@ -84,7 +84,7 @@ impl DiagnosableModel for DemModel<'_> {
             setup::law(cfg),
             setup::moment_mode(cfg),
             &super::diagnose_extension::micro_params(cfg, &names, &values),
-            cfg.config.experiment.steps,
+            cfg.program.steps(),
         )
         .map_err(|e| DiagnoseError::Model(e.to_string()))?;
         if let Some((t, reason)) = run.failure {
@@ -98,24 +98,43 @@ impl DiagnosableModel for DemModel<'_> {
     }
 }
 
-/// The test of the configuration's experiment as the diagnosis lays it out.
+/// The tests of the configuration's loading program as the diagnosis lays them out: one
+/// segment per test (`experiment`, then `experiment.joint`'s in label order).
 pub fn layout(cfg: &Resolved) -> TestLayout {
-    let e = &cfg.config.experiment;
-    TestLayout::single(e.confining_stress_pa, e.axial_strain_per_step, e.steps)
+    let joint = cfg.program.is_joint();
+    TestLayout {
+        segments: cfg
+            .program
+            .tests
+            .iter()
+            .map(|t| Segment {
+                label: if joint {
+                    format!("{} ({:.2} MPa)", t.label, t.confining_stress_pa / 1e6)
+                } else {
+                    format!("{:.2} MPa", t.confining_stress_pa / 1e6)
+                },
+                confining_pa: t.confining_stress_pa,
+                axial_strain_step: t.axial_strain_per_step,
+                n_steps: t.steps,
+            })
+            .collect(),
+    }
 }
 
-/// The recording as rows x [stress ratio, eps_v].
+/// The recording as rows x [stress ratio, eps_v], every test's one after another.
 pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
     let r = &cfg.recording;
-    (0..cfg.config.experiment.steps)
+    (0..cfg.program.steps())
         .map(|t| vec![r.stress_ratio[t], r.volumetric_strain[t]])
         .collect()
 }
 
-/// `true` for the rows of `experiment.masked_steps`.
+/// `true` for the rows left out of the likelihood (every test's `masked_steps`, and the
+/// steps before a late-starting recording's first point).
 pub fn masked(cfg: &Resolved) -> Vec<bool> {
-    let e = &cfg.config.experiment;
-    (1..=e.steps).map(|t| e.masked_steps.contains(&t)).collect()
+    (1..=cfg.program.steps())
+        .map(|t| cfg.program.is_masked(t))
+        .collect()
 }
 
 /// The filter's noise as the diagnosis freezes it: one standard deviation per observable,
@@ -145,29 +164,45 @@ pub fn frozen_noise(cfg: &Resolved) -> Result<FrozenNoise> {
             0.0
         }
     };
-    let sd = |col: usize, key: &str, t: &crate::config::NoiseTerm| -> Result<f64> {
-        let measurement = match t.kind {
-            NoiseKind::Absolute => t.value,
-            NoiseKind::RelativeToMax => {
-                t.value * obs.iter().map(|r| r[col].abs()).fold(0.0, f64::max)
-            }
-            NoiseKind::RelativeToMeasurement => {
-                return Err(cfg.key_error(
-                    key,
-                    "diagnose needs a noise that does not change with the step: absolute or relative_to_max",
-                ))
-            }
+    // One frozen noise for every test: each test's, relative to its own maximum.
+    let mut per_test = Vec::new();
+    for (i, test) in cfg.program.tests.iter().enumerate() {
+        let n = cfg.test_noise(i);
+        let rows = &obs[test.first_step - 1..test.first_step - 1 + test.steps];
+        let key = |o: &str| format!("{}.{o}", cfg.test_noise_key(i));
+        let sd = |col: usize, o: &str, t: &crate::config::NoiseTerm| -> Result<f64> {
+            let measurement = match t.kind {
+                NoiseKind::Absolute => t.value,
+                NoiseKind::RelativeToMax => {
+                    t.value * rows.iter().map(|r| r[col].abs()).fold(0.0, f64::max)
+                }
+                NoiseKind::RelativeToMeasurement => {
+                    return Err(cfg.key_error(
+                        &key(o),
+                        "diagnose needs a noise that does not change with the step: absolute or relative_to_max",
+                    ))
+                }
+            };
+            Ok(measurement.hypot(model_error(t)))
         };
-        Ok(measurement.hypot(model_error(t)))
-    };
-    let noise = FrozenNoise {
-        ratio_sd: sd(0, "filter.noise.stress_ratio", &f.noise.stress_ratio)?,
-        eps_v_sd: sd(
-            1,
-            "filter.noise.volumetric_strain",
-            &f.noise.volumetric_strain,
-        )?,
-    };
+        per_test.push((
+            &test.label,
+            FrozenNoise {
+                ratio_sd: sd(0, "stress_ratio", &n.stress_ratio)?,
+                eps_v_sd: sd(1, "volumetric_strain", &n.volumetric_strain)?,
+            },
+        ));
+    }
+    let (first_label, noise) = per_test[0];
+    if let Some((label, other)) = per_test.iter().find(|(_, n)| {
+        let differs = |a: f64, b: f64| (a - b).abs() > 1e-12 * a.abs().max(b.abs());
+        differs(n.ratio_sd, noise.ratio_sd) || differs(n.eps_v_sd, noise.eps_v_sd)
+    }) {
+        return Err(Error::input(format!(
+            "diagnose freezes one noise for every test, and test {label}'s (sd {} in stress ratio, {} in eps_v) differs from test {first_label}'s ({}, {}); give the tests the same noise (an absolute one, or experiment.joint.<label>.noise) to diagnose this calibration",
+            other.ratio_sd, other.eps_v_sd, noise.ratio_sd, noise.eps_v_sd
+        )));
+    }
     noise
         .validate()
         .map_err(|e| cfg.key_error("filter.noise", &e.to_string()))?;
@@ -187,7 +222,7 @@ pub fn stored_histories(
     n_particles: usize,
 ) -> Result<(Vec<Option<History>>, Vec<Failure>)> {
     let ckey = dem_steps::compact_key(cfg, grains)?;
-    let steps = cfg.config.experiment.steps;
+    let steps = cfg.program.steps();
     let mut rows: Vec<Option<History>> = vec![Some(Vec::with_capacity(steps)); n_particles];
     let mut failed = Vec::new();
     for t in 1..=steps {
@@ -309,8 +344,12 @@ fn pooled_ensemble(
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DemDiagnosis {
     pub grains: usize,
+    /// The recording (of a joint calibration: every test's, joined by ` + `).
     pub recording: String,
-    /// Rows left out of the likelihood (1-based loading steps).
+    /// The tests diagnosed, one segment each, at their loading steps in the sequence.
+    #[serde(default)]
+    pub tests: Vec<crate::experiment::TestSegment>,
+    /// Rows left out of the likelihood (1-based loading steps of the sequence).
     pub masked_steps: Vec<usize>,
     pub noise: FrozenNoise,
     pub particles: usize,
@@ -348,7 +387,7 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let noise = frozen_noise(cfg)?;
     // Every pass's files, read once: the pooled ensemble and the adequacy check use them.
     let (records, manifests) =
-        super::iterations::read_calibration(cfg, grains, cfg.config.experiment.steps)?;
+        super::iterations::read_calibration(cfg, grains, cfg.program.steps())?;
     let (ensemble, failed) = stored_ensemble(cfg, grains, &noise, (&records, &manifests))?;
     let names = ensemble.param_names.clone();
     let model = DemModel {
@@ -448,15 +487,30 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let mut predictions = Vec::new();
     for (label, e) in &cfg.config.diagnose.predict {
         let other = cfg.with_experiment(&format!("diagnose.predict.{label}"), e)?;
+        // The prediction's residuals at its own test's noise (`diagnose.predict.<label>.noise`,
+        // else the filter's; relative to its own recording's maximum).
+        let other_noise = frozen_noise(&other)?;
         predictions.push(diagnose_predict::predict(
-            cfg, &other, label, grains, &d, &noise,
+            cfg,
+            &other,
+            label,
+            grains,
+            &d,
+            &other_noise,
         )?);
     }
     Ok((
         DemDiagnosis {
             grains,
-            recording: cfg.config.experiment.recording.clone(),
-            masked_steps: cfg.config.experiment.masked_steps.clone(),
+            recording: cfg
+                .program
+                .tests
+                .iter()
+                .map(|t| t.recording.as_str())
+                .collect::<Vec<_>>()
+                .join(" + "),
+            tests: cfg.program.tests.clone(),
+            masked_steps: cfg.program.masked_steps.clone(),
             noise,
             particles,
             failed_particles: failed,
@@ -569,6 +623,20 @@ pub fn text(dd: &DemDiagnosis) -> String {
             p.rmse_sd_base[0],
             p.rmse_sd_base[1],
         ));
+        if let (Some(lo), Some(hi), Some(obs)) =
+            (p.base_lower.last(), p.base_upper.last(), p.observed.last())
+        {
+            out.push_str(&format!(
+                "  at the last step, 5-95 % of the base model's {} particles run: stress ratio [{:.3}, {:.3}] (recorded {:.3}), eps_v [{:.3}, {:.3}] % (recorded {:.3} %)\n",
+                p.base_particles,
+                lo[0],
+                hi[0],
+                obs[0],
+                100.0 * lo[1],
+                100.0 * hi[1],
+                100.0 * obs[1]
+            ));
+        }
         if let (Some(e), Some(r)) = (p.energy_extended, p.rmse_sd_extended) {
             out.push_str(&format!(
                 "  extended model: residual energy {e:.1} (RMSE {:.2} and {:.2} sd): the prediction {}\n",

@@ -228,7 +228,7 @@ impl PipelinePort<'_> {
         );
         let results = super::iterations::run(&sub, None, None)?;
         super::iterations::summary::write(&sub, &results)?;
-        let steps = sub.config.experiment.steps;
+        let steps = sub.program.steps();
         let passes = super::iterations::read_calibration(&sub, self.grains, steps)?;
         let (mut e, _failed) =
             diagnose_dem::stored_ensemble(&sub, self.grains, &self.noise, (&passes.0, &passes.1))?;

@@ -20,7 +20,8 @@ use std::path::{Path, PathBuf};
 
 /// Everything drawn for one diagnosis.
 pub struct DiagnosisFigures {
-    pub overlay: OverlayData,
+    /// One per test (segment) of the recording.
+    pub overlays: Vec<OverlayData>,
     pub maps: Vec<ResidualMap>,
     pub predictions: Vec<OverlayData>,
 }
@@ -29,14 +30,24 @@ fn column(h: &[Vec<f64>], c: usize, scale: f64) -> Vec<f64> {
     h.iter().map(|r| scale * r[c]).collect()
 }
 
-/// Rows of each regime of segment 0 from the map's edges (first rows of II, III, IV).
-fn regime_rows(map: &MismatchMap, n_rows: usize) -> Vec<(Regime, std::ops::Range<usize>)> {
-    let e = map.edges.first().copied().unwrap_or([n_rows; 3]);
-    let bounds = [0, e[0], e[1], e[2], n_rows];
+/// Rows (global) of each regime of segment `seg`, whose rows are `rows`, from the map's edges
+/// (first rows of II, III, IV).
+fn regime_rows(
+    map: &MismatchMap,
+    seg: usize,
+    rows: std::ops::Range<usize>,
+) -> Vec<(Regime, std::ops::Range<usize>)> {
+    let e = map.edges.get(seg).copied().unwrap_or([rows.end; 3]);
+    let bounds = [rows.start, e[0], e[1], e[2], rows.end];
     Regime::ALL
         .iter()
         .enumerate()
-        .map(|(k, r)| (*r, bounds[k].min(n_rows)..bounds[k + 1].min(n_rows)))
+        .map(|(k, r)| {
+            (
+                *r,
+                bounds[k].clamp(rows.start, rows.end)..bounds[k + 1].clamp(rows.start, rows.end),
+            )
+        })
         .collect()
 }
 
@@ -45,14 +56,14 @@ fn regime_rows(map: &MismatchMap, n_rows: usize) -> Vec<(Regime, std::ops::Range
 fn residual_map(
     title: &str,
     e: &Ensemble,
-    observed: &[Vec<f64>],
-    noise: &FrozenNoise,
-    map: &MismatchMap,
+    (observed, noise): (&[Vec<f64>], &FrozenNoise),
+    (map, seg, rows): (&MismatchMap, usize, std::ops::Range<usize>),
     flag: bool,
 ) -> ResidualMap {
     let mean = e.mean_history();
     let z = noise.standardise(observed, &mean);
-    let regimes = regime_rows(map, observed.len());
+    let first = rows.start;
+    let regimes = regime_rows(map, seg, rows);
     let mut bias = vec![Vec::new(), Vec::new()];
     let mut flagged = vec![Vec::new(), Vec::new()];
     for (obs, (b, f)) in bias.iter_mut().zip(flagged.iter_mut()).enumerate() {
@@ -68,9 +79,12 @@ fn residual_map(
                 cells.iter().sum::<f64>() / cells.len() as f64
             });
             f.push(
-                flag && map
-                    .flagged()
-                    .any(|bl| bl.observable == obs && bl.start < rows.end && bl.end > rows.start),
+                flag && map.flagged().any(|bl| {
+                    bl.segment == seg
+                        && bl.observable == obs
+                        && bl.start < rows.end
+                        && bl.end > rows.start
+                }),
             );
         }
     }
@@ -79,28 +93,43 @@ fn residual_map(
         observables: vec!["stress ratio".into(), "eps_v".into()],
         regimes: regimes
             .iter()
-            .map(|(r, rows)| format!("{} ({}-{})", r.label(), rows.start + 1, rows.end))
+            .map(|(r, rows)| {
+                format!(
+                    "{} ({}-{})",
+                    r.label(),
+                    rows.start - first + 1,
+                    rows.end - first
+                )
+            })
             .collect(),
         bias_sigma: bias,
         flagged: if flag { flagged } else { Vec::new() },
     }
 }
 
+/// A band about the base model's curve: its lower and upper rows, and what it is.
+type Band<'a> = (&'a [Vec<f64>], &'a [Vec<f64>], String);
+
 fn overlay(
     title: String,
     strain_step: f64,
     observed: &[Vec<f64>],
-    before: &[Vec<f64>],
+    (before, band): (&[Vec<f64>], Option<Band>),
     after: Option<Vec<Vec<f64>>>,
     after_label: String,
     flagged: Vec<(f64, f64)>,
 ) -> OverlayData {
     let n = observed.len();
+    let band_of = |c: usize, scale: f64| {
+        band.as_ref()
+            .map(|(lo, hi, _)| (column(lo, c, scale), column(hi, c, scale)))
+    };
     OverlayData {
         title,
         axial_strain_pct: (1..=n).map(|k| 100.0 * k as f64 * strain_step).collect(),
         before_label: "DEM (base)".into(),
         after_label,
+        band_label: band.as_ref().map(|b| b.2.clone()).unwrap_or_default(),
         observables: vec![
             OverlayObservable {
                 name: "stress ratio".into(),
@@ -108,6 +137,7 @@ fn overlay(
                 recorded: column(observed, 0, 1.0),
                 before: column(before, 0, 1.0),
                 after: after.as_ref().map(|h| column(h, 0, 1.0)),
+                before_band: band_of(0, 1.0),
             },
             OverlayObservable {
                 name: "volumetric strain".into(),
@@ -115,6 +145,7 @@ fn overlay(
                 recorded: column(observed, 1, 100.0),
                 before: column(before, 1, 100.0),
                 after: after.as_ref().map(|h| column(h, 1, 100.0)),
+                before_band: band_of(1, 100.0),
             },
         ],
         flagged_ranges_pct: flagged,
@@ -126,6 +157,7 @@ fn rows(h: &[[f64; 2]]) -> Vec<Vec<f64>> {
 }
 
 fn prediction_overlay(p: &Prediction, added: &[String]) -> OverlayData {
+    let (lower, upper) = (rows(&p.base_lower), rows(&p.base_upper));
     overlay(
         format!(
             "prediction of {} ({:.2} MPa)",
@@ -134,7 +166,16 @@ fn prediction_overlay(p: &Prediction, added: &[String]) -> OverlayData {
         ),
         p.axial_strain_per_step,
         &rows(&p.observed),
-        &rows(&p.base),
+        (
+            &rows(&p.base),
+            (p.base_lower.len() == p.base.len()).then(|| {
+                (
+                    &lower[..],
+                    &upper[..],
+                    format!("5-95 % of its {} particles run", p.base_particles),
+                )
+            }),
+        ),
         p.extended.as_deref().map(rows),
         format!("DEM + {}", added.join(" + ")),
         Vec::new(),
@@ -149,42 +190,69 @@ pub fn build(
     observed: &[Vec<f64>],
 ) -> Option<DiagnosisFigures> {
     let map = d.rounds.first()?.map.clone()?;
-    let seg = layout.segments.first()?;
-    let step = seg.axial_strain_step;
-    let flagged: Vec<(f64, f64)> = map
-        .flagged()
-        .map(|b| (100.0 * b.start as f64 * step, 100.0 * b.end as f64 * step))
-        .collect();
     let extended = !d.added.is_empty();
     let after_label = format!("DEM + {}", d.added.join(" + "));
-    let mut maps = vec![residual_map(
-        "before: DEM (base)",
-        &d.base,
-        observed,
-        &dd.noise,
-        &map,
-        true,
-    )];
-    if extended {
-        maps.push(residual_map(
-            &format!("after: {after_label}"),
-            &d.final_ensemble,
-            observed,
-            &dd.noise,
-            &map,
-            false,
+    let base_mean = d.base.mean_history();
+    let ext_mean = extended.then(|| d.final_ensemble.mean_history());
+    let joint = layout.segments.len() > 1;
+    let (mut overlays, mut maps) = (Vec::new(), Vec::new());
+    for (s, seg) in layout.segments.iter().enumerate() {
+        let rows = layout.rows_of(s);
+        if rows.end > observed.len() {
+            return None;
+        }
+        let step = seg.axial_strain_step;
+        // Flagged blocks of this segment, at their strains within it.
+        let flagged: Vec<(f64, f64)> = map
+            .flagged()
+            .filter(|b| b.segment == s)
+            .map(|b| {
+                (
+                    100.0 * (b.start - rows.start) as f64 * step,
+                    100.0 * (b.end - rows.start) as f64 * step,
+                )
+            })
+            .collect();
+        let recording = dd
+            .tests
+            .get(s)
+            .map(|t| t.recording.as_str())
+            .unwrap_or(&dd.recording);
+        overlays.push(overlay(
+            format!("{recording} ({})", seg.label),
+            step,
+            &observed[rows.clone()],
+            (&base_mean[rows.clone()], None),
+            ext_mean.as_ref().map(|m| m[rows.clone()].to_vec()),
+            after_label.clone(),
+            flagged,
         ));
+        let of = |what: String| {
+            if joint {
+                format!("{what}, {}", seg.label)
+            } else {
+                what
+            }
+        };
+        maps.push(residual_map(
+            &of("before: DEM (base)".into()),
+            &d.base,
+            (observed, &dd.noise),
+            (&map, s, rows.clone()),
+            true,
+        ));
+        if extended {
+            maps.push(residual_map(
+                &of(format!("after: {after_label}")),
+                &d.final_ensemble,
+                (observed, &dd.noise),
+                (&map, s, rows),
+                false,
+            ));
+        }
     }
     Some(DiagnosisFigures {
-        overlay: overlay(
-            format!("{} ({})", dd.recording, seg.label),
-            step,
-            observed,
-            &d.base.mean_history(),
-            extended.then(|| d.final_ensemble.mean_history()),
-            after_label,
-            flagged,
-        ),
+        overlays,
         maps,
         predictions: dd
             .predictions
@@ -199,11 +267,18 @@ pub fn write(dir: &Path, f: &DiagnosisFigures) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     let mut items: Vec<(String, std::result::Result<Vec<u8>, _>, Format)> = Vec::new();
     for format in [Format::Png, Format::Svg] {
-        items.push((
-            "overlay".into(),
-            figures::diagnose_overlay(&f.overlay, format),
-            format,
-        ));
+        // `overlay` for the first test, `overlay_<k>` for the later tests of a joint one.
+        for (k, o) in f.overlays.iter().enumerate() {
+            items.push((
+                if k == 0 {
+                    "overlay".into()
+                } else {
+                    format!("overlay_{k}")
+                },
+                figures::diagnose_overlay(o, format),
+                format,
+            ));
+        }
         items.push((
             "residual_maps".into(),
             figures::residual_maps(&f.maps, format),
@@ -242,9 +317,9 @@ pub fn report_section(dd: &DemDiagnosis, f: Option<DiagnosisFigures>) -> Diagnos
             ),
         });
     }
-    let (overlay, residual_maps) = match f {
-        Some(f) => (Some(f.overlay), f.maps),
-        None => (None, Vec::new()),
+    let (overlays, residual_maps) = match f {
+        Some(f) => (f.overlays, f.maps),
+        None => (Vec::new(), Vec::new()),
     };
     DiagnosisReport {
         verdict: format!("{}: {}", r.verdict.as_str(), r.summary),
@@ -268,7 +343,7 @@ pub fn report_section(dd: &DemDiagnosis, f: Option<DiagnosisFigures>) -> Diagnos
             })
             .collect(),
         ln_bayes_factor: r.ln_bayes_factor,
-        overlay,
+        overlays,
         residual_maps,
     }
 }

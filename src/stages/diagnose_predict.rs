@@ -48,6 +48,15 @@ pub struct Prediction {
     pub observed: Vec<[f64; 2]>,
     pub base: Vec<[f64; 2]>,
     pub extended: Option<Vec<[f64; 2]>>,
+    /// The base model's band, rows x [stress ratio, eps_v]: the 5 % and 95 % weighted
+    /// quantiles of the particles run (their posterior weights renormalised over them).
+    #[serde(default)]
+    pub base_lower: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub base_upper: Vec<[f64; 2]>,
+    /// The base model's particles whose runs make the mean and the band.
+    #[serde(default)]
+    pub base_particles: usize,
 }
 
 /// Particle indices of the `k` largest of `weights` that are positive.
@@ -247,6 +256,22 @@ fn dem_runs(
     Ok(runs)
 }
 
+/// The weighted `q`-quantile of `members` (history, weight) per row and observable, the
+/// weights renormalised over them.
+fn weighted_quantiles(members: &[(Vec<[f64; 2]>, f64)], rows: usize, q: f64) -> Vec<[f64; 2]> {
+    let total: f64 = members.iter().map(|(_, w)| w).sum();
+    let w: Vec<f64> = members.iter().map(|(_, x)| x / total).collect();
+    (0..rows)
+        .map(|t| {
+            let at = |k: usize| {
+                let xs: Vec<f64> = members.iter().map(|(h, _)| h[t][k]).collect();
+                crate::diagnose::stats::weighted_quantile(&xs, &w, q)
+            };
+            [at(0), at(1)]
+        })
+        .collect()
+}
+
 /// Weighted mean of `members` (history, weight), renormalised over them.
 fn weighted_mean(members: &[(Vec<[f64; 2]>, f64)], rows: usize) -> Option<Vec<[f64; 2]>> {
     let total: f64 = members.iter().map(|(_, w)| w).sum();
@@ -349,6 +374,10 @@ pub fn predict(
         ))
     })?;
     let (energy_base, rmse_sd_base, cells) = misfit(&observed, &base, &masked, noise);
+    let (base_lower, base_upper) = (
+        weighted_quantiles(&base_members, e.steps, 0.05),
+        weighted_quantiles(&base_members, e.steps, 0.95),
+    );
     let mut extended = None;
     if model_level {
         extended = extended_dem_prediction(cfg, other, grains, label, d)?;
@@ -393,6 +422,9 @@ pub fn predict(
         observed,
         base,
         extended,
+        base_lower,
+        base_upper,
+        base_particles: base_members.len(),
     })
 }
 

@@ -367,6 +367,13 @@ pub fn read_run(cfg: &Resolved, grains: usize, density_steps: &[u32]) -> Result<
         snapshots,
         fit,
         iterations: None,
+        test_starts: cfg
+            .program
+            .tests
+            .iter()
+            .skip(1)
+            .map(|t| (t.first_step as u32, t.label.clone()))
+            .collect(),
     };
     let prior = setup::prior(cfg)?;
     let lw: Vec<f64> = last_weights.iter().map(|w| w.ln()).collect();

@@ -149,7 +149,7 @@ fn pruning_inputs(cfg: &Resolved) -> String {
             &[
                 "pruning",
                 &json(p),
-                &json(&(&f.observables, &f.noise)),
+                &noise_inputs(cfg, json(&(&f.observables, &f.noise))),
                 &json(&cfg.config.experiment.masked_steps),
                 &cfg.recording.sha256,
             ],
@@ -166,6 +166,15 @@ pub fn compact_key(cfg: &Resolved, packing_inputs: &str) -> String {
         &json(&cfg.config.dem),
         &json(&cfg.config.experiment.confining_stress_pa),
     ])
+}
+
+/// `filter_noise` (the filter's noise as a stage key has it), with `experiment.noise` after
+/// it when given; a joint test's own noise enters with the joint tests ([`hash_with_joint`]).
+pub(crate) fn noise_inputs(cfg: &Resolved, filter_noise: String) -> String {
+    match &cfg.config.experiment.noise {
+        None => filter_noise,
+        Some(n) => format!("{filter_noise}+{}", json(n)),
+    }
 }
 
 /// [`hash`] of `parts`, and of the joint tests of a joint calibration (their loading,
@@ -206,7 +215,7 @@ pub fn filter_key(cfg: &Resolved, compact_key: &str, step: usize) -> String {
             "filter",
             compact_key,
             &json(&(e.axial_strain_per_step, e.confining_stress_pa)),
-            &json(&(&f.observables, &f.noise, f.ess_target)),
+            &noise_inputs(cfg, json(&(&f.observables, &f.noise, f.ess_target))),
             &json(&e.masked_steps),
             &cfg.recording.sha256,
             &step.to_string(),

@@ -183,9 +183,15 @@ pub fn sampler(cfg: &Resolved) -> SamplerKind {
     }
 }
 
-/// The noise model over `filter.observables`, frozen for every model compared.
-pub fn noise_model(cfg: &Resolved) -> Result<NoiseModel> {
-    let n = &cfg.config.filter.noise;
+/// The noise model over `filter.observables` of each test of the loading program (one for
+/// a single test): `filter.noise`, with a test's own `noise` terms in place.
+pub fn noise_model(cfg: &Resolved) -> Result<Vec<NoiseModel>> {
+    (0..cfg.program.tests.len())
+        .map(|i| noise_model_of(cfg, &cfg.test_noise(i), &cfg.test_noise_key(i)))
+        .collect()
+}
+
+fn noise_model_of(cfg: &Resolved, n: &crate::config::Noise, key: &str) -> Result<NoiseModel> {
     let observables = cfg
         .config
         .filter
@@ -214,16 +220,17 @@ pub fn noise_model(cfg: &Resolved) -> Result<NoiseModel> {
     };
     model
         .validate()
-        .map_err(|e| cfg.key_error("filter.noise", &e.to_string()))?;
+        .map_err(|e| cfg.key_error(key, &e.to_string()))?;
     Ok(model)
 }
 
-/// The noise covariance of `noise` at 0-based row `row` of the recording's `observed` rows,
-/// taken within the rows of that row's test: a noise relative to a maximum is relative to
-/// its own test's in a joint calibration.
+/// The noise covariance at 0-based row `row` of the recording's `observed` rows, under the
+/// noise of that row's test (`noise`: [`noise_model`]'s, one per test), taken within the
+/// rows of that test: a noise relative to a maximum is relative to its own test's in a
+/// joint calibration.
 pub fn covariance_at(
     cfg: &Resolved,
-    noise: &NoiseModel,
+    noise: &[NoiseModel],
     observed: &[Vec<f64>],
     row: usize,
 ) -> std::result::Result<crate::filter::Covariance, crate::filter::FilterError> {
@@ -236,7 +243,11 @@ pub fn covariance_at(
             observed.len()
         ))
     })?;
-    noise.covariance(within, local)
+    let test = cfg.program.test_index_of(row + 1);
+    let model = noise.get(test).ok_or_else(|| {
+        crate::filter::FilterError::InvalidInput(format!("no noise model for test {test}"))
+    })?;
+    model.covariance(within, local)
 }
 
 /// The recording's observables of `filter.observables`, one row per loading step.

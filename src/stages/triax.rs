@@ -94,7 +94,10 @@ pub fn read_packing(path: &Path) -> Result<Packing> {
     yade_text::parse(&text, &path.display().to_string()).map_err(Error::input)
 }
 
-/// Run compaction and `steps` loading steps; a failure ends the run but keeps what was done.
+/// Run compaction and `steps` loading steps of the configuration's loading program; a
+/// failure ends the run but keeps what was done. In a joint calibration the steps run on
+/// through the later tests, each compacted afresh from the packing at its own stress (as the
+/// stages do); `compaction`, `density_scaling` and `inertial_number` are the first test's.
 pub fn run(
     cfg: &Resolved,
     packing: &Packing,
@@ -103,18 +106,11 @@ pub fn run(
     params: &MicroParams,
     steps: usize,
 ) -> Result<TriaxRun> {
-    let mut sim = setup::simulation(cfg, packing, law, mode, params)
-        .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
-    let sigma = cfg.config.experiment.confining_stress_pa;
-    let density_scaling = setup::apply_density_band(cfg, &mut sim, sigma)
-        .map_err(|e| Error::failed(format!("density scaling: {e}")))?;
-    let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
-    let inertial_number = triaxial::inertial_number(&sim, rates.axial_per_s, sigma);
+    let sigma = cfg.program.tests[0].confining_stress_pa;
     let t0 = Instant::now();
-    let compaction = triaxial::compact_isotropic(&mut sim, sigma, &rates, &tol)
-        .map_err(|e| Error::failed(format!("isotropic compaction failed: {e}")))?;
+    let (mut sim, compaction, density_scaling, inertial_number) =
+        compacted(cfg, packing, (law, mode), params, sigma)?;
     let compaction_wall_s = t0.elapsed().as_secs_f64();
-    triaxial::begin_shear(&mut sim, sigma, &rates, &tol);
     let mut out = TriaxRun {
         compaction,
         steps: Vec::new(),
@@ -128,10 +124,26 @@ pub fn run(
     if cohesive {
         out.bonds.push(sim.bond_count());
     }
-    let d_eps = cfg.config.experiment.axial_strain_per_step;
+    let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
     for t in 1..=steps {
         let t1 = Instant::now();
-        match triaxial::shear_increment(&mut sim, d_eps, sigma, &rates, &tol) {
+        if let Some(next) = cfg.program.starts_later_test(t) {
+            match compacted(cfg, packing, (law, mode), params, next.confining_stress_pa) {
+                Ok((s, ..)) => sim = s,
+                Err(e) => {
+                    out.failure = Some((t, format!("compaction of test {}: {e}", next.label)));
+                    break;
+                }
+            }
+        }
+        let test = cfg.program.test_of(t);
+        match triaxial::shear_increment(
+            &mut sim,
+            test.axial_strain_per_step,
+            test.confining_stress_pa,
+            &rates,
+            &tol,
+        ) {
             Ok(r) => {
                 out.steps.push((r, t1.elapsed().as_secs_f64()));
                 if cohesive {
@@ -145,6 +157,32 @@ pub fn run(
         }
     }
     Ok(out)
+}
+
+/// A simulation of `packing` compacted isotropically to `sigma` [Pa] and ready to shear,
+/// with its compaction record, density scaling and inertial number.
+fn compacted(
+    cfg: &Resolved,
+    packing: &Packing,
+    (law, mode): (LawKind, MomentMode),
+    params: &MicroParams,
+    sigma: f64,
+) -> Result<(
+    crate::dem::simulation::Simulation,
+    LoadingStepRecord,
+    f64,
+    f64,
+)> {
+    let mut sim = setup::simulation(cfg, packing, law, mode, params)
+        .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
+    let density_scaling = setup::apply_density_band(cfg, &mut sim, sigma)
+        .map_err(|e| Error::failed(format!("density scaling: {e}")))?;
+    let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
+    let inertial_number = triaxial::inertial_number(&sim, rates.axial_per_s, sigma);
+    let compaction = triaxial::compact_isotropic(&mut sim, sigma, &rates, &tol)
+        .map_err(|e| Error::failed(format!("isotropic compaction failed: {e}")))?;
+    triaxial::begin_shear(&mut sim, sigma, &rates, &tol);
+    Ok((sim, compaction, density_scaling, inertial_number))
 }
 
 /// The CSV of a run: a units line, a header, one row per loading step (fractions, compression positive).

@@ -234,6 +234,24 @@ impl Writer {
 
     /// Close, flush to disk and rename into place: readers see the old file or the new one,
     /// and the new one only once it is complete.
+    /// [`Writer::commit`], but a file already at the final name with the same bytes is kept
+    /// as it is (its modification time too), and the new one dropped: for a file recomputed
+    /// from other stage files on every resume, which must not look rewritten.
+    pub fn commit_unless_unchanged(mut self) -> Result<PathBuf> {
+        if let Some(f) = self.file.take() {
+            close_fully(&self.tmp, f)?;
+        }
+        if let (Ok(old), Ok(new)) = (std::fs::read(&self.dest), std::fs::read(&self.tmp)) {
+            if old == new {
+                std::fs::remove_file(&self.tmp).map_err(|e| {
+                    Error::failed(format!("{}: cannot remove: {e}", self.tmp.display()))
+                })?;
+                return Ok(self.dest.clone());
+            }
+        }
+        self.commit()
+    }
+
     pub fn commit(mut self) -> Result<PathBuf> {
         if let Some(f) = self.file.take() {
             close_fully(&self.tmp, f)?;
@@ -542,4 +560,42 @@ fn unreadable(path: &Path, e: &hdf5::Error) -> String {
 /// The first 12 hex digits of a hash, for messages.
 pub fn short(h: &str) -> &str {
     &h[..h.len().min(12)]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(inputs: &str) -> Header {
+        Header {
+            stage: "test".into(),
+            config_sha256: "c".repeat(64),
+            inputs_sha256: inputs.into(),
+            created_utc: "2026-12-12T00:00:00Z".into(),
+        }
+    }
+
+    #[test]
+    fn a_commit_of_unchanged_bytes_keeps_the_file_there() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("p.h5");
+        let write_with = |inputs: &str| {
+            let w = Writer::create(&f, &header(inputs)).unwrap();
+            w.root().u64_attr("grains", 7).unwrap();
+            w.commit_unless_unchanged().unwrap();
+        };
+        write_with("a");
+        let inode = std::fs::metadata(&f).unwrap().ino();
+        write_with("a");
+        assert_eq!(std::fs::metadata(&f).unwrap().ino(), inode, "rewritten");
+        assert_eq!(
+            dir.path().read_dir().unwrap().count(),
+            1,
+            "a temporary left"
+        );
+        write_with("b");
+        assert_ne!(std::fs::metadata(&f).unwrap().ino(), inode, "not replaced");
+        assert_eq!(Reader::open_any(&f).unwrap().header, header("b"));
+    }
 }

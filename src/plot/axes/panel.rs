@@ -245,6 +245,39 @@ impl<'a, DB: DrawingBackend> Panel<'a, DB> {
         self.line(&[lo, hi], &[y, y], style)
     }
 
+    /// A vertical reference line at data value `x`, with `label` beside its top (e.g.
+    /// where a later test of a joint calibration starts).
+    pub(crate) fn vline(
+        &mut self,
+        x: f64,
+        label: &str,
+        style: &SeriesStyle,
+    ) -> Result<(), PlotError> {
+        let (lo, hi) = (self.y_data(self.y.lo), self.y_data(self.y.hi));
+        self.line(&[x, x], &[lo, hi], style)?;
+        if let Some(px) = self.x.coord(x) {
+            let font = style::font(style::TICK_PX)
+                .into_text_style(self.chart.plotting_area())
+                .pos(Pos::new(HPos::Left, VPos::Top));
+            self.chart
+                .draw_series(std::iter::once(Text::new(
+                    format!(" {label}"),
+                    (px, self.y.hi),
+                    font,
+                )))
+                .map_err(backend_err)?;
+        }
+        Ok(())
+    }
+
+    fn y_data(&self, p: f64) -> f64 {
+        if self.y.log10 {
+            10f64.powf(p)
+        } else {
+            p
+        }
+    }
+
     fn x_data(&self, p: f64) -> f64 {
         if self.x.log10 {
             10f64.powf(p)

@@ -138,6 +138,9 @@ pub struct RunData {
     pub fit: Option<FitCurves>,
     /// The passes of an iterative calibration, when it has run more than one.
     pub iterations: Option<IterationData>,
+    /// Where each test after the first of a joint calibration starts: its first loading
+    /// step and its label, marked on the per-step figures (empty: one test).
+    pub test_starts: Vec<(u32, String)>,
 }
 
 /// One pass of an iterative calibration.
@@ -196,6 +199,9 @@ pub struct OverlayData {
     pub before_label: String,
     /// Legend label of the extended model's best fit.
     pub after_label: String,
+    /// What the band about the base model's curve is, e.g. "5-95 % of 8 particles run"
+    /// (used when an observable has `before_band`).
+    pub band_label: String,
     /// One panel per observable.
     pub observables: Vec<OverlayObservable>,
     /// Axial-strain ranges [%] the diagnosis flagged, shaded in every panel.
@@ -215,6 +221,8 @@ pub struct OverlayObservable {
     pub before: Vec<f64>,
     /// The extended model's prediction, when a recalibration was run.
     pub after: Option<Vec<f64>>,
+    /// A band about the base model's curve (lower, upper), e.g. a prediction's 5-95 %.
+    pub before_band: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// The residual map: signed mean bias (simulation minus recording) in noise units for each
@@ -375,6 +383,10 @@ impl OverlayData {
             check_len(&fig, &format!("{} before", o.name), o.before.len(), n)?;
             if let Some(a) = &o.after {
                 check_len(&fig, &format!("{} after", o.name), a.len(), n)?;
+            }
+            if let Some((lo, hi)) = &o.before_band {
+                check_len(&fig, &format!("{} band, lower", o.name), lo.len(), n)?;
+                check_len(&fig, &format!("{} band, upper", o.name), hi.len(), n)?;
             }
         }
         Ok(())

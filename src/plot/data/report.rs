@@ -115,8 +115,8 @@ pub struct DiagnosisReport {
     pub candidates: Vec<CandidateScore>,
     /// ln Bayes factor of the extended model over the base model, when recalibrated.
     pub ln_bayes_factor: Option<f64>,
-    /// Before/after overlay.
-    pub overlay: Option<OverlayData>,
+    /// Before/after overlays, one per test of the recording.
+    pub overlays: Vec<OverlayData>,
     /// Residual maps (before, and after when recalibrated).
     pub residual_maps: Vec<ResidualMap>,
 }

@@ -12,6 +12,9 @@ use crate::plot::render::{backend_err, Figure};
 use crate::plot::style::{self, Dash, Marker, SeriesStyle, GREY, PALETTE, RECORDING};
 use crate::plot::PlotError;
 
+/// Opacity of a prediction's band.
+const BAND_ALPHA: f64 = 0.2;
+
 const WIDTH: u32 = 1500;
 const PANEL_H: u32 = 560;
 const FLAG_COLOR: RGBColor = PALETTE[2];
@@ -60,6 +63,13 @@ impl<'a> Overlay<'a> {
             Entry::marker("recording", recording_style()),
             Entry::line(data.before_label.clone(), before_style()),
         ];
+        if data.observables.iter().any(|o| o.before_band.is_some()) {
+            legend.push(Entry::band(
+                format!("{}, {}", data.before_label, data.band_label),
+                PALETTE[4],
+                BAND_ALPHA,
+            ));
+        }
         if data.observables.iter().any(|o| o.after.is_some()) {
             legend.push(Entry::line(data.after_label.clone(), after_style()));
         }
@@ -93,11 +103,24 @@ impl Figure for Overlay<'_> {
         for (obs, area) in d.observables.iter().zip(&areas) {
             let x = Axis::fit("axial strain εa [%]", eps, false, None).including(0.0);
             let after: &[f64] = obs.after.as_deref().unwrap_or(&[]);
-            let values = obs.recorded.iter().chain(&obs.before).chain(after);
+            let (lo, hi): (&[f64], &[f64]) = match &obs.before_band {
+                Some((l, h)) => (l, h),
+                None => (&[], &[]),
+            };
+            let values = obs
+                .recorded
+                .iter()
+                .chain(&obs.before)
+                .chain(after)
+                .chain(lo)
+                .chain(hi);
             let y = Axis::fit(quantity_label(&obs.name, &obs.unit), values, false, None);
             let mut panel = Panel::new(area, Some(&obs.name), x, y, PanelLayout::default())?;
             for &(a, b) in &d.flagged_ranges_pct {
                 panel.vspan(a, b, FLAG_COLOR, FLAG_ALPHA)?;
+            }
+            if obs.before_band.is_some() {
+                panel.band(eps, lo, hi, PALETTE[4], BAND_ALPHA)?;
             }
             panel.line(eps, &obs.before, &before_style())?;
             if let Some(a) = &obs.after {

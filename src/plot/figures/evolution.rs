@@ -127,6 +127,10 @@ impl Evolution<'_> {
         for (i, steps, mean, _, _) in &series {
             panel.line(steps, mean, &SeriesStyle::nth(*i))?;
         }
+        // Where a later test of a joint calibration starts.
+        for (step, label) in self.runs.first().map_or(&[][..], |r| &r.test_starts[..]) {
+            panel.vline(*step as f64 - 0.5, label, &super::health::reference_style())?;
+        }
         Ok(())
     }
 }

@@ -113,7 +113,8 @@ fn style(i: usize) -> SeriesStyle {
 }
 
 /// Grey dotted line of the ensemble size N (the ESS's upper limit).
-fn reference_style() -> SeriesStyle {
+/// A dotted grey reference line (the ensemble size, where a later test starts).
+pub(crate) fn reference_style() -> SeriesStyle {
     SeriesStyle {
         dash: crate::plot::style::Dash::Dotted,
         ..SeriesStyle::solid(GREY, 2)
@@ -207,6 +208,9 @@ impl Figure for Health<'_> {
             }
             for (i, (xs, ys)) in series.iter().enumerate() {
                 panel.line(xs, ys, &style(i))?;
+            }
+            for (step, label) in self.runs.first().map_or(&[][..], |r| &r.test_starts[..]) {
+                panel.vline(*step as f64 - 0.5, label, &reference_style())?;
             }
         }
         Ok(())

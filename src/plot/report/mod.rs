@@ -270,9 +270,13 @@ fn diagnosis_section(d: &DiagnosisReport) -> String {
             fixed(bf, 2)
         ));
     }
-    if let Some(o) = &d.overlay {
+    for (k, o) in d.overlays.iter().enumerate() {
         out.push_str(&figure_html(&NamedFigure {
-            file_stem: "diagnose_overlay".into(),
+            file_stem: if k == 0 {
+                "diagnose_overlay".into()
+            } else {
+                format!("diagnose_overlay_{k}")
+            },
             title: format!("Diagnosis: {}", o.title),
             result: figures::diagnose_overlay(o, Format::Png),
         }));

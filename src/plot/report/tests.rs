@@ -113,7 +113,7 @@ fn report() -> ReportData {
                 },
             ],
             ln_bayes_factor: Some(12.3456),
-            overlay: Some(fixture::overlay()),
+            overlays: vec![fixture::overlay()],
             residual_maps: fixture::residual_maps(),
         }),
     }

@@ -169,8 +169,11 @@ pub fn read_pass(cfg: &Resolved, grains: usize, last: usize) -> Result<PassRecor
     let key = layout::hash(&[
         "pass",
         &dem_steps::step_key(cfg, &ckey, last),
-        &serde_json::to_string(&(&cfg.config.filter.observables, &cfg.config.filter.noise))
-            .unwrap_or_default(),
+        &layout::noise_inputs(
+            cfg,
+            serde_json::to_string(&(&cfg.config.filter.observables, &cfg.config.filter.noise))
+                .unwrap_or_default(),
+        ),
         &serde_json::to_string(masked).unwrap_or_default(),
         &cfg.recording.sha256,
     ]);
@@ -468,5 +471,6 @@ pub fn write_posterior(
         "1",
         "tempering exponent of the weights each pass's proposal was fitted to (NaN: pass 1, the prior)",
     )?;
-    Ok((w.commit()?, post, beta))
+    // Recomputed on every resume from the passes' files: kept when nothing changed.
+    Ok((w.commit_unless_unchanged()?, post, beta))
 }

@@ -15,7 +15,7 @@ pub fn to_json(cfg: &Resolved, results: &[CalibrationResult]) -> Value {
         "recording": cfg.config.experiment.recording,
         "contact_law": cfg.config.dem.contact_law,
         "moment_law": cfg.config.dem.moment_law,
-        "noise": cfg.config.filter.noise,
+        "noise": cfg.test_noise(0),
         "masked_steps": cfg.program.masked_steps,
         "calibrations": calibrations,
     })
@@ -76,10 +76,12 @@ fn one(cfg: &Resolved, c: &CalibrationResult) -> Value {
             .tests
             .iter()
             .zip(&c.best.rmse_per_test)
-            .map(|(t, (_, r))| {
+            .enumerate()
+            .map(|(i, (t, (_, r)))| {
                 json!({
                     "label": t.label,
                     "recording": t.recording,
+                    "noise": cfg.test_noise(i),
                     "confining_stress_pa": t.confining_stress_pa,
                     "axial_strain_per_step": t.axial_strain_per_step,
                     "loading_steps": [t.first_step, t.first_step + t.steps - 1],
