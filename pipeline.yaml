@@ -71,6 +71,9 @@ dem:
   cohesion_pa: 0.0                      # C of fragile bonds on the contacts at the end of the isotropic
                                         # compaction (YADE CohFrictMat, setCohesionNow): adhesion C min(R1,R2)^2
                                         # in tension and shear; 0: no bonds (the paper's model)
+  # initial_void_ratio: 0.62            # given: each specimen is first prepared from the packing to this e
+                                        # (friction reduction with its own material at 0.1 sigma_c; below the
+                                        # packing's e); absent: the packing as it is (the paper's model)
 
 priors:                                 # uniform | log_uniform on [lower, upper] (METHOD.md Table 1)
   log10_young_pa: {kind: uniform, lower: 7.0, upper: 11.0}
@@ -79,6 +82,7 @@ priors:                                 # uniform | log_uniform on [lower, upper
   rolling_strength: {kind: uniform, lower: 0.0, upper: 1.0}  # eta_m
   friction_deg: {kind: uniform, lower: 0.0, upper: 60.0}     # mu
   # cohesion_pa: {kind: uniform, lower: 0.0, upper: 5.0e6}   # given: C is calibrated (a sixth parameter)
+  # initial_void_ratio: {kind: uniform, lower: 0.58, upper: 0.65}  # given: e0 is calibrated (after C)
 
 filter:
   particles: 64                         # parameter samples, each a whole DEM simulation

@@ -282,6 +282,14 @@ pub struct Dem {
     /// paper's model. `priors.cohesion_pa` calibrates it instead.
     #[serde(skip_serializing_if = "is_zero")]
     pub cohesion_pa: f64,
+    /// Void ratio each specimen is prepared to from the packing before its isotropic
+    /// compaction, by the authors' friction reduction with the particle's own material at
+    /// the packing's preparation stress (0.1 x the first test's confining stress). Absent (the
+    /// default): the packing as it is, the paper's model. Friction reduction only densifies,
+    /// so it must lie below the packing's void ratio. `priors.initial_void_ratio`
+    /// calibrates it instead.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_void_ratio: Option<f64>,
 }
 
 /// Keeps a key that is off out of the serialised configuration, so that the input keys of
@@ -331,6 +339,7 @@ impl Default for Dem {
             preparation_friction_factor: 0.75,
             preparation_friction_deg: 29.0,
             cohesion_pa: 0.0,
+            initial_void_ratio: None,
         }
     }
 }
@@ -380,6 +389,11 @@ pub struct Priors {
     /// calibrated; given, a sixth parameter `cohesion_pa` of the ensemble.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cohesion_pa: Option<PriorBounds>,
+    /// e0: the void ratio each specimen is prepared to (`dem.initial_void_ratio`). Absent
+    /// (the default): not calibrated; given, a parameter `initial_void_ratio` of the
+    /// ensemble, after the cohesion.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub initial_void_ratio: Option<PriorBounds>,
 }
 
 impl Default for Priors {
@@ -391,6 +405,7 @@ impl Default for Priors {
             rolling_strength: PriorBounds::uniform(0.0, 1.0),
             friction_deg: PriorBounds::uniform(0.0, 60.0),
             cohesion_pa: None,
+            initial_void_ratio: None,
         }
     }
 }

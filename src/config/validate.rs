@@ -11,10 +11,7 @@ pub const MAX_PARTICLES: usize = 100_000;
 /// Most loading steps (the paper's recordings: 100); arrays of steps are allocated up front.
 pub const MAX_STEPS: usize = 100_000;
 
-/// The loosest void ratio friction reduction can compact a random sphere packing to is above
-/// random close packing: solid fraction 0.64 to 0.66 (e = 0.52 to 0.56) for gradings like the
-/// scaled Toyoura one. Below this bound the preparation can only end short of its target.
-pub const MIN_VOID_RATIO: f64 = 0.45;
+pub use crate::dem::params::MIN_VOID_RATIO;
 
 /// Bytes in words for messages: "3 GB", "512 MB".
 fn bytes_in_words(b: f64) -> String {
@@ -71,6 +68,27 @@ fn in_range(p: &mut Problems, key: &str, v: f64, lo: f64, hi: f64) {
         p.push((
             key.into(),
             format!("expected a value in [{lo}, {hi}], got {v}"),
+        ));
+    }
+}
+
+/// An initial void ratio at `key`: denser than random close packing is out of reach, and a
+/// packing demcal densifies ends at its target, which friction reduction cannot loosen.
+fn initial_void_ratio(p: &mut Problems, key: &str, e: f64, k: &Packings) {
+    if !(e.is_finite() && e >= MIN_VOID_RATIO) {
+        p.push((
+            key.into(),
+            format!("expected a void ratio of at least {MIN_VOID_RATIO}, got {e}"),
+        ));
+    } else if k.from_yade.is_none() && k.densify && e >= k.target_void_ratio {
+        p.push((
+            key.into(),
+            format!(
+                "expected a void ratio below the packing's, packings.target_void_ratio = {}, \
+                 got {e}: the preparation only densifies (raise packings.target_void_ratio \
+                 for a looser start)",
+                k.target_void_ratio
+            ),
         ));
     }
 }
@@ -296,7 +314,26 @@ pub fn check(c: &Config) -> Problems {
         ));
     }
 
+    if let Some(e) = d.initial_void_ratio {
+        initial_void_ratio(&mut p, "dem.initial_void_ratio", e, &c.packings);
+    }
+
     let pr = &c.priors;
+    if let Some(b) = &pr.initial_void_ratio {
+        prior(&mut p, "priors.initial_void_ratio", b);
+        initial_void_ratio(
+            &mut p,
+            "priors.initial_void_ratio.lower",
+            b.lower,
+            &c.packings,
+        );
+        initial_void_ratio(
+            &mut p,
+            "priors.initial_void_ratio.upper",
+            b.upper,
+            &c.packings,
+        );
+    }
     if let Some(b) = &pr.cohesion_pa {
         prior(&mut p, "priors.cohesion_pa", b);
         if b.lower < 0.0 {

@@ -82,7 +82,12 @@ impl MomentMode {
     }
 }
 
-/// The micro-parameters: the paper's five, and the cohesion of the bonds.
+/// The densest void ratio friction reduction can compact a random sphere packing to is above
+/// random close packing: solid fraction 0.64 to 0.66 (e = 0.52 to 0.56) for gradings like the
+/// scaled Toyoura one. Below this bound the preparation can only end short of its target.
+pub const MIN_VOID_RATIO: f64 = 0.45;
+
+/// The micro-parameters: the paper's five, the cohesion of the bonds, and the initial state.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MicroParams {
     /// Particle Young's modulus Ec [Pa].
@@ -98,6 +103,11 @@ pub struct MicroParams {
     /// Cohesion C [Pa] of the fragile bonds formed on the contacts present at the end of the
     /// isotropic compaction ([`crate::dem::contacts::Bond`]); 0: none (the paper's model).
     pub cohesion_pa: f64,
+    /// Void ratio the specimen is prepared to before its isotropic compaction, from the
+    /// packing by the authors' friction reduction with this material
+    /// ([`crate::dem::triaxial::prepare_void_ratio`]); None: the packing as it is (the paper's
+    /// model).
+    pub initial_void_ratio: Option<f64>,
 }
 
 impl MicroParams {
@@ -109,6 +119,7 @@ impl MicroParams {
         rolling_strength: 0.202,
         friction_deg: 30.387,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     };
 
     /// The defaults of the authors' CL script (`mcTriaxCL.py`, RESULTS.md).
@@ -119,6 +130,7 @@ impl MicroParams {
         rolling_strength: 0.13,
         friction_deg: 29.0,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     };
 
     /// Checks the ranges each law accepts; the message names the parameter and the range.
@@ -174,6 +186,13 @@ impl MicroParams {
                 "cohesion_pa must be >= 0, got {}",
                 self.cohesion_pa
             ));
+        }
+        if let Some(e) = self.initial_void_ratio {
+            if !(e.is_finite() && e >= MIN_VOID_RATIO) {
+                return Err(format!(
+                    "initial_void_ratio must be a void ratio of at least {MIN_VOID_RATIO}, got {e}"
+                ));
+            }
         }
         if !(0.0..90.0).contains(&self.friction_deg) {
             return Err(format!(

@@ -224,6 +224,9 @@ impl Simulation {
         if p.cohesion_pa != 0.0 {
             s.push_scalar("cohesion_pa", "Pa", p.cohesion_pa);
         }
+        if let Some(e) = p.initial_void_ratio {
+            s.push_scalar("initial_void_ratio", "1", e);
+        }
         let st = &self.settings;
         s.push_scalar("damping", "1", st.damping);
         s.push_scalar("grain_density", "kg/m^3", st.grain_density_kg_m3);
@@ -399,6 +402,7 @@ impl Simulation {
             rolling_strength: s.need_scalar("rolling_strength")?,
             friction_deg: s.need_scalar("friction_deg")?,
             cohesion_pa: s.scalar("cohesion_pa").unwrap_or(0.0),
+            initial_void_ratio: s.scalar("initial_void_ratio"),
         };
         let interval = u32::try_from(s.need_counter("timestep_interval")?)
             .map_err(|_| "bad timestep_interval")?;

@@ -459,6 +459,69 @@ pub fn densify_by_friction_reduction(
     })
 }
 
+/// The preparation of a specimen to the initial void ratio `target` from its packing: the
+/// authors' protocol ([`densify_by_friction_reduction`], friction times `mu_factor` at each
+/// equilibrium above target, damping 0.9 after the first) run with the specimen's own
+/// material at the packing's preparation stress `stress_pa`, then the material's friction
+/// and the damping restored, so the compaction and the shear see the calibrated material.
+///
+/// Friction reduction only densifies: a packing already at or below `target` is refused, as
+/// is a target the friction floor (`min_friction_deg`) stops short of. It stops at the first
+/// equilibrium at or below `target`, so the void ratio reached is `target` less at most one
+/// friction cycle's densification (the record's `void_ratio`).
+#[allow(clippy::too_many_arguments)]
+pub fn prepare_void_ratio(
+    sim: &mut Simulation,
+    target: f64,
+    stress_pa: f64,
+    mu_factor: f64,
+    min_friction_deg: f64,
+    rates: &LoadingRates,
+    tol: &Tolerances,
+) -> Result<DensifyRecord, DemFailure> {
+    let packed = measures::void_ratio(sim);
+    if packed <= target {
+        return Err(invalid(
+            sim,
+            format!(
+                "the initial void ratio {target:.4} is looser than the packing's {packed:.4}: \
+                 friction reduction only densifies (prepare a looser packing, \
+                 packings.target_void_ratio, or lower the bound)"
+            ),
+        ));
+    }
+    let (friction_deg, damping) = (sim.params().friction_deg, sim.settings().damping);
+    let rec = densify_by_friction_reduction(
+        sim,
+        target,
+        stress_pa,
+        mu_factor,
+        PREPARATION_DAMPING,
+        min_friction_deg,
+        rates,
+        tol,
+    )?;
+    if !rec.reached_target {
+        return Err(invalid(
+            sim,
+            format!(
+                "the preparation stopped at void ratio {:.4} with friction {:.3} deg, short of \
+                 the initial void ratio {target:.4}",
+                rec.void_ratio,
+                rec.friction_history_deg.last().copied().unwrap_or(f64::NAN)
+            ),
+        ));
+    }
+    sim.set_friction_deg(friction_deg)
+        .and_then(|_| sim.set_damping(damping))
+        .map_err(|e| invalid(sim, e))?;
+    Ok(rec)
+}
+
+/// Damping of the preparation after its first equilibrium (the authors' protocol; RESULTS.md
+/// found 0.9 from the start never settles).
+pub const PREPARATION_DAMPING: f64 = 0.9;
+
 /// The density scaling factor that gives the inertial number `target_i` at the loading rate
 /// `strain_rate_per_s` and mean stress `pressure_pa`:
 /// `rho_grain f = p (I / (rate d_mean))^2`, d_mean the mean grain diameter.

@@ -7,6 +7,7 @@ use super::parallel::{map_longest_first, progress};
 use super::records::{self, Outcome};
 use super::sample::{self, Ensemble};
 use super::setup;
+use super::specimen::{self, CompactionFailure};
 use super::step_files::{self, Extent, StepFiles};
 use crate::config::Resolved;
 use crate::dem::simulation::Simulation;
@@ -603,7 +604,8 @@ pub fn record_failed_part(
     Ok(files.commit()?.0)
 }
 
-/// Isotropic compaction of particle `i` from the packing to `sigma` [Pa].
+/// Isotropic compaction of particle `i` from the packing to `sigma` [Pa] (prepared to its
+/// initial void ratio first when it has one).
 fn compact(
     cfg: &Resolved,
     p: &crate::packing::Packing,
@@ -612,35 +614,17 @@ fn compact(
     sigma: f64,
 ) -> (Outcome, Option<Simulation>) {
     let params = setup::micro_params(cfg, &e.parameters[i]);
-    let sim = setup::simulation(cfg, p, setup::law(cfg), setup::moment_mode(cfg), &params);
-    let mut sim = match sim {
-        Ok(s) => s,
-        Err(reason) => {
-            return (
-                Outcome::Failed {
-                    reason: format!("invalid parameters: {reason}"),
-                    loading_step: 0,
-                },
-                None,
-            )
-        }
-    };
-    if let Err(reason) = setup::apply_density_band(cfg, &mut sim, sigma) {
-        return (
+    let modes = (setup::law(cfg), setup::moment_mode(cfg));
+    match specimen::compacted(cfg, p, modes, &params, sigma) {
+        Ok(c) => (Outcome::Ok(c.record), Some(c.sim)),
+        Err(CompactionFailure::Dem(f)) => (Outcome::failure(&f, 0), None),
+        Err(other) => (
             Outcome::Failed {
-                reason: format!("density scaling: {reason}"),
+                reason: other.to_string(),
                 loading_step: 0,
             },
             None,
-        );
-    }
-    match triaxial::compact_isotropic(&mut sim, sigma, &setup::rates(cfg), &setup::tolerances(cfg))
-    {
-        Ok(rec) => {
-            triaxial::begin_shear(&mut sim, sigma, &setup::rates(cfg), &setup::tolerances(cfg));
-            (Outcome::Ok(rec), Some(sim))
-        }
-        Err(f) => (Outcome::failure(&f, 0), None),
+        ),
     }
 }
 

@@ -9,10 +9,8 @@ use crate::dem::triaxial::{self, Tolerances};
 use crate::error::{Error, Result};
 use crate::packing::{Densification, Packing};
 
-/// Damping after the first equilibrium: RESULTS.md found 0.9 from the start never settles.
-const CALM_DAMPING: f64 = 0.9;
 /// Friction below which the protocol stops even if e is still above target (deg).
-const MIN_FRICTION_DEG: f64 = 0.05;
+pub const MIN_FRICTION_DEG: f64 = 0.05;
 
 /// The preparation material: the authors' CL defaults (RESULTS.md) with the configured law
 /// and preparation friction. One material for all particles: every particle of the ensemble
@@ -39,7 +37,7 @@ pub fn densify(cfg: &Resolved, cloud: &Packing) -> Result<Packing> {
         &params,
     )
     .map_err(|e| Error::input(format!("densification: {e}")))?;
-    let stress = 0.1 * cfg.config.experiment.confining_stress_pa;
+    let stress = setup::preparation_stress_pa(cfg);
     let tol = Tolerances {
         step_budget: cfg.config.dem.step_budget.max(1_000_000),
         ..Tolerances::preparation()
@@ -49,7 +47,7 @@ pub fn densify(cfg: &Resolved, cloud: &Packing) -> Result<Packing> {
         cfg.config.packings.target_void_ratio,
         stress,
         cfg.config.dem.preparation_friction_factor,
-        CALM_DAMPING,
+        triaxial::PREPARATION_DAMPING,
         MIN_FRICTION_DEG,
         &setup::rates(cfg),
         &tol,

@@ -71,7 +71,7 @@ pub fn micro_params(
             }
         }
     }
-    setup::named_micro_params(&dem_names, &dem_values, cfg.config.dem.cohesion_pa)
+    setup::named_micro_params(&dem_names, &dem_values, &cfg.config.dem)
 }
 
 /// The recalibration's run directory.

@@ -70,6 +70,14 @@ fn param_info(cfg: &Resolved) -> Vec<ParamInfo> {
             bounds: b(c),
         });
     }
+    if let Some(e) = &p.initial_void_ratio {
+        info.push(ParamInfo {
+            name: "e0".into(),
+            unit: "1".into(),
+            log_axis: false,
+            bounds: b(e),
+        });
+    }
     info
 }
 

@@ -27,6 +27,7 @@ pub mod records;
 pub mod resident;
 pub mod sample;
 pub mod setup;
+pub mod specimen;
 pub mod step_files;
 pub mod triax;
 pub mod vtk;

@@ -26,6 +26,9 @@ pub const BASE_PARAM_NAMES: [&str; 5] = [
 const BASE_PARAM_UNITS: [&str; 5] = ["log10(Pa)", "1", "1", "1", "deg"];
 /// The cohesion of the bonds, a parameter of the ensemble when `priors.cohesion_pa` is given.
 pub const COHESION: &str = "cohesion_pa";
+/// The void ratio a specimen is prepared to, a parameter of the ensemble when
+/// `priors.initial_void_ratio` is given.
+pub const INITIAL_VOID_RATIO: &str = "initial_void_ratio";
 
 /// The ensemble's parameters with their units: the base five, then the mechanisms'
 /// parameters the configuration calibrates (their priors given).
@@ -33,6 +36,9 @@ fn params_with_units(cfg: &Resolved) -> Vec<(&'static str, &'static str)> {
     let mut p: Vec<_> = BASE_PARAM_NAMES.into_iter().zip(BASE_PARAM_UNITS).collect();
     if cfg.config.priors.cohesion_pa.is_some() {
         p.push((COHESION, "Pa"));
+    }
+    if cfg.config.priors.initial_void_ratio.is_some() {
+        p.push((INITIAL_VOID_RATIO, "1"));
     }
     p
 }
@@ -98,14 +104,20 @@ pub fn rates(cfg: &Resolved) -> LoadingRates {
 }
 
 /// A particle's parameters as the engine's, read by name ([`param_names`]); a parameter
-/// the ensemble does not calibrate takes its fixed value from `dem` (the cohesion).
+/// the ensemble does not calibrate takes its fixed value from `dem` (the cohesion, the
+/// initial void ratio).
 pub fn micro_params(cfg: &Resolved, theta: &[f64]) -> MicroParams {
-    named_micro_params(&param_names(cfg), theta, cfg.config.dem.cohesion_pa)
+    named_micro_params(&param_names(cfg), theta, &cfg.config.dem)
 }
 
-/// [`micro_params`] for parameters named `names` (a stored ensemble's own names). A base
-/// parameter missing from `names` is NaN, which the engine refuses with its name.
-pub fn named_micro_params(names: &[&str], theta: &[f64], cohesion_pa: f64) -> MicroParams {
+/// [`micro_params`] for parameters named `names` (a stored ensemble's own names), the
+/// mechanisms' parameters `names` lacks fixed as in `fixed`. A base parameter missing from
+/// `names` is NaN, which the engine refuses with its name.
+pub fn named_micro_params(
+    names: &[&str],
+    theta: &[f64],
+    fixed: &crate::config::Dem,
+) -> MicroParams {
     let get = |name: &str| {
         names
             .iter()
@@ -118,12 +130,14 @@ pub fn named_micro_params(names: &[&str], theta: &[f64], cohesion_pa: f64) -> Mi
         rolling_stiffness: get("rolling_stiffness").unwrap_or(f64::NAN),
         rolling_strength: get("rolling_strength").unwrap_or(f64::NAN),
         friction_deg: get("friction_deg").unwrap_or(f64::NAN),
-        cohesion_pa: get(COHESION).unwrap_or(cohesion_pa),
+        cohesion_pa: get(COHESION).unwrap_or(fixed.cohesion_pa),
+        initial_void_ratio: get(INITIAL_VOID_RATIO).or(fixed.initial_void_ratio),
     }
 }
 
 /// A parameter set as a particle of the configuration's ensemble, by name (the inverse of
-/// [`micro_params`]). A cohesion the ensemble does not calibrate must be `dem.cohesion_pa`.
+/// [`micro_params`]). A cohesion or an initial void ratio the ensemble does not calibrate
+/// must be the configuration's (`dem`).
 pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f64>, String> {
     let names = param_names(cfg);
     if !names.contains(&COHESION) && p.cohesion_pa != cfg.config.dem.cohesion_pa {
@@ -131,6 +145,17 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "C = {} Pa: this configuration fixes the cohesion at dem.cohesion_pa = {} Pa; \
              set dem.cohesion_pa (or give priors.cohesion_pa to calibrate it)",
             p.cohesion_pa, cfg.config.dem.cohesion_pa
+        ));
+    }
+    let fixed_e0 = cfg.config.dem.initial_void_ratio;
+    if !names.contains(&INITIAL_VOID_RATIO) && p.initial_void_ratio != fixed_e0 {
+        let shown = |e: Option<f64>| e.map_or("the packing's own".to_string(), |e| e.to_string());
+        return Err(format!(
+            "e0 = {}: this configuration fixes the initial void ratio at \
+             dem.initial_void_ratio = {}; set dem.initial_void_ratio (or give \
+             priors.initial_void_ratio to calibrate it)",
+            shown(p.initial_void_ratio),
+            shown(fixed_e0)
         ));
     }
     Ok(names
@@ -141,6 +166,7 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "rolling_stiffness" => p.rolling_stiffness,
             "rolling_strength" => p.rolling_strength,
             "friction_deg" => p.friction_deg,
+            INITIAL_VOID_RATIO => p.initial_void_ratio.unwrap_or(f64::NAN),
             // COHESION, the only other name param_names gives.
             _ => p.cohesion_pa,
         })
@@ -158,6 +184,7 @@ pub fn prior(cfg: &Resolved) -> Result<Prior> {
         &p.friction_deg,
     ];
     bounds.extend(p.cohesion_pa.as_ref());
+    bounds.extend(p.initial_void_ratio.as_ref());
     let params = param_names(cfg)
         .iter()
         .zip(bounds)
@@ -269,6 +296,12 @@ pub fn observed(cfg: &Resolved) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// The stress a packing is prepared at, and a specimen to its initial void ratio: 0.1 x the
+/// first test's confining stress (the authors' protocol).
+pub fn preparation_stress_pa(cfg: &Resolved) -> f64 {
+    0.1 * cfg.program.tests[0].confining_stress_pa
+}
+
 /// A simulation of `packing` with the configuration's DEM settings.
 pub fn simulation(
     cfg: &Resolved,
@@ -325,6 +358,13 @@ pub fn apply_density_band(
 mod tests {
     use super::*;
 
+    fn dem_with_cohesion(cohesion_pa: f64) -> crate::config::Dem {
+        crate::config::Dem {
+            cohesion_pa,
+            ..Default::default()
+        }
+    }
+
     #[test]
     fn parameters_are_read_by_name_in_any_order() {
         let names = [
@@ -335,7 +375,11 @@ mod tests {
             "poisson",
             "log10_young_pa",
         ];
-        let p = named_micro_params(&names, &[5e4, 30.0, 0.2, 0.1, 0.25, 9.0], 7.0);
+        let p = named_micro_params(
+            &names,
+            &[5e4, 30.0, 0.2, 0.1, 0.25, 9.0],
+            &dem_with_cohesion(7.0),
+        );
         assert_eq!(
             (
                 p.young_pa,
@@ -347,10 +391,18 @@ mod tests {
         );
         assert_eq!((p.friction_deg, p.cohesion_pa), (30.0, 5e4));
         // Not calibrated: the fixed cohesion.
-        let p = named_micro_params(&BASE_PARAM_NAMES, &[9.0, 0.25, 0.1, 0.2, 30.0], 7.0);
+        let p = named_micro_params(
+            &BASE_PARAM_NAMES,
+            &[9.0, 0.25, 0.1, 0.2, 30.0],
+            &dem_with_cohesion(7.0),
+        );
         assert_eq!(p.cohesion_pa, 7.0);
         // A base parameter missing from the names is refused by the engine, by name.
-        let p = named_micro_params(&BASE_PARAM_NAMES[..4], &[9.0, 0.25, 0.1, 0.2], 0.0);
+        let p = named_micro_params(
+            &BASE_PARAM_NAMES[..4],
+            &[9.0, 0.25, 0.1, 0.2],
+            &dem_with_cohesion(0.0),
+        );
         let e = p.validate(LawKind::Cl).unwrap_err();
         assert!(e.contains("friction"), "{e}");
     }

@@ -3,6 +3,7 @@
 //! compared with YADE (`bench/yade/`).
 
 use super::setup;
+use super::specimen::{self, CompactionFailure};
 use crate::config::Resolved;
 use crate::dem::params::{LawKind, MicroParams, MomentMode};
 use crate::dem::triaxial::{self, LoadingStepRecord};
@@ -25,6 +26,9 @@ pub struct TriaxRun {
     pub density_scaling: f64,
     /// Inertial number of the axial loading, `rate d_mean sqrt(rho_scaled / sigma_c)`.
     pub inertial_number: f64,
+    /// The void ratio the preparation reached before the compaction, with an initial void
+    /// ratio in the parameters.
+    pub prepared_void_ratio: Option<f64>,
     /// Cohesive bonds holding after the compaction, then after each loading step (empty
     /// without cohesion).
     pub bonds: Vec<usize>,
@@ -43,14 +47,16 @@ pub fn law_and_params(
     Ok((law, parse_params(cfg, law, given)?))
 }
 
-/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, C, or the ensemble names)
-/// over YADE's set for `law`, with the configuration's `dem.cohesion_pa`.
+/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, C, e0, or the ensemble
+/// names) over YADE's set for `law`, with the configuration's `dem.cohesion_pa` and
+/// `dem.initial_void_ratio`.
 pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<MicroParams> {
     let mut p = match law {
         LawKind::Cl => MicroParams::YADE_CL,
         LawKind::Hm => MicroParams::YADE_HM,
     };
     p.cohesion_pa = cfg.config.dem.cohesion_pa;
+    p.initial_void_ratio = cfg.config.dem.initial_void_ratio;
     for g in given {
         let (k, v) = g.split_once('=').ok_or_else(|| {
             Error::input(format!(
@@ -71,10 +77,12 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
             "beta_m" | "rolling_stiffness" => p.rolling_stiffness = v,
             "eta_m" | "rolling_strength" => p.rolling_strength = v,
             "C" | "cohesion_pa" => p.cohesion_pa = v,
+            "e0" | "initial_void_ratio" => p.initial_void_ratio = Some(v),
             other => {
                 return Err(Error::input(format!(
-                "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m, eta_m or C"
-            )))
+                    "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m, \
+                     eta_m, C or e0"
+                )))
             }
         }
     }
@@ -108,16 +116,17 @@ pub fn run(
 ) -> Result<TriaxRun> {
     let sigma = cfg.program.tests[0].confining_stress_pa;
     let t0 = Instant::now();
-    let (mut sim, compaction, density_scaling, inertial_number) =
-        compacted(cfg, packing, (law, mode), params, sigma)?;
+    let first = compacted(cfg, packing, (law, mode), params, sigma)?;
+    let mut sim = first.sim;
     let compaction_wall_s = t0.elapsed().as_secs_f64();
     let mut out = TriaxRun {
-        compaction,
+        compaction: first.record,
         steps: Vec::new(),
         compaction_wall_s,
         failure: None,
-        density_scaling,
-        inertial_number,
+        density_scaling: first.density_scaling,
+        inertial_number: first.inertial_number,
+        prepared_void_ratio: first.prepared_void_ratio,
         bonds: Vec::new(),
     };
     let cohesive = params.cohesion_pa > 0.0;
@@ -129,7 +138,7 @@ pub fn run(
         let t1 = Instant::now();
         if let Some(next) = cfg.program.starts_later_test(t) {
             match compacted(cfg, packing, (law, mode), params, next.confining_stress_pa) {
-                Ok((s, ..)) => sim = s,
+                Ok(c) => sim = c.sim,
                 Err(e) => {
                     out.failure = Some((t, format!("compaction of test {}: {e}", next.label)));
                     break;
@@ -159,30 +168,20 @@ pub fn run(
     Ok(out)
 }
 
-/// A simulation of `packing` compacted isotropically to `sigma` [Pa] and ready to shear,
-/// with its compaction record, density scaling and inertial number.
+/// The specimen compacted at `sigma`, a failure as the user's error.
 fn compacted(
     cfg: &Resolved,
     packing: &Packing,
-    (law, mode): (LawKind, MomentMode),
+    modes: (LawKind, MomentMode),
     params: &MicroParams,
     sigma: f64,
-) -> Result<(
-    crate::dem::simulation::Simulation,
-    LoadingStepRecord,
-    f64,
-    f64,
-)> {
-    let mut sim = setup::simulation(cfg, packing, law, mode, params)
-        .map_err(|e| Error::input(format!("cannot set up the simulation: {e}")))?;
-    let density_scaling = setup::apply_density_band(cfg, &mut sim, sigma)
-        .map_err(|e| Error::failed(format!("density scaling: {e}")))?;
-    let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));
-    let inertial_number = triaxial::inertial_number(&sim, rates.axial_per_s, sigma);
-    let compaction = triaxial::compact_isotropic(&mut sim, sigma, &rates, &tol)
-        .map_err(|e| Error::failed(format!("isotropic compaction failed: {e}")))?;
-    triaxial::begin_shear(&mut sim, sigma, &rates, &tol);
-    Ok((sim, compaction, density_scaling, inertial_number))
+) -> Result<specimen::Compacted> {
+    specimen::compacted(cfg, packing, modes, params, sigma).map_err(|e| match e {
+        CompactionFailure::InvalidParameters(r) => {
+            Error::input(format!("cannot set up the simulation: {r}"))
+        }
+        other => Error::failed(other.to_string()),
+    })
 }
 
 /// The CSV of a run: a units line, a header, one row per loading step (fractions, compression positive).
@@ -233,6 +232,7 @@ pub fn summary(run: &TriaxRun) -> serde_json::Value {
         .map(|(r, _)| r.volumetric_strain)
         .fold(0.0, f64::max);
     json!({
+        "prepared_void_ratio": run.prepared_void_ratio,
         "void_ratio_after_compaction": run.compaction.void_ratio,
         "density_scaling": run.density_scaling,
         "inertial_number": run.inertial_number,

@@ -21,6 +21,7 @@ fn params() -> MicroParams {
         rolling_strength: 0.0,
         friction_deg: FRICTION_DEG,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     }
 }
 

@@ -226,6 +226,55 @@ fn densification_by_friction_reduction_reaches_the_target_void_ratio() {
     assert_eq!(rec.dem_steps, sim.step_count());
 }
 
+/// Issue 15, the initial state: a specimen prepared to an initial void ratio from its packing
+/// (friction reduction with its own material) ends at or below it within one friction cycle,
+/// with its own friction and damping back for the shear, and compacts denser than the
+/// unprepared specimen at the same stress; a target the packing is already below is refused.
+#[test]
+fn a_specimen_prepared_to_an_initial_void_ratio_reaches_it_with_its_own_material_back() {
+    let pack = cloud(200, 0.72, 8);
+    let material = soft_cl();
+    let settings = Settings::default();
+    let sim0 =
+        Simulation::from_packing(&pack, LawKind::Cl, &material, MomentMode::Scaled, settings)
+            .unwrap();
+    let prep = Tolerances {
+        step_budget: 100_000,
+        ..Tolerances::preparation()
+    };
+    let rates = LoadingRates::default();
+    let mut unprepared = sim0.clone();
+    let loose = triaxial::compact_isotropic(&mut unprepared, 2e4, &rates, &prep).unwrap();
+    let target = loose.void_ratio - 0.03;
+
+    let mut sim = sim0.clone();
+    let rec =
+        triaxial::prepare_void_ratio(&mut sim, target, 2e3, 0.75, 0.05, &rates, &prep).unwrap();
+    assert!(rec.reached_target && rec.void_ratio <= target, "{rec:?}");
+    // Stopped at the first equilibrium at or below the target: one friction cycle short of
+    // it, the void ratio was above.
+    assert!(rec.friction_history_deg.len() >= 2, "{rec:?}");
+    assert!(
+        rec.void_ratio > target - 0.03,
+        "e = {} overshoots the target {target}",
+        rec.void_ratio
+    );
+    assert_eq!(sim.params().friction_deg, material.friction_deg);
+    assert_eq!(sim.settings().damping, settings.damping);
+    let prepared = triaxial::compact_isotropic(&mut sim, 2e4, &rates, &prep).unwrap();
+    assert!(
+        prepared.void_ratio < loose.void_ratio - 0.02,
+        "prepared e = {} against the unprepared {}",
+        prepared.void_ratio,
+        loose.void_ratio
+    );
+
+    let looser = measures::void_ratio(&sim0) + 0.01;
+    let e = triaxial::prepare_void_ratio(&mut sim0.clone(), looser, 2e3, 0.75, 0.05, &rates, &prep)
+        .unwrap_err();
+    assert!(e.to_string().contains("looser than the packing"), "{e}");
+}
+
 /// Issue 8, "Speed": the density scaling for an inertial-number target gives exactly that
 /// inertial number, is the same for every stiffness on one packing, and refuses bad input.
 #[test]

@@ -46,6 +46,7 @@ fn cl_head_on_collision_lasts_half_a_period_with_restitution_one() {
         rolling_strength: 0.1,
         friction_deg: 30.0,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     };
     let kn = 2.0 * p.young_pa * R * R / (2.0 * R);
     let m = 2650.0 * 4.0 / 3.0 * std::f64::consts::PI * R.powi(3);
@@ -69,6 +70,7 @@ fn hm_force_follows_hertz_and_collision_lasts_the_hertz_time() {
         rolling_strength: 0.0,
         friction_deg: 30.0,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     };
     let law = HertzMindlin::new(&p, MomentMode::Scaled);
     let kno = law.kno(R, R);
@@ -135,6 +137,7 @@ fn oblique_contact_slides_at_exactly_tan_mu_times_fn() {
             rolling_strength: 0.0,
             friction_deg: 20.0,
             cohesion_pa: 0.0,
+            initial_void_ratio: None,
         };
         let mut sim = kinematic_pair(kind, &p, MomentMode::Scaled, 1e-6);
         let v = Vec3::new(1e-4, 0.0, 0.0);
@@ -180,6 +183,7 @@ fn rigid_rotation_of_a_loaded_pair_carries_the_tangential_force_without_spurious
             rolling_strength: 0.0,
             friction_deg: 40.0,
             cohesion_pa: 0.0,
+            initial_void_ratio: None,
         };
         let un = 2e-6;
         let mut sim = kinematic_pair(kind, &p, MomentMode::Scaled, un);
@@ -253,6 +257,7 @@ fn rolling_and_twisting_moments_grow_with_their_stiffness_and_cap_at_the_eta_lim
         rolling_strength: 0.05,
         friction_deg: 30.0,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     };
     let un = 1e-6;
     for (kind, mode) in [

@@ -74,6 +74,7 @@ pub fn soft_cl() -> MicroParams {
         rolling_strength: 0.1,
         friction_deg: 25.0,
         cohesion_pa: 0.0,
+        initial_void_ratio: None,
     }
 }
 
@@ -109,6 +110,7 @@ pub fn compacted_hm() -> Simulation {
             rolling_strength: 0.2,
             friction_deg: 30.0,
             cohesion_pa: 0.0,
+            initial_void_ratio: None,
         };
         let mut sim = Simulation::from_packing(
             &pack,
