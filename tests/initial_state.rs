@@ -76,3 +76,35 @@ fn a_calibrated_initial_void_ratio_is_a_named_parameter_of_the_run() {
     let said = format!("{}{}", stdout(&plot), stderr(&plot));
     assert!(!said.contains("not drawn"), "{said}");
 }
+
+/// The diagnosis's `initial_density` mechanism is the engine's initial void ratio: a DEM twin
+/// with de0 hidden is, row for row, the twin of `dem.initial_void_ratio` = the packing's
+/// void ratio less de0, and not the plain one.
+#[test]
+fn a_hidden_denser_start_is_the_initial_void_ratio_below_the_packings() {
+    let dir = scratch(|y| y);
+    let prepare = demcal(dir.path(), &with_small(&["prepare"]));
+    assert!(prepare.status.success(), "{}", stderr(&prepare));
+    let path = demcal::store::packing_file::path(&dir.path().join("stages"), 200);
+    let packing = demcal::store::packing_file::read(&path, None).unwrap();
+    let e0 = format!("dem.initial_void_ratio={:?}", packing.void_ratio() - 0.04);
+    let twin = |name: &str, sets: &[&str], extra: &[&str]| {
+        let mut args = sets.to_vec();
+        args.extend_from_slice(&["synth", "--model", "dem", "--seed", "3", "--out", name]);
+        args.extend_from_slice(&["--param", "mu=30"]);
+        args.extend_from_slice(extra);
+        let out = demcal(dir.path(), &with_small(&args));
+        assert!(out.status.success(), "{}", stderr(&out));
+        let text = std::fs::read_to_string(dir.path().join(name)).unwrap();
+        text.lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    let hidden = twin("hidden.dat", &[], &["--mechanism", "initial_density=0.04"]);
+    let direct = twin("direct.dat", &["--set", &e0], &[]);
+    let plain = twin("plain.dat", &[], &[]);
+    assert!(hidden.len() >= 2, "{hidden:?}");
+    assert_eq!(hidden, direct);
+    assert_ne!(hidden, plain);
+}

@@ -763,7 +763,8 @@ pub struct Diagnose {
     /// The base counts as not converged when the refinement lowers the residual energy of
     /// the flagged blocks by at least this fraction.
     pub refine_improvement: f64,
-    /// Try the DEM-level mechanisms (the engine's cohesive bonds) once the base calibration
+    /// Try the DEM-level mechanisms (the engine's cohesive bonds and denser initial state,
+    /// each unless the configuration already has it) once the base calibration
     /// has converged: 1-2 DEM runs at the best particle for each one's signature, and for one
     /// tried a calibration of its own through the stage pipeline, under
     /// `<run>/diagnose/N<g>/extend_<mechanism>/`. false: measurement-level ones only.

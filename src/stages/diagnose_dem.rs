@@ -83,7 +83,7 @@ impl DiagnosableModel for DemModel<'_> {
             packing,
             setup::law(cfg),
             setup::moment_mode(cfg),
-            &super::diagnose_extension::micro_params(cfg, &names, &values),
+            &super::diagnose_extension::micro_params(cfg, packing, &names, &values),
             cfg.program.steps(),
         )
         .map_err(|e| DiagnoseError::Model(e.to_string()))?;
@@ -571,9 +571,10 @@ pub fn text(dd: &DemDiagnosis) -> String {
     out.push_str(
         "\nOn a DEM calibration the measurement-level candidates are tried on the stored \
          trajectories (no DEM rerun). Once the base has converged, the DEM-level ones the \
-         engine has (cohesive bonds) are ranked from DEM runs at the best particle, and one \
-         tried is recalibrated through the stage pipeline under diagnose/N<g>/extend_<name>/; \
-         the initial state e0, grain shape, crushing and rigid platens are not candidates yet.\n",
+         engine has (cohesive bonds, a denser initial state) are ranked from DEM runs at the \
+         best particle, and one tried is recalibrated through the stage pipeline under \
+         diagnose/N<g>/extend_<name>/; grain shape, crushing and rigid platens are not \
+         candidates yet.\n",
     );
     if !dd.dem_level {
         out.push_str(

@@ -13,28 +13,73 @@ use crate::diagnose::mechanisms::{self, bonds};
 use crate::diagnose::noise::FrozenNoise;
 use crate::diagnose::DiagnoseError;
 use crate::error::{Error, Result};
+use crate::packing::Packing;
 use crate::store::packing_file;
 use std::path::PathBuf;
 
+/// How a mechanism's parameter is the engine's.
+pub enum DemScale {
+    /// The engine's value is this factor times the mechanism's (bonds: Pa per MPa).
+    Factor(f64),
+    /// The engine's value is the packing's void ratio less the mechanism's (a densification
+    /// below the packing: the initial void ratio the specimen is prepared to).
+    BelowPackingVoidRatio,
+}
+
+impl DemScale {
+    /// The engine's value of mechanism value `v` on a packing of void ratio `packing_e`.
+    pub fn to_engine(&self, v: f64, packing_e: f64) -> f64 {
+        match self {
+            DemScale::Factor(f) => v * f,
+            DemScale::BelowPackingVoidRatio => packing_e - v,
+        }
+    }
+
+    /// The inverse of [`DemScale::to_engine`].
+    pub fn from_engine(&self, x: f64, packing_e: f64) -> f64 {
+        match self {
+            DemScale::Factor(f) => x / f,
+            DemScale::BelowPackingVoidRatio => packing_e - x,
+        }
+    }
+}
+
 /// A model-level catalogue mechanism the engine implements: its parameter, the engine's
-/// parameter (ensemble name, `priors` key) and the engine's units per unit of the
-/// mechanism's.
+/// parameter (ensemble name, `priors` key), how one is the other, and whether a
+/// configuration already has it (calibrated or fixed).
 pub struct DemMechanism {
     pub mechanism: &'static str,
     pub param: &'static str,
     pub dem_param: &'static str,
     pub prior_key: &'static str,
-    pub dem_units_per_unit: f64,
+    pub scale: DemScale,
+    pub configured: fn(&Resolved) -> bool,
 }
 
 /// Every mechanism the DEM implements.
-pub const DEM_MECHANISMS: [DemMechanism; 1] = [DemMechanism {
-    mechanism: "bonds",
-    param: "bonds.c_mpa",
-    dem_param: setup::COHESION,
-    prior_key: "priors.cohesion_pa",
-    dem_units_per_unit: bonds::PA_PER_UNIT,
-}];
+pub const DEM_MECHANISMS: [DemMechanism; 2] = [
+    DemMechanism {
+        mechanism: "bonds",
+        param: "bonds.c_mpa",
+        dem_param: setup::COHESION,
+        prior_key: "priors.cohesion_pa",
+        scale: DemScale::Factor(bonds::PA_PER_UNIT),
+        configured: |cfg| {
+            cfg.config.priors.cohesion_pa.is_some() || cfg.config.dem.cohesion_pa != 0.0
+        },
+    },
+    DemMechanism {
+        mechanism: "initial_density",
+        param: "initial_density.de0",
+        dem_param: setup::INITIAL_VOID_RATIO,
+        prior_key: "priors.initial_void_ratio",
+        scale: DemScale::BelowPackingVoidRatio,
+        configured: |cfg| {
+            cfg.config.priors.initial_void_ratio.is_some()
+                || cfg.config.dem.initial_void_ratio.is_some()
+        },
+    },
+];
 
 /// The engine's entry for mechanism `name`.
 pub fn dem_mechanism(name: &str) -> Option<&'static DemMechanism> {
@@ -44,26 +89,28 @@ pub fn dem_mechanism(name: &str) -> Option<&'static DemMechanism> {
 /// Whether the engine can take mechanism `name` as an extension of `cfg`'s model: it
 /// implements it and the configuration neither calibrates nor fixes its parameter already.
 pub fn extends(cfg: &Resolved, name: &str) -> bool {
-    // The one DEM mechanism, bonds, has the cohesion as its parameter.
-    dem_mechanism(name).is_some()
-        && cfg.config.priors.cohesion_pa.is_none()
-        && cfg.config.dem.cohesion_pa == 0.0
+    dem_mechanism(name).is_some_and(|m| !(m.configured)(cfg))
 }
 
 /// The engine's parameters of a particle whose parameters `values` are named `names`
-/// (an ensemble's, possibly with mechanisms' parameters such as `bonds.c_mpa`).
+/// (an ensemble's, possibly with mechanisms' parameters such as `bonds.c_mpa`), on
+/// `packing`. A mechanism at its null value is left to the configuration's fixed value (off:
+/// [`extends`] holds), so the null initial density prepares nothing.
 pub fn micro_params(
     cfg: &Resolved,
+    packing: &Packing,
     names: &[String],
     values: &[f64],
 ) -> crate::dem::params::MicroParams {
+    let packing_e = packing.void_ratio();
     let mut dem_names: Vec<&str> = Vec::with_capacity(names.len());
     let mut dem_values = Vec::with_capacity(values.len());
     for (n, v) in names.iter().zip(values) {
         match DEM_MECHANISMS.iter().find(|m| m.param == n) {
+            Some(_) if *v == 0.0 => {}
             Some(m) => {
                 dem_names.push(m.dem_param);
-                dem_values.push(v * m.dem_units_per_unit);
+                dem_values.push(m.scale.to_engine(*v, packing_e));
             }
             None => {
                 dem_names.push(n.as_str());
@@ -135,6 +182,7 @@ pub fn extension_config(
 ) -> Result<Resolved> {
     let mut sets = vec![format!("packings.grains=[{grains}]")];
     let prior = setup::prior(cfg)?;
+    let packing_e = super::prepare::load(cfg, grains)?.void_ratio();
     let lows: Vec<f64> = bx.iter().map(|b| b[0]).collect();
     let highs: Vec<f64> = bx.iter().map(|b| b[1]).collect();
     let (lo, hi) = prior
@@ -165,11 +213,15 @@ pub fn extension_config(
             .into_iter()
             .find(|p| format!("{n}.{}", p.name) == m.param)
             .ok_or_else(|| Error::failed(format!("internal: {n} has no parameter {}", m.param)))?;
+        let (a, b) = (
+            m.scale.to_engine(p.lower, packing_e),
+            m.scale.to_engine(p.upper, packing_e),
+        );
         sets.push(format!(
             "{}={{kind: uniform, lower: {:e}, upper: {:e}}}",
             m.prior_key,
-            p.lower * m.dem_units_per_unit,
-            p.upper * m.dem_units_per_unit
+            a.min(b),
+            a.max(b)
         ));
     }
     let root = run_dir(cfg, grains, names);
@@ -197,6 +249,7 @@ impl PipelinePort<'_> {
         }
         let bx = search_box(self.base)?;
         let sub = extension_config(self.cfg, self.grains, names, &bx)?;
+        let packing_e = super::prepare::load(self.cfg, self.grains)?.void_ratio();
         std::fs::create_dir_all(&sub.root_dir)
             .map_err(|e| Error::failed(format!("{}: {e}", sub.root_dir.display())))?;
         let _lock = super::lock_run_dir(&sub, crate::store::Access::Exclusive, "demcal diagnose")?;
@@ -271,7 +324,7 @@ impl PipelinePort<'_> {
                 })?;
             e.param_names[j] = m.param.to_string();
             for p in &mut e.params {
-                p[j] /= m.dem_units_per_unit;
+                p[j] = m.scale.from_engine(p[j], packing_e);
             }
         }
         Ok(e)

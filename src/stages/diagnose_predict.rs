@@ -237,7 +237,7 @@ fn dem_runs(
         &format!("N{grains} predict {label}"),
     );
     let results = map_longest_first(cfg.config.run.threads, particles.to_vec(), &[], &pb, |i| {
-        let params = super::diagnose_extension::micro_params(cfg, names, &params[i]);
+        let params = super::diagnose_extension::micro_params(cfg, &packing, names, &params[i]);
         match triax::run(other, &packing, law, mode, &params, steps) {
             Ok(run) => match run.failure {
                 Some((t, reason)) => Err(format!("loading step {t}: {reason}")),

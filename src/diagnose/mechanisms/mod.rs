@@ -6,9 +6,10 @@
 //! Measurement-level mechanisms (compliance, membrane penetration, localisation, debonding,
 //! end artefact) map the base model's history to the measured one, so any model's stored
 //! trajectories can be extended without rerunning it. Model-level ones (cohesion, crushing,
-//! rolling resistance, start stiffness, bonds) change the constitutive response: the model
-//! itself implements them ([`crate::diagnose::model::DiagnosableModel::supports`]); the
-//! stand-in model calls the formulas kept in their files, the DEM runs its bonds.
+//! rolling resistance, start stiffness, bonds, initial density) change the constitutive
+//! response: the model itself implements them
+//! ([`crate::diagnose::model::DiagnosableModel::supports`]); the stand-in model calls the
+//! formulas kept in their files, the DEM runs its bonds and prepares its specimens denser.
 //!
 //! Histories in diagnose have two columns: [`RATIO`] (sigma_a/sigma_r) and [`EPS_V`]
 //! (volumetric strain, fraction, compression positive), one row per loading step.
@@ -19,6 +20,7 @@ pub mod compliance;
 pub mod crushing;
 pub mod debonding;
 pub mod end_artefact;
+pub mod initial_density;
 pub mod localisation;
 pub mod membrane;
 pub mod rolling_resistance;
@@ -129,6 +131,7 @@ pub fn catalogue() -> Vec<&'static dyn Mechanism> {
         &rolling_resistance::RollingResistance,
         &start_stiffness::StartStiffness,
         &bonds::Bonds,
+        &initial_density::InitialDensity,
     ]
 }
 
