@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# A DEM twin with hidden cohesive bonds for `demcal diagnose` at the DEM level (issue 15):
-# a recording made by the DEM (200 grains, 20 steps of 0.25 %) from a fixed parameter set with
-# bonds of C MPa, calibrated from the prior as a user would (the default iterative filter, no
+# A DEM twin with a hidden DEM-level mechanism for `demcal diagnose` (issue 15): cohesive
+# bonds of C MPa (default), or MECH (e.g. MECH=initial_density=0.05, a denser start; MECH=none,
+# a control): a recording made by the DEM (200 grains, 20 steps of 0.25 %) from a fixed
+# parameter set, calibrated from the prior as a user would (the default iterative filter, no
 # pruning), then diagnosed: the DEM-level candidates ranked from DEM runs at the best particle,
-# the one tried recalibrated through the stage pipeline under diagnose/N200/extend_bonds/.
+# the one tried recalibrated through the stage pipeline under diagnose/N200/extend_<name>/.
 # Run by hand from the repository root:
-#   [EXTRA='--set KEY=VALUE ...'] bench/diagnose_bonds_twin.sh [C_MPA] [SEED] [WORKDIR]
+#   [MECH=name=value] [EXTRA='--set KEY=VALUE ...'] bench/diagnose_bonds_twin.sh [C_MPA] [SEED] [WORKDIR]
 # (EXTRA's overrides come after the script's own, e.g. a model error in the filter and in the
 # diagnosis: EXTRA='--set filter.noise.stress_ratio.model_error=0.12 --set diagnose.with_model_error=true')
 # Prints the base calibration's and the extension's best fits, the ranking and the verdict.
@@ -26,14 +27,16 @@ S=(--set 'packings.grains=[200]' --set filter.particles=24 --set experiment.step
 S+=(${EXTRA:-})
 P=(--param Ec=2e9 --param nu=0.25 --param beta_m=0.3 --param eta_m=0.4 --param mu=28)
 "$B" "${S[@]}" prepare > prepare.log 2>&1
-"$B" "${S[@]}" synth --model dem "${P[@]}" --mechanism "bonds=$C" --seed "$SEED" --out twin.dat > synth.log 2>&1
+MECH=${MECH:-bonds=$C}
+M=(); [ "$MECH" = none ] || M=(--mechanism "$MECH")
+"$B" "${S[@]}" synth --model dem "${P[@]}" "${M[@]}" --seed "$SEED" --out twin.dat > synth.log 2>&1
 R=(--set experiment.recording=twin.dat)
 start=$(date +%s)
 "$B" "${S[@]}" "${R[@]}" --force run > run.log 2>&1
 mid=$(date +%s)
 "$B" "${S[@]}" "${R[@]}" diagnose --json > diagnosis.json 2> diagnose.log
 end=$(date +%s)
-echo "# bonds twin: C = $C MPa, seed $SEED, truth Ec 2e9 nu 0.25 beta_m 0.3 eta_m 0.4 mu 28; run $((mid - start)) s, diagnose $((end - mid)) s; $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "# DEM twin: hidden $MECH, seed $SEED, truth Ec 2e9 nu 0.25 beta_m 0.3 eta_m 0.4 mu 28; run $((mid - start)) s, diagnose $((end - mid)) s; $(cut -d' ' -f1-3 /proc/loadavg)"
 python3 - <<'PY'
 import json, os
 def cal(path):
@@ -43,9 +46,9 @@ def cal(path):
         it["best_rmse_stress_ratio"], 100 * it["best_rmse_volumetric_strain"],
         {k: round(v, 4) for k, v in b["parameters"].items()})
 print("base:      " + cal("stages/summary.json"))
-sub = "stages/diagnose/N200/extend_bonds/summary.json"
-if os.path.exists(sub):
-    print("extension: " + cal(sub))
+import glob
+for sub in sorted(glob.glob("stages/diagnose/N200/extend_*/summary.json")):
+    print("extension %s: %s" % (sub.split("/")[-2], cal(sub)))
 d = json.load(open("diagnosis.json")); r = d["report"]
 print("adequacy converged %s; DEM level %s; verdict %s, added %s" % (d["adequacy"]["converged"],
       d["dem_level"], r["verdict"], r["mechanism_added"]))
