@@ -13,22 +13,11 @@ fn with_small<'a>(args: &[&'a str]) -> Vec<&'a str> {
 
 #[test]
 fn a_calibrated_cohesion_is_a_named_parameter_of_the_run() {
-    let dir = scratch(|y| y);
-    let prior = "priors.cohesion_pa={kind: uniform, lower: 0.0, upper: 1.0e6}";
-    let out = demcal(dir.path(), &with_small(&["--set", prior, "run", "--json"]));
-    assert!(out.status.success(), "{}", stderr(&out));
-    let v: serde_json::Value =
-        serde_json::from_str(&stdout(&out)).unwrap_or_else(|e| panic!("{e}: {}", stdout(&out)));
-    let cal = &v["calibrations"][0];
-    let c = cal["best"]["parameters"]["cohesion_pa"]
-        .as_f64()
-        .unwrap_or_else(|| panic!("no cohesion_pa in {}", cal["best"]));
-    assert!((0.0..=1e6).contains(&c), "C = {c} outside its prior");
-    assert!(cal["posterior"]["cohesion_pa"]["mean"].is_number());
-    let plot = demcal(dir.path(), &with_small(&["--set", prior, "plot"]));
-    assert!(plot.status.success(), "{}", stderr(&plot));
-    let said = format!("{}{}", stdout(&plot), stderr(&plot));
-    assert!(!said.contains("not drawn"), "{said}");
+    let dir = assert_a_calibrated_parameter(
+        "priors.cohesion_pa={kind: uniform, lower: 0.0, upper: 1.0e6}",
+        "cohesion_pa",
+        0.0..=1e6,
+    );
 
     // One simulation with bonds: their count after the compaction and after each step.
     let out = demcal(

@@ -59,22 +59,11 @@ fn a_specimen_prepared_denser_compacts_denser_and_counts_its_preparation() {
 
 #[test]
 fn a_calibrated_initial_void_ratio_is_a_named_parameter_of_the_run() {
-    let dir = scratch(|y| y);
-    let prior = "priors.initial_void_ratio={kind: uniform, lower: 0.62, upper: 0.645}";
-    let out = demcal(dir.path(), &with_small(&["--set", prior, "run", "--json"]));
-    assert!(out.status.success(), "{}", stderr(&out));
-    let v: serde_json::Value =
-        serde_json::from_str(&stdout(&out)).unwrap_or_else(|e| panic!("{e}: {}", stdout(&out)));
-    let cal = &v["calibrations"][0];
-    let e0 = cal["best"]["parameters"]["initial_void_ratio"]
-        .as_f64()
-        .unwrap_or_else(|| panic!("no initial_void_ratio in {}", cal["best"]));
-    assert!((0.62..=0.645).contains(&e0), "e0 = {e0} outside its prior");
-    assert!(cal["posterior"]["initial_void_ratio"]["mean"].is_number());
-    let plot = demcal(dir.path(), &with_small(&["--set", prior, "plot"]));
-    assert!(plot.status.success(), "{}", stderr(&plot));
-    let said = format!("{}{}", stdout(&plot), stderr(&plot));
-    assert!(!said.contains("not drawn"), "{said}");
+    assert_a_calibrated_parameter(
+        "priors.initial_void_ratio={kind: uniform, lower: 0.62, upper: 0.645}",
+        "initial_void_ratio",
+        0.62..=0.645,
+    );
 }
 
 /// The diagnosis's `initial_density` mechanism is the engine's initial void ratio: a DEM twin

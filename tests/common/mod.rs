@@ -109,3 +109,45 @@ pub fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     }
     out
 }
+
+/// A small calibration (`SMALL_RUN`) with the prior `prior` (a `--set`) carries parameter
+/// `name` through the stages: its best value lies in `range`, the posterior has its mean,
+/// and the figures draw it. Returns the run's scratch folder.
+pub fn assert_a_calibrated_parameter(
+    prior: &str,
+    name: &str,
+    range: std::ops::RangeInclusive<f64>,
+) -> tempfile::TempDir {
+    let dir = scratch(|y| y);
+    let with = |args: &[&'static str]| -> Vec<String> {
+        SMALL_RUN
+            .iter()
+            .map(|s| s.to_string())
+            .chain(["--set".to_string(), prior.to_string()])
+            .chain(args.iter().map(|s| s.to_string()))
+            .collect()
+    };
+    let run = |args: &[&'static str]| {
+        let args = with(args);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        demcal(dir.path(), &args)
+    };
+    let out = run(&["run", "--json"]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value =
+        serde_json::from_str(&stdout(&out)).unwrap_or_else(|e| panic!("{e}: {}", stdout(&out)));
+    let cal = &v["calibrations"][0];
+    let x = cal["best"]["parameters"][name]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no {name} in {}", cal["best"]));
+    assert!(
+        range.contains(&x),
+        "{name} = {x} outside its prior {range:?}"
+    );
+    assert!(cal["posterior"][name]["mean"].is_number(), "{cal}");
+    let plot = run(&["plot"]);
+    assert!(plot.status.success(), "{}", stderr(&plot));
+    let said = format!("{}{}", stdout(&plot), stderr(&plot));
+    assert!(!said.contains("not drawn"), "{said}");
+    dir
+}

@@ -34,10 +34,11 @@ impl Mechanism for InitialDensity {
             unit: "void ratio",
             null_value: 0.0,
             lower: 0.0,
-            // About the span from a medium to a dense packing of the scaled Toyoura grading
-            // (e 0.65 to 0.57 on the 200-grain test packing, docs/validation.md); denser is
-            // out of friction reduction's reach.
-            upper: 0.08,
+            // From a medium towards a dense packing of the scaled Toyoura grading: on the
+            // 200-grain test packing (e 0.654) friction reduction reaches 0.565 with YADE's HM
+            // set but stops at 0.578 with a softer one (Ec 2e9, mu 28), so 0.06 stays within
+            // reach (docs/validation.md).
+            upper: 0.06,
             // A densification whose signature stands above the trajectory's chaotic scatter
             // (e 0.654 to 0.615: the peak ratio up by about 0.2 at 0.2 MPa).
             role: ParamRole::Amplitude { probe: 0.04 },
