@@ -5,8 +5,10 @@
 # parameter set, calibrated from the prior as a user would (the default iterative filter, no
 # pruning), then diagnosed: the DEM-level candidates ranked from DEM runs at the best particle,
 # the one tried recalibrated through the stage pipeline under diagnose/N200/extend_<name>/.
+# JOINT=1: the twin and the calibration at 0.2 and 0.5 MPa at once (a second test `high`, 20
+# steps of 0.25 % at 0.5 MPa; the twin's recording of it is twin_high.dat).
 # Run by hand from the repository root:
-#   [MECH=name=value] [EXTRA='--set KEY=VALUE ...'] bench/diagnose_bonds_twin.sh [C_MPA] [SEED] [WORKDIR]
+#   [MECH=name=value] [JOINT=1] [EXTRA='--set KEY=VALUE ...'] bench/diagnose_bonds_twin.sh [C_MPA] [SEED] [WORKDIR]
 # (EXTRA's overrides come after the script's own, e.g. a model error in the filter and in the
 # diagnosis: EXTRA='--set filter.noise.stress_ratio.model_error=0.12 --set diagnose.with_model_error=true')
 # Prints the base calibration's and the extension's best fits, the ranking and the verdict.
@@ -23,6 +25,11 @@ S=(--set 'packings.grains=[200]' --set filter.particles=24 --set experiment.step
    --set 'diagnose.predict={}' --set filter.noise.stress_ratio.model_error=0
    --set filter.noise.volumetric_strain.model_error=0 --set filter.pruning=null
    --set dem.moment_law=scaled --set filter.proposal.ess_fraction=0.3)
+if [ -n "${JOINT:-}" ]; then
+  # The real 0.5 MPa file stands in for the recording until the twin's exists: synth uses
+  # only the test's loading.
+  S+=(--set 'experiment.joint={high: {recording: data/toyoura_dtc_0.5MPa_obs100.dat, confining_stress_pa: 5.0e5, axial_strain_per_step: 0.0025, steps: 20, masked_steps: []}}')
+fi
 # shellcheck disable=SC2206
 S+=(${EXTRA:-})
 P=(--param Ec=2e9 --param nu=0.25 --param beta_m=0.3 --param eta_m=0.4 --param mu=28)
@@ -31,12 +38,13 @@ MECH=${MECH:-bonds=$C}
 M=(); [ "$MECH" = none ] || M=(--mechanism "$MECH")
 "$B" "${S[@]}" synth --model dem "${P[@]}" "${M[@]}" --seed "$SEED" --out twin.dat > synth.log 2>&1
 R=(--set experiment.recording=twin.dat)
+[ -z "${JOINT:-}" ] || R+=(--set experiment.joint.high.recording=twin_high.dat)
 start=$(date +%s)
 "$B" "${S[@]}" "${R[@]}" --force run > run.log 2>&1
 mid=$(date +%s)
 "$B" "${S[@]}" "${R[@]}" diagnose --json > diagnosis.json 2> diagnose.log
 end=$(date +%s)
-echo "# DEM twin: hidden $MECH, seed $SEED, truth Ec 2e9 nu 0.25 beta_m 0.3 eta_m 0.4 mu 28; run $((mid - start)) s, diagnose $((end - mid)) s; $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "# DEM twin${JOINT:+ at 0.2 and 0.5 MPa}: hidden $MECH, seed $SEED, truth Ec 2e9 nu 0.25 beta_m 0.3 eta_m 0.4 mu 28; run $((mid - start)) s, diagnose $((end - mid)) s; $(cut -d' ' -f1-3 /proc/loadavg)"
 python3 - <<'PY'
 import json, os
 def cal(path):

@@ -228,7 +228,8 @@ pub enum Command {
         noise: String,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Output file (whitespace columns: e_r %, stress ratio, e_v %).
+        /// Output file (whitespace columns: e_r %, stress ratio, e_v %). With --model dem on a
+        /// joint program, each later test's recording beside it as <stem>_<label>.<ext>.
         #[arg(long)]
         out: PathBuf,
     },

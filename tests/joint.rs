@@ -384,3 +384,29 @@ fn a_joint_test_is_checked_like_the_experiment() {
         stderr(&o)
     );
 }
+
+/// `synth --model dem` on a joint program writes one recording per test: the first test's
+/// where `--out` says, the same bytes as the twin of that test alone, and each later test's
+/// beside it as `<stem>_<label>.<ext>`, one row per step.
+#[test]
+fn a_dem_twin_of_a_joint_program_writes_each_tests_recording() {
+    let twin = |args: Vec<String>| {
+        let dir = prepared(&args);
+        let synth = ["synth", "--model", "dem", "--param", "mu=30", "--seed", "5"];
+        let all: Vec<&str> = args.iter().map(String::as_str).chain(synth).collect();
+        let o = demcal(
+            dir.path(),
+            &[all.as_slice(), &["--out", "twin.dat"]].concat(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        dir
+    };
+    let (low, joint) = (twin(with(&[])), twin(joint_args()));
+    let read = |dir: &tempfile::TempDir, name: &str| {
+        std::fs::read_to_string(dir.path().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+    assert_eq!(read(&joint, "twin.dat"), read(&low, "twin.dat"));
+    let high = read(&joint, "twin_high.dat");
+    assert_eq!(high.lines().count(), 3, "{high}");
+    assert_ne!(high, read(&joint, "twin.dat"));
+}

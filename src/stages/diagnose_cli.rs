@@ -58,9 +58,6 @@ fn parse_hidden(mechanisms: &[String]) -> Result<Vec<Hidden>> {
         .map_err(derr)
 }
 
-/// A DEM twin: particle `particle` of the run's ensemble on the `grains`-grain packing, the
-/// hidden measurement-level mechanisms applied, noise at the recording's resolution; in the
-/// obs100 format on the experiment's loading steps.
 /// Which parameter set a DEM twin is made of.
 pub enum TwinSource<'a> {
     /// Particle I of the run's (first pass) ensemble.
@@ -69,6 +66,10 @@ pub enum TwinSource<'a> {
     Params(&'a [String]),
 }
 
+/// A DEM twin: particle `particle` of the run's ensemble (or given parameters) on the
+/// `grains`-grain packing, the hidden mechanisms applied, noise at the recording's
+/// resolution; in the obs100 format on the loading program's steps, one file per test
+/// ([`twin_path`]).
 pub fn synth_dem(
     cfg: &Resolved,
     grains: usize,
@@ -124,13 +125,34 @@ pub fn synth_dem(
         ..TwinNoise::recording_gaussian()
     };
     let twin = make_twin(&model, &theta, &parse_hidden(mechanisms)?, &noise, seed).map_err(derr)?;
-    let text = twin.to_recording_text(0).map_err(derr)?;
-    write_atomically(out, text.as_bytes())?;
+    let mut written = Vec::new();
+    for (k, test) in cfg.program.tests.iter().enumerate() {
+        let path = twin_path(out, k, &test.label);
+        let text = twin.to_recording_text(k).map_err(derr)?;
+        write_atomically(&path, text.as_bytes())?;
+        written.push(path.display().to_string());
+    }
     Ok(format!(
         "wrote {}: DEM twin of {what} (N{grains}), hidden {:?}, noise {noise:?}, seed {seed}",
-        out.display(),
+        written.join(", "),
         mechanisms
     ))
+}
+
+/// The recording of test `k` of a twin written to `out`: `out` itself for the first test, and
+/// `<stem>_<label>.<ext>` beside it for each later test of a joint program.
+pub fn twin_path(out: &Path, k: usize, label: &str) -> std::path::PathBuf {
+    if k == 0 {
+        return out.to_path_buf();
+    }
+    let stem = out
+        .file_stem()
+        .map_or("twin".into(), |s| s.to_string_lossy());
+    let name = match out.extension() {
+        Some(ext) => format!("{stem}_{label}.{}", ext.to_string_lossy()),
+        None => format!("{stem}_{label}"),
+    };
+    out.with_file_name(name)
 }
 
 /// A twin recording of the stand-in with hidden mechanisms, in the obs100 format of the real
