@@ -55,7 +55,7 @@ def cal(path):
         {k: round(v, 4) for k, v in b["parameters"].items()})
 print("base:      " + cal("stages/summary.json"))
 import glob
-for sub in sorted(glob.glob("stages/diagnose/N200/extend_*/summary.json")):
+for sub in sorted(glob.glob("stages/diagnose/N*/extend_*/summary.json")):
     print("extension %s: %s" % (sub.split("/")[-2], cal(sub)))
 d = json.load(open("diagnosis.json")); r = d["report"]
 print("adequacy converged %s; DEM level %s; verdict %s, added %s" % (d["adequacy"]["converged"],
