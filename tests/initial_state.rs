@@ -94,6 +94,14 @@ fn a_hidden_denser_start_is_the_initial_void_ratio_below_the_packings() {
     let direct = twin("direct.dat", &["--set", &e0], &[]);
     let plain = twin("plain.dat", &[], &[]);
     assert!(hidden.len() >= 2, "{hidden:?}");
+    // A twin of a configuration that calibrates e0 must be given one.
+    let prior = "priors.initial_void_ratio={kind: uniform, lower: 0.6, upper: 0.65}";
+    let args = [
+        "--set", prior, "synth", "--model", "dem", "--param", "mu=30", "--out", "x.dat",
+    ];
+    let out = demcal(dir.path(), &with_small(&args));
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--param e0="), "{}", stderr(&out));
     assert_eq!(hidden, direct);
     assert_ne!(hidden, plain);
 }

@@ -81,6 +81,18 @@ pub const DEM_MECHANISMS: [DemMechanism; 2] = [
     },
 ];
 
+impl DemMechanism {
+    /// The catalogue's null value of this mechanism's parameter (the value that switches it
+    /// off).
+    pub fn null_value(&self) -> Option<f64> {
+        let m = mechanisms::find(self.mechanism).ok()?;
+        m.params()
+            .into_iter()
+            .find(|p| format!("{}.{}", self.mechanism, p.name) == self.param)
+            .map(|p| p.null_value)
+    }
+}
+
 /// The engine's entry for mechanism `name`.
 pub fn dem_mechanism(name: &str) -> Option<&'static DemMechanism> {
     DEM_MECHANISMS.iter().find(|m| m.mechanism == name)
@@ -107,7 +119,7 @@ pub fn micro_params(
     let mut dem_values = Vec::with_capacity(values.len());
     for (n, v) in names.iter().zip(values) {
         match DEM_MECHANISMS.iter().find(|m| m.param == n) {
-            Some(_) if *v == 0.0 => {}
+            Some(m) if Some(*v) == m.null_value() => {}
             Some(m) => {
                 dem_names.push(m.dem_param);
                 dem_values.push(m.scale.to_engine(*v, packing_e));
@@ -178,11 +190,10 @@ pub fn extension_config(
     cfg: &Resolved,
     grains: usize,
     names: &[&str],
-    bx: &[[f64; 2]],
+    (bx, packing_e): (&[[f64; 2]], f64),
 ) -> Result<Resolved> {
     let mut sets = vec![format!("packings.grains=[{grains}]")];
     let prior = setup::prior(cfg)?;
-    let packing_e = super::prepare::load(cfg, grains)?.void_ratio();
     let lows: Vec<f64> = bx.iter().map(|b| b[0]).collect();
     let highs: Vec<f64> = bx.iter().map(|b| b[1]).collect();
     let (lo, hi) = prior
@@ -248,8 +259,8 @@ impl PipelinePort<'_> {
             )));
         }
         let bx = search_box(self.base)?;
-        let sub = extension_config(self.cfg, self.grains, names, &bx)?;
         let packing_e = super::prepare::load(self.cfg, self.grains)?.void_ratio();
+        let sub = extension_config(self.cfg, self.grains, names, (&bx, packing_e))?;
         std::fs::create_dir_all(&sub.root_dir)
             .map_err(|e| Error::failed(format!("{}: {e}", sub.root_dir.display())))?;
         let _lock = super::lock_run_dir(&sub, crate::store::Access::Exclusive, "demcal diagnose")?;

@@ -158,6 +158,13 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             shown(fixed_e0)
         ));
     }
+    if names.contains(&INITIAL_VOID_RATIO) && p.initial_void_ratio.is_none() {
+        return Err(
+            "this configuration calibrates the initial void ratio (priors.initial_void_ratio): \
+             give one, e.g. --param e0=0.62"
+                .into(),
+        );
+    }
     Ok(names
         .iter()
         .map(|n| match *n {
@@ -166,7 +173,7 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "rolling_stiffness" => p.rolling_stiffness,
             "rolling_strength" => p.rolling_strength,
             "friction_deg" => p.friction_deg,
-            INITIAL_VOID_RATIO => p.initial_void_ratio.unwrap_or(f64::NAN),
+            INITIAL_VOID_RATIO => p.initial_void_ratio.unwrap_or_default(),
             // COHESION, the only other name param_names gives.
             _ => p.cohesion_pa,
         })

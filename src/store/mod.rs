@@ -232,8 +232,6 @@ impl Writer {
         }
     }
 
-    /// Close, flush to disk and rename into place: readers see the old file or the new one,
-    /// and the new one only once it is complete.
     /// [`Writer::commit`], but a file already at the final name with the same bytes is kept
     /// as it is (its modification time too), and the new one dropped: for a file recomputed
     /// from other stage files on every resume, which must not look rewritten.
@@ -252,6 +250,8 @@ impl Writer {
         self.commit()
     }
 
+    /// Close, flush to disk and rename into place: readers see the old file or the new one,
+    /// and the new one only once it is complete.
     pub fn commit(mut self) -> Result<PathBuf> {
         if let Some(f) = self.file.take() {
             close_fully(&self.tmp, f)?;
