@@ -290,6 +290,10 @@ pub struct Dem {
     /// calibrates it instead.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial_void_ratio: Option<f64>,
+    /// Friction angle between the grains and the two platens [deg], with `boundary: walls`
+    /// (the four lateral walls are frictionless). 0 (the default): smooth platens.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub platen_friction_deg: f64,
 }
 
 /// Keeps a key that is off out of the serialised configuration, so that the input keys of
@@ -340,6 +344,7 @@ impl Default for Dem {
             preparation_friction_deg: 29.0,
             cohesion_pa: 0.0,
             initial_void_ratio: None,
+            platen_friction_deg: 0.0,
         }
     }
 }

@@ -223,10 +223,18 @@ pub fn check(c: &Config) -> Problems {
     );
 
     let d = &c.dem;
-    if d.boundary == Boundary::Walls {
+    if !(0.0..90.0).contains(&d.platen_friction_deg) {
         p.push((
-            "dem.boundary".into(),
-            "the rigid-wall boundary is not available yet; use periodic".into(),
+            "dem.platen_friction_deg".into(),
+            format!(
+                "expected a friction angle in [0, 90) degrees, got {}",
+                d.platen_friction_deg
+            ),
+        ));
+    } else if d.platen_friction_deg != 0.0 && d.boundary != Boundary::Walls {
+        p.push((
+            "dem.platen_friction_deg".into(),
+            "platens exist only between rigid walls: set dem.boundary: walls".into(),
         ));
     }
     in_range(&mut p, "dem.damping", d.damping, 0.0, 0.99);

@@ -9,17 +9,14 @@ use super::simulation::Simulation;
 
 /// Diagonal of the Love-Weber stress of the last force pass [Pa], tension positive:
 /// `s_aa = -(1/V) sum_c F_a d_a` (YADE `Shop::getStress`, branch from grain 2 to grain 1).
+/// Between rigid walls, the stress on the walls instead ([`crate::dem::walls::Walls::stress`]).
 pub fn stress_diagonal(sim: &Simulation) -> Vec3 {
-    let p = sim.last_pass();
-    if p.volume > 0.0 {
-        p.fd_diag * (-1.0 / p.volume)
-    } else {
-        Vec3::ZERO
-    }
+    sim.boundary_stress()
 }
 
 /// Full Love-Weber stress tensor [Pa], tension positive, from the contacts at the current
-/// positions (normal force re-evaluated there, tangential force from the history).
+/// positions (normal force re-evaluated there, tangential force from the history), over the
+/// specimen's volume. Between walls it leaves out the grain-wall contacts.
 pub fn stress_tensor(sim: &Simulation) -> Mat3 {
     let mut s = Mat3::ZERO;
     for p in sim.pairs().iter().filter(|p| p.touching) {
@@ -28,19 +25,25 @@ pub fn stress_tensor(sim: &Simulation) -> Mat3 {
             s += Mat3::outer(f, d);
         }
     }
-    s * (-1.0 / sim.cell().volume())
+    s * (-1.0 / sim.specimen_volume())
 }
 
 /// YADE `Shop::unbalancedForce(useMaxForce=false)`: mean resultant force on the grains over the
 /// mean contact force, from the last force pass. Infinite without contacts.
 pub fn unbalanced_force(sim: &Simulation) -> f64 {
     let p = sim.last_pass();
-    if p.contacts == 0 || p.sum_contact_force <= 0.0 {
+    // Grain-wall contacts count as YADE counts its wall interactions.
+    let (mut contacts, mut sum_f) = (p.contacts, p.sum_contact_force);
+    if let Some(w) = sim.walls() {
+        contacts += w.last_pass().contacts;
+        sum_f += w.last_pass().sum_contact_force;
+    }
+    if contacts == 0 || sum_f <= 0.0 {
         return f64::INFINITY;
     }
     let g = sim.grains();
     let sum_body: f64 = g.force.iter().map(|f| f.norm()).sum();
-    (sum_body / g.len() as f64) / (p.sum_contact_force / p.contacts as f64)
+    (sum_body / g.len() as f64) / (sum_f / contacts as f64)
 }
 
 /// Coordination number 2 Nc / N over all grains (YADE `avgNumInteractions`).
@@ -48,14 +51,16 @@ pub fn coordination_number(sim: &Simulation) -> f64 {
     2.0 * sim.last_pass().contacts as f64 / sim.grains().len() as f64
 }
 
-/// Porosity 1 - Vs / V with Vs the sum of sphere volumes (YADE `porosity` for a periodic cell).
+/// Porosity 1 - Vs / V with Vs the sum of sphere volumes and V the specimen's volume (YADE
+/// `porosity` for a periodic cell; between walls, the box between them, as
+/// `TriaxialStressController` has it).
 pub fn porosity(sim: &Simulation) -> f64 {
-    1.0 - sim.grains().solid_volume() / sim.cell().volume()
+    1.0 - sim.grains().solid_volume() / sim.specimen_volume()
 }
 
 /// Void ratio V / Vs - 1.
 pub fn void_ratio(sim: &Simulation) -> f64 {
-    sim.cell().volume() / sim.grains().solid_volume() - 1.0
+    sim.specimen_volume() / sim.grains().solid_volume() - 1.0
 }
 
 /// Kinetic energy of the fluctuating motion [J] (translation and rotation, half-step velocities).

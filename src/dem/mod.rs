@@ -23,6 +23,8 @@
 //! - [`snapshot::Snapshot`]: the full state as named plain arrays for the HDF5 layer.
 //! - [`triaxial`]: densification by friction reduction, isotropic compaction, one axial strain
 //!   increment; plain records; failures as [`DemFailure`].
+//! - [`walls::Walls`]: six rigid walls around the specimen (`dem.boundary: walls`), frictionless
+//!   at the sides, frictional platens; stress and strain measured on the walls.
 //! - [`packing::Packing`]: radii + positions + cell, YADE text format.
 //! - [`bench`]: the measurement behind `demcal bench`.
 //!
@@ -63,6 +65,7 @@ pub mod simulation;
 pub mod snapshot;
 pub mod timestep;
 pub mod triaxial;
+pub mod walls;
 
 #[cfg(test)]
 mod tests;

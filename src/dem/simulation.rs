@@ -26,6 +26,7 @@ use super::packing::Packing;
 use super::params::{LawKind, MicroParams, MomentMode, Settings};
 use super::servo::{Servo, ServoStatus};
 use super::timestep::{self, TimeStepper};
+use super::walls::Walls;
 
 /// Overlap / min radius beyond which the motion is declared blown up (not a physical state).
 pub const BLOWUP_OVERLAP_RATIO: f64 = 1.0;
@@ -93,6 +94,8 @@ pub struct Simulation {
     pub(crate) settings: Settings,
     pub(crate) stepper: TimeStepper,
     pub(crate) control: CellControl,
+    /// The rigid walls of `dem.boundary: walls` (None: the periodic cell is the boundary).
+    pub(crate) walls: Option<Walls>,
     stiff: StiffnessSums,
     touches: Vec<Touch>,
     /// Time step of the last integration (the increments of the next force pass use it).
@@ -159,6 +162,7 @@ impl Simulation {
             settings,
             stepper: TimeStepper::new(settings.timestep_safety, settings.timestep_interval),
             control: CellControl::Fixed,
+            walls: None,
             stiff: StiffnessSums::default(),
             touches: Vec::new(),
             dt: 0.0,
@@ -227,6 +231,22 @@ impl Simulation {
             self.stiff.reset(self.grains.len());
         }
         let pass = self.force_pass(want_stiff);
+        let mut max_overlap_ratio = pass.max_overlap_ratio;
+        let mut wall_slip = 0.0;
+        if let Some(walls) = self.walls.as_mut() {
+            let stiff = want_stiff.then_some((&mut self.stiff.trans[..], &mut self.stiff.rot[..]));
+            let wp = walls
+                .force_pass(&mut self.grains, self.dt, stiff)
+                .map_err(|e| fail(FailureReason::BlowUp(e), self.step_count))?;
+            if !wp.sum_contact_force.is_finite() {
+                return Err(fail(
+                    FailureReason::NonFinite("grain-wall forces are not finite".into()),
+                    self.step_count,
+                ));
+            }
+            max_overlap_ratio = max_overlap_ratio.max(wp.max_overlap_ratio);
+            wall_slip = wp.slip_dissipated;
+        }
         let t2 = t0.map(|_| Instant::now());
         if !(pass.sum_contact_force.is_finite() && pass.fd_diag.is_finite()) {
             return Err(fail(
@@ -234,11 +254,11 @@ impl Simulation {
                 self.step_count,
             ));
         }
-        if pass.max_overlap_ratio > BLOWUP_OVERLAP_RATIO {
+        if max_overlap_ratio > BLOWUP_OVERLAP_RATIO {
             return Err(fail(
                 FailureReason::BlowUp(format!(
                     "an overlap reached {:.2} times the mean radius of its pair (time step {:.3e} s)",
-                    pass.max_overlap_ratio, self.dt
+                    max_overlap_ratio, self.dt
                 )),
                 self.step_count,
             ));
@@ -257,28 +277,35 @@ impl Simulation {
             ));
         }
         let track = self.settings.track_energy;
+        // The boundary's `sum F (x) d`: the pairs' for the cell, the walls' for walls.
+        let boundary_fd = match &self.walls {
+            Some(w) => w.stress_volume(),
+            None => pass.fd_diag,
+        };
         if track {
             self.energy.elastic = self.elastic_energy();
-            self.energy.slip_dissipated += pass.slip_dissipated;
+            self.energy.slip_dissipated += pass.slip_dissipated + wall_slip;
             self.energy.moment_dissipated += pass.moment_dissipated;
-            self.energy.boundary_work -= 0.5 * self.pending_work_rate.dot(pass.fd_diag);
+            self.energy.boundary_work -= 0.5 * self.pending_work_rate.dot(boundary_fd);
         }
         if let CellControl::Servo(servo) = &self.control {
-            let stress = pass.fd_diag * (-1.0 / pass.volume);
-            let mut lg = self.cell.vel_grad();
+            let mut lg = self.boundary_vel_grad();
             let st = servo.update(
                 &mut lg,
-                stress,
-                self.cell.log_strain(),
-                self.cell.size(),
+                self.boundary_stress(),
+                self.specimen_log_strain(),
+                self.specimen_size(),
                 dt,
             );
-            self.cell.set_vel_grad(lg);
+            match self.walls.as_mut() {
+                Some(w) => w.set_vel_grad(lg),
+                None => self.cell.set_vel_grad(lg),
+            }
             self.last_servo = Some(st);
         }
-        let rate = self.cell.vel_grad() * dt;
+        let rate = self.boundary_vel_grad() * dt;
         if track {
-            self.energy.boundary_work -= 0.5 * rate.dot(pass.fd_diag);
+            self.energy.boundary_work -= 0.5 * rate.dot(boundary_fd);
             self.energy.damping_dissipated += integrator::leapfrog::<true>(
                 self.machine_code,
                 &mut self.grains,
@@ -298,6 +325,9 @@ impl Simulation {
         }
         self.pending_work_rate = rate;
         self.cell.advance(dt);
+        if let Some(w) = self.walls.as_mut() {
+            w.advance(dt);
+        }
         if !(self.cell.volume().is_finite() && self.cell.volume() > 0.0) {
             return Err(fail(
                 FailureReason::NonFinite("cell volume".into()),
@@ -350,6 +380,109 @@ impl Simulation {
         self.neighbors
             .rebuild(&mut self.grains, &self.cell)
             .map_err(|e| DemFailure::new(FailureReason::NonFinite(e), self.step_count))
+    }
+
+    // ----------------------------------------------------------------- boundary
+
+    /// Puts the specimen between six rigid walls (`dem.boundary: walls`, see [`Walls`]):
+    /// the grains, wrapped into the periodic cell, keep their places; the walls' planes are
+    /// the cell's faces moved out by the largest radius, so no grain touches a wall yet; the
+    /// periodic cell becomes a rigid container twice as large plus four radii per axis, which
+    /// only the broad phase sees (no grain can meet another's image). Only before the first
+    /// step: the contacts across the periodic faces are gone.
+    pub fn enclose_in_walls(&mut self, platen_friction_deg: f64) -> Result<(), String> {
+        if self.step_count != 0 || self.walls.is_some() {
+            return Err("walls are placed around a packing before its first DEM step, once".into());
+        }
+        let size = self.cell.size();
+        let r_max = self.grains.max_radius();
+        let container = size * 2.0 + Vec3::splat(4.0 * r_max);
+        let offset = (container - size) * 0.5;
+        for p in self.grains.pos.iter_mut() {
+            *p = self.cell.wrap(*p).0 + offset;
+        }
+        let walls = Walls::new(
+            offset - Vec3::splat(r_max),
+            offset + size + Vec3::splat(r_max),
+            self.kind,
+            &self.params,
+            self.moment_mode,
+            platen_friction_deg,
+        )?;
+        self.cell = PeriodicCell::new(container)?;
+        self.neighbors = NeighborList::new(self.neighbors.skin());
+        self.neighbors.rebuild(&mut self.grains, &self.cell)?;
+        self.walls = Some(walls);
+        Ok(())
+    }
+
+    /// The rigid walls, when the specimen has them.
+    pub fn walls(&self) -> Option<&Walls> {
+        self.walls.as_ref()
+    }
+
+    /// Edge lengths of the specimen [m]: the wall spacing, or the periodic cell.
+    pub fn specimen_size(&self) -> Vec3 {
+        match &self.walls {
+            Some(w) => w.size(),
+            None => self.cell.size(),
+        }
+    }
+
+    /// Volume of the specimen [m3]: between the walls, or the periodic cell's.
+    pub fn specimen_volume(&self) -> f64 {
+        match &self.walls {
+            Some(w) => w.volume(),
+            None => self.cell.volume(),
+        }
+    }
+
+    /// Logarithmic strain of the specimen since its reference, extension positive.
+    pub fn specimen_log_strain(&self) -> Vec3 {
+        match &self.walls {
+            Some(w) => w.log_strain(),
+            None => self.cell.log_strain(),
+        }
+    }
+
+    /// The specimen's current shape becomes its strain reference.
+    pub fn reset_strain_reference(&mut self) {
+        match self.walls.as_mut() {
+            Some(w) => w.reset_reference(),
+            None => self.cell.reset_reference(),
+        }
+    }
+
+    /// The boundary's strain rate per axis [1/s] (walls or cell).
+    pub fn boundary_vel_grad(&self) -> Vec3 {
+        match &self.walls {
+            Some(w) => w.vel_grad(),
+            None => self.cell.vel_grad(),
+        }
+    }
+
+    /// Stops the boundary (walls or cell) moving.
+    pub fn stop_boundary(&mut self) {
+        match self.walls.as_mut() {
+            Some(w) => w.set_vel_grad(Vec3::ZERO),
+            None => self.cell.set_vel_grad(Vec3::ZERO),
+        }
+    }
+
+    /// Diagonal stress of the last force pass [Pa], tension positive, as the boundary
+    /// measures it: on the walls, or the Love-Weber stress of the periodic cell.
+    pub fn boundary_stress(&self) -> Vec3 {
+        match &self.walls {
+            Some(w) => w.stress(),
+            None => {
+                let p = &self.last_pass;
+                if p.volume > 0.0 {
+                    p.fd_diag * (-1.0 / p.volume)
+                } else {
+                    Vec3::ZERO
+                }
+            }
+        }
     }
 
     // ----------------------------------------------------------------- accessors
@@ -554,6 +687,7 @@ impl Simulation {
             + (self.stiff.trans.capacity() + self.stiff.rot.capacity())
                 * std::mem::size_of::<Vec3>()
             + self.touches.capacity() * std::mem::size_of::<Touch>()
+            + self.walls.as_ref().map_or(0, |w| w.heap_bytes())
     }
 
     /// Geometry of a pair at the current positions, or None when it does not overlap and has
@@ -632,9 +766,13 @@ impl Simulation {
             .count()
     }
 
-    /// Elastic energy stored in all touching contacts at the current positions [J].
+    /// Elastic energy stored in all touching contacts (grain-wall ones included) at the
+    /// current positions [J].
     pub fn elastic_energy(&self) -> f64 {
-        let mut e = 0.0;
+        let mut e = self
+            .walls
+            .as_ref()
+            .map_or(0.0, |w| w.elastic_energy(&self.grains));
         for p in self.neighbors.pairs.iter().filter(|p| p.touching) {
             if let Some((g, _)) = self.pair_geometry(p) {
                 e += match &self.law {

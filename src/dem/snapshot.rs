@@ -13,6 +13,7 @@ use super::math::Vec3;
 use super::params::{LawKind, MicroParams, MomentMode, Settings};
 use super::servo::{AxisGoal, Servo};
 use super::simulation::{CellControl, EnergyLedger, Simulation};
+use super::walls::{WallContact, Walls};
 
 /// Version of the snapshot layout.
 pub const SNAPSHOT_FORMAT: i64 = 1;
@@ -319,6 +320,9 @@ impl Simulation {
                 s.push_scalar("servo_min_cell_edge", "m", sv.min_cell_edge);
             }
         }
+        if let Some(w) = &self.walls {
+            push_walls(&mut s, w);
+        }
         let contacts = self.contacts();
         let nc = contacts.len();
         s.push_counter("contact_count", nc as i64);
@@ -547,6 +551,106 @@ impl Simulation {
         }
         // The law is rebuilt from the stored parameters (set_friction_deg may have changed them).
         sim.law = Law::from_params(kind, &params, mode)?;
+        if s.counter("wall_contact_count").is_some() {
+            sim.walls = Some(restore_walls(s, kind, &params, mode)?);
+        }
         Ok(sim)
     }
+}
+
+/// The walls' state: planes, stretch, rate, the platens' friction and the grain-wall
+/// contacts with their history (only in a snapshot of a specimen between walls).
+fn push_walls(s: &mut Snapshot, w: &Walls) {
+    s.push_f64("wall_lower", "m", vec![3], w.lower().to_array().to_vec());
+    s.push_f64("wall_upper", "m", vec![3], w.upper().to_array().to_vec());
+    s.push_f64(
+        "wall_stretch",
+        "1",
+        vec![3],
+        w.stretch().to_array().to_vec(),
+    );
+    s.push_f64(
+        "wall_velocity_gradient",
+        "1/s",
+        vec![3],
+        w.vel_grad().to_array().to_vec(),
+    );
+    s.push_scalar("platen_friction_deg", "deg", w.platen_friction_deg());
+    let c = &w.contacts;
+    s.push_counter("wall_contact_count", c.len() as i64);
+    s.push_i64(
+        "wall_contact",
+        vec![c.len(), 2],
+        c.iter()
+            .flat_map(|c| [c.grain as i64, c.wall as i64])
+            .collect(),
+    );
+    s.push_f64(
+        "wall_contact_shear_force",
+        "N",
+        vec![c.len(), 3],
+        c.iter()
+            .flat_map(|c| c.hist.shear_force.to_array())
+            .collect(),
+    );
+    s.push_f64(
+        "wall_contact_bend_moment",
+        "N m",
+        vec![c.len(), 3],
+        c.iter()
+            .flat_map(|c| c.hist.bend_moment.to_array())
+            .collect(),
+    );
+    s.push_f64(
+        "wall_contact_twist_moment",
+        "N m",
+        vec![c.len()],
+        c.iter().map(|c| c.hist.twist_moment).collect(),
+    );
+}
+
+fn restore_walls(
+    s: &Snapshot,
+    kind: LawKind,
+    params: &MicroParams,
+    mode: MomentMode,
+) -> Result<Walls, String> {
+    let lo = s.need_vec3("wall_lower")?;
+    let hi = s.need_vec3("wall_upper")?;
+    let mut w = Walls::new(
+        lo,
+        hi,
+        kind,
+        params,
+        mode,
+        s.need_scalar("platen_friction_deg")?,
+    )?;
+    w.set_state(
+        lo,
+        hi,
+        s.need_vec3("wall_stretch")?,
+        s.need_vec3("wall_velocity_gradient")?,
+    );
+    let nc = usize::try_from(s.need_counter("wall_contact_count")?)
+        .map_err(|_| "negative wall_contact_count")?;
+    let ids = s.need_i64("wall_contact", &[nc, 2])?;
+    let shear = unflat3(s.need_f64("wall_contact_shear_force", &[nc, 3])?);
+    let bend = unflat3(s.need_f64("wall_contact_bend_moment", &[nc, 3])?);
+    let twist = s.need_f64("wall_contact_twist_moment", &[nc])?;
+    let mut contacts = Vec::with_capacity(nc);
+    for c in 0..nc {
+        let (grain, wall) = (ids[2 * c], ids[2 * c + 1]);
+        contacts.push(WallContact {
+            grain: u32::try_from(grain).map_err(|_| format!("wall contact {c}: grain {grain}"))?,
+            wall: u8::try_from(wall).map_err(|_| format!("wall contact {c}: wall {wall}"))?,
+            hist: ContactHistory {
+                shear_force: shear[c],
+                bend_moment: bend[c],
+                twist_moment: twist[c],
+                bond: Bond::default(),
+            },
+        });
+    }
+    w.set_contacts(contacts)?;
+    Ok(w)
 }

@@ -177,7 +177,7 @@ pub struct DensifyRecord {
 /// Measures the current state as a record (`dem_steps` of the loading step given).
 pub fn record(sim: &Simulation, dem_steps: u64) -> LoadingStepRecord {
     let s = measures::stress_diagonal(sim);
-    let eps = sim.cell().log_strain();
+    let eps = sim.specimen_log_strain();
     let (mean_ov, max_ov) = measures::overlap_ratios(sim);
     let sigma_a = -s.z;
     let sigma_r = -0.5 * (s.x + s.y);
@@ -303,7 +303,7 @@ pub fn compact_isotropic(
     }
     tol.validate().map_err(|e| invalid(sim, e))?;
     rates.validate().map_err(|e| invalid(sim, e))?;
-    sim.cell_mut().reset_reference();
+    sim.reset_strain_reference();
     set_servo(
         sim,
         [AxisGoal::Stress(-sigma_c_pa); 3],
@@ -324,8 +324,8 @@ pub fn compact_isotropic(
 /// (YADE `O.cell.trsf = Identity; O.cell.velGrad = Zero; setRefSe3()`), x and y are held at
 /// `sigma_r_pa`, z is strain-controlled with goal 0 (YADE `stressMask=3`).
 pub fn begin_shear(sim: &mut Simulation, sigma_r_pa: f64, rates: &LoadingRates, tol: &Tolerances) {
-    sim.cell_mut().reset_reference();
-    sim.cell_mut().set_vel_grad(Vec3::ZERO);
+    sim.reset_strain_reference();
+    sim.stop_boundary();
     set_servo(
         sim,
         [
@@ -421,7 +421,7 @@ pub fn densify_by_friction_reduction(
     tol.validate().map_err(|e| invalid(sim, e))?;
     rates.validate().map_err(|e| invalid(sim, e))?;
     let start = sim.step_count();
-    sim.cell_mut().reset_reference();
+    sim.reset_strain_reference();
     set_servo(
         sim,
         [AxisGoal::Stress(-stress_pa); 3],

@@ -4,7 +4,7 @@
 //! (`dem_steps`) and `demcal triax` (and through it diagnose's DEM runs).
 
 use super::{densify, setup};
-use crate::config::Resolved;
+use crate::config::{Boundary, Resolved};
 use crate::dem::failure::DemFailure;
 use crate::dem::params::{LawKind, MicroParams, MomentMode};
 use crate::dem::simulation::Simulation;
@@ -60,6 +60,10 @@ pub fn compacted(
 ) -> Result<Compacted, CompactionFailure> {
     let mut sim = setup::simulation(cfg, packing, law, mode, params)
         .map_err(CompactionFailure::InvalidParameters)?;
+    if cfg.config.dem.boundary == Boundary::Walls {
+        sim.enclose_in_walls(cfg.config.dem.platen_friction_deg)
+            .map_err(CompactionFailure::InvalidParameters)?;
+    }
     let density_scaling = setup::apply_density_band(cfg, &mut sim, sigma_pa)
         .map_err(CompactionFailure::DensityScaling)?;
     let (rates, tol) = (setup::rates(cfg), setup::tolerances(cfg));

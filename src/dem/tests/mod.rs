@@ -7,4 +7,5 @@ mod machine_code;
 mod packings;
 mod pair_contacts;
 mod support;
+mod walls;
 mod yade_peer;
