@@ -1,0 +1,159 @@
+//! The rigid-wall boundary through the command line (issue 15, item 2): `dem.boundary: walls`
+//! carries through `triax` and the stages, a calibration between walls resumes after a crash
+//! with the same bytes and does not depend on the thread count, and the platens' friction is
+//! refused where there are no platens.
+
+mod common;
+use common::*;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+const WALLS: &[&str] = &[
+    "--set",
+    "packings.grains=[200]",
+    "--set",
+    "filter.particles=4",
+    "--set",
+    "experiment.steps=4",
+    "--set",
+    "run.keep_state_every=2",
+    "--set",
+    "dem.boundary=walls",
+    "--set",
+    "dem.platen_friction_deg=15",
+];
+
+fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+    base.iter().chain(extra).copied().collect()
+}
+
+fn run(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"));
+    c.current_dir(dir)
+        .args(args)
+        .env("SOURCE_DATE_EPOCH", "1797033600");
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().unwrap()
+}
+
+/// Every .h5 file under `dir` with its bytes.
+fn h5_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    files(dir)
+        .into_iter()
+        .filter(|(p, _)| p.extension().is_some_and(|x| x == "h5"))
+        .map(|(p, b)| (p.display().to_string(), b))
+        .collect()
+}
+
+fn assimilated(base: &[&str], threads: &str, env: &[(&str, &str)]) -> tempfile::TempDir {
+    let dir = scratch(|y| y);
+    let out = run(dir.path(), &with(base, &["prepare"]), &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let t = format!("run.threads={threads}");
+    let a = with(base, &["--set", &t, "assimilate"]);
+    let out = run(dir.path(), &a, env);
+    if env.is_empty() {
+        assert!(out.status.success(), "{}", stderr(&out));
+    } else {
+        assert!(!out.status.success(), "the run was meant to crash");
+        let out = run(dir.path(), &with(base, &["--set", &t, "assimilate"]), &[]);
+        assert!(out.status.success(), "resume: {}", stderr(&out));
+    }
+    dir
+}
+
+#[test]
+fn a_calibration_between_walls_resumes_with_the_same_bytes_for_any_thread_count() {
+    let want = h5_files(&assimilated(WALLS, "2", &[]).path().join("stages"));
+    assert!(
+        want.contains_key("states/N200/step_004.h5"),
+        "{:?}",
+        want.keys()
+    );
+    let crashed = assimilated(WALLS, "2", &[("DEMCAL_TEST_DIE_IN_STEP", "3")]);
+    assert!(
+        h5_files(&crashed.path().join("stages")) == want,
+        "a crash in a loading step, then resume"
+    );
+    let one = assimilated(WALLS, "1", &[]);
+    assert!(
+        h5_files(&one.path().join("stages")) == want,
+        "one thread against two"
+    );
+    // The walls are what the run used: the periodic run's states differ.
+    let periodic: Vec<&str> = WALLS[..WALLS.len() - 4].to_vec();
+    let plain = h5_files(&assimilated(&periodic, "2", &[]).path().join("stages"));
+    assert!(plain["states/N200/step_004.h5"] != want["states/N200/step_004.h5"]);
+}
+
+#[test]
+fn triax_between_walls_measures_a_looser_specimen_on_the_walls() {
+    let dir = scratch(|y| y);
+    let out = run(dir.path(), &with(WALLS, &["prepare"]), &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let triax = |base: &[&str]| -> serde_json::Value {
+        let out = run(
+            dir.path(),
+            &with(base, &["triax", "--steps", "3", "--json"]),
+            &[],
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        serde_json::from_str(&stdout(&out)).unwrap()
+    };
+    let walls = triax(WALLS);
+    let periodic = triax(&WALLS[..WALLS.len() - 4]);
+    assert!(walls["failure"].is_null(), "{walls}");
+    // The voids along six flat walls make the specimen looser than the periodic one.
+    let e = |v: &serde_json::Value| v["void_ratio_after_compaction"].as_f64().unwrap();
+    assert!(e(&walls) > e(&periodic) + 0.05, "{walls} {periodic}");
+    assert!(
+        walls["peak_stress_ratio"].as_f64().unwrap() > 1.0,
+        "{walls}"
+    );
+    assert!(
+        (walls["final_axial_strain"].as_f64().unwrap()
+            - periodic["final_axial_strain"].as_f64().unwrap())
+        .abs()
+            < 1e-9,
+        "the platens move by the programme's increments"
+    );
+}
+
+#[test]
+fn platen_friction_without_platens_is_refused_by_its_key() {
+    let dir = scratch(|y| y);
+    let out = run(
+        dir.path(),
+        &[
+            "--set",
+            "dem.platen_friction_deg=10",
+            "triax",
+            "--steps",
+            "1",
+        ],
+        &[],
+    );
+    assert!(!out.status.success());
+    let err = stderr(&out);
+    assert!(
+        err.contains("dem.platen_friction_deg") && err.contains("dem.boundary: walls"),
+        "{err}"
+    );
+    let out = run(
+        dir.path(),
+        &[
+            "--set",
+            "dem.boundary=walls",
+            "--set",
+            "dem.platen_friction_deg=95",
+            "triax",
+            "--steps",
+            "1",
+        ],
+        &[],
+    );
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("[0, 90)"), "{}", stderr(&out));
+}
