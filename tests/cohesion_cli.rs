@@ -14,7 +14,7 @@ fn with_small<'a>(args: &[&'a str]) -> Vec<&'a str> {
 #[test]
 fn a_calibrated_cohesion_is_a_named_parameter_of_the_run() {
     let dir = assert_a_calibrated_parameter(
-        "priors.cohesion_pa={kind: uniform, lower: 0.0, upper: 1.0e6}",
+        &["priors.cohesion_pa={kind: uniform, lower: 0.0, upper: 1.0e6}"],
         "cohesion_pa",
         0.0..=1e6,
     );

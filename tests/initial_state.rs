@@ -60,7 +60,7 @@ fn a_specimen_prepared_denser_compacts_denser_and_counts_its_preparation() {
 #[test]
 fn a_calibrated_initial_void_ratio_is_a_named_parameter_of_the_run() {
     assert_a_calibrated_parameter(
-        "priors.initial_void_ratio={kind: uniform, lower: 0.62, upper: 0.645}",
+        &["priors.initial_void_ratio={kind: uniform, lower: 0.62, upper: 0.645}"],
         "initial_void_ratio",
         0.62..=0.645,
     );

@@ -157,3 +157,52 @@ fn platen_friction_without_platens_is_refused_by_its_key() {
     assert!(!out.status.success());
     assert!(stderr(&out).contains("[0, 90)"), "{}", stderr(&out));
 }
+
+#[test]
+fn a_calibrated_platen_friction_is_a_named_parameter_of_the_run() {
+    assert_a_calibrated_parameter(
+        &[
+            "dem.boundary=walls",
+            "priors.platen_friction_deg={kind: uniform, lower: 5.0, upper: 20.0}",
+        ],
+        "platen_friction_deg",
+        5.0..=20.0,
+    );
+}
+
+/// The diagnosis's `platen_friction` mechanism is the engine's platen friction: a DEM twin
+/// between smooth walls with phi_p hidden is, row for row, the twin of
+/// `dem.platen_friction_deg` = phi_p, and not the smooth one; a periodic cell cannot hide it.
+#[test]
+fn a_hidden_platen_friction_is_the_platens_friction_between_walls() {
+    let dir = scratch(|y| y);
+    let small = &WALLS[..WALLS.len() - 2];
+    let out = run(dir.path(), &with(small, &["prepare"]), &[]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let twin = |name: &str, base: &[&str], extra: &[&str]| -> Result<Vec<String>, String> {
+        let mut args: Vec<&str> = base.to_vec();
+        args.extend_from_slice(&["synth", "--model", "dem", "--seed", "3", "--out", name]);
+        args.extend_from_slice(&["--param", "mu=30"]);
+        args.extend_from_slice(extra);
+        let out = run(dir.path(), &args, &[]);
+        if !out.status.success() {
+            return Err(stderr(&out));
+        }
+        let text = std::fs::read_to_string(dir.path().join(name)).unwrap();
+        Ok(text
+            .lines()
+            .filter(|l| !l.starts_with('#'))
+            .map(str::to_string)
+            .collect())
+    };
+    let hidden = twin("hidden.dat", small, &["--mechanism", "platen_friction=15"]).unwrap();
+    let rough = with(small, &["--set", "dem.platen_friction_deg=15"]);
+    let direct = twin("direct.dat", &rough, &[]).unwrap();
+    let smooth = twin("smooth.dat", small, &[]).unwrap();
+    assert!(hidden.len() >= 2, "{hidden:?}");
+    assert_eq!(hidden, direct);
+    assert_ne!(hidden, smooth);
+    let periodic = &small[..small.len() - 2];
+    let err = twin("p.dat", periodic, &["--mechanism", "platen_friction=15"]).unwrap_err();
+    assert!(err.contains("platen_friction"), "{err}");
+}

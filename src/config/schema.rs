@@ -399,6 +399,11 @@ pub struct Priors {
     /// ensemble, after the cohesion.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial_void_ratio: Option<PriorBounds>,
+    /// phi_p: the platens' friction angle between rigid walls (`dem.platen_friction_deg`),
+    /// in degrees. Absent (the default): not calibrated; given, a parameter
+    /// `platen_friction_deg` of the ensemble after the others. Needs `dem.boundary: walls`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub platen_friction_deg: Option<PriorBounds>,
 }
 
 impl Default for Priors {
@@ -411,6 +416,7 @@ impl Default for Priors {
             friction_deg: PriorBounds::uniform(0.0, 60.0),
             cohesion_pa: None,
             initial_void_ratio: None,
+            platen_friction_deg: None,
         }
     }
 }

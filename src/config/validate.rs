@@ -342,6 +342,20 @@ pub fn check(c: &Config) -> Problems {
             &c.packings,
         );
     }
+    if let Some(b) = &pr.platen_friction_deg {
+        prior(&mut p, "priors.platen_friction_deg", b);
+        if b.lower < 0.0 || b.upper >= 90.0 {
+            p.push((
+                "priors.platen_friction_deg.upper".into(),
+                "expected friction angles in [0, 90) degrees".into(),
+            ));
+        } else if c.dem.boundary != Boundary::Walls {
+            p.push((
+                "priors.platen_friction_deg".into(),
+                "platens exist only between rigid walls: set dem.boundary: walls".into(),
+            ));
+        }
+    }
     if let Some(b) = &pr.cohesion_pa {
         prior(&mut p, "priors.cohesion_pa", b);
         if b.lower < 0.0 {

@@ -108,6 +108,9 @@ pub struct MicroParams {
     /// ([`crate::dem::triaxial::prepare_void_ratio`]); None: the packing as it is (the paper's
     /// model).
     pub initial_void_ratio: Option<f64>,
+    /// Friction angle between the grains and the platens [deg] when the specimen stands
+    /// between rigid walls ([`crate::dem::walls::Walls`]); 0: smooth platens.
+    pub platen_friction_deg: f64,
 }
 
 impl MicroParams {
@@ -120,6 +123,7 @@ impl MicroParams {
         friction_deg: 30.387,
         cohesion_pa: 0.0,
         initial_void_ratio: None,
+        platen_friction_deg: 0.0,
     };
 
     /// The defaults of the authors' CL script (`mcTriaxCL.py`, RESULTS.md).
@@ -131,6 +135,7 @@ impl MicroParams {
         friction_deg: 29.0,
         cohesion_pa: 0.0,
         initial_void_ratio: None,
+        platen_friction_deg: 0.0,
     };
 
     /// Checks the ranges each law accepts; the message names the parameter and the range.
@@ -193,6 +198,12 @@ impl MicroParams {
                     "initial_void_ratio must be a void ratio of at least {MIN_VOID_RATIO}, got {e}"
                 ));
             }
+        }
+        if !(0.0..90.0).contains(&self.platen_friction_deg) {
+            return Err(format!(
+                "platen_friction_deg must be in [0, 90), got {}",
+                self.platen_friction_deg
+            ));
         }
         if !(0.0..90.0).contains(&self.friction_deg) {
             return Err(format!(

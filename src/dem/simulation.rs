@@ -384,13 +384,14 @@ impl Simulation {
 
     // ----------------------------------------------------------------- boundary
 
-    /// Puts the specimen between six rigid walls (`dem.boundary: walls`, see [`Walls`]):
+    /// Puts the specimen between six rigid walls (`dem.boundary: walls`, see [`Walls`]), whose
+    /// platens have the parameters' `platen_friction_deg`:
     /// the grains, wrapped into the periodic cell, keep their places; the walls' planes are
     /// the cell's faces moved out by the largest radius, so no grain touches a wall yet; the
     /// periodic cell becomes a rigid container twice as large plus four radii per axis, which
     /// only the broad phase sees (no grain can meet another's image). Only before the first
     /// step: the contacts across the periodic faces are gone.
-    pub fn enclose_in_walls(&mut self, platen_friction_deg: f64) -> Result<(), String> {
+    pub fn enclose_in_walls(&mut self) -> Result<(), String> {
         if self.step_count != 0 || self.walls.is_some() {
             return Err("walls are placed around a packing before its first DEM step, once".into());
         }
@@ -407,7 +408,6 @@ impl Simulation {
             self.kind,
             &self.params,
             self.moment_mode,
-            platen_friction_deg,
         )?;
         self.cell = PeriodicCell::new(container)?;
         self.neighbors = NeighborList::new(self.neighbors.skin());

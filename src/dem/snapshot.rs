@@ -228,6 +228,9 @@ impl Simulation {
         if let Some(e) = p.initial_void_ratio {
             s.push_scalar("initial_void_ratio", "1", e);
         }
+        if p.platen_friction_deg != 0.0 {
+            s.push_scalar("platen_friction_deg", "deg", p.platen_friction_deg);
+        }
         let st = &self.settings;
         s.push_scalar("damping", "1", st.damping);
         s.push_scalar("grain_density", "kg/m^3", st.grain_density_kg_m3);
@@ -407,6 +410,7 @@ impl Simulation {
             friction_deg: s.need_scalar("friction_deg")?,
             cohesion_pa: s.scalar("cohesion_pa").unwrap_or(0.0),
             initial_void_ratio: s.scalar("initial_void_ratio"),
+            platen_friction_deg: s.scalar("platen_friction_deg").unwrap_or(0.0),
         };
         let interval = u32::try_from(s.need_counter("timestep_interval")?)
             .map_err(|_| "bad timestep_interval")?;
@@ -575,7 +579,6 @@ fn push_walls(s: &mut Snapshot, w: &Walls) {
         vec![3],
         w.vel_grad().to_array().to_vec(),
     );
-    s.push_scalar("platen_friction_deg", "deg", w.platen_friction_deg());
     let c = &w.contacts;
     s.push_counter("wall_contact_count", c.len() as i64);
     s.push_i64(
@@ -617,14 +620,7 @@ fn restore_walls(
 ) -> Result<Walls, String> {
     let lo = s.need_vec3("wall_lower")?;
     let hi = s.need_vec3("wall_upper")?;
-    let mut w = Walls::new(
-        lo,
-        hi,
-        kind,
-        params,
-        mode,
-        s.need_scalar("platen_friction_deg")?,
-    )?;
+    let mut w = Walls::new(lo, hi, kind, params, mode)?;
     w.set_state(
         lo,
         hi,

@@ -96,6 +96,7 @@ pub struct Walls {
 fn wall_material(grains: &MicroParams, friction_deg: f64) -> MicroParams {
     MicroParams {
         friction_deg,
+        platen_friction_deg: 0.0,
         rolling_stiffness: 0.0,
         rolling_strength: 0.0,
         cohesion_pa: 0.0,
@@ -105,15 +106,15 @@ fn wall_material(grains: &MicroParams, friction_deg: f64) -> MicroParams {
 
 impl Walls {
     /// Walls with planes `lo` and `hi`, at rest, as the strain reference, of the grains'
-    /// material with the platens' friction angle.
+    /// material with the platens' friction angle (`platen_friction_deg` of `grains`).
     pub fn new(
         lo: Vec3,
         hi: Vec3,
         kind: LawKind,
         grains: &MicroParams,
         moment_mode: MomentMode,
-        platen_friction_deg: f64,
     ) -> Result<Walls, String> {
+        let platen_friction_deg = grains.platen_friction_deg;
         if !(lo.is_finite() && hi.is_finite() && (0..3).all(|a| hi[a] > lo[a])) {
             return Err(format!(
                 "the walls' planes must enclose a box (lower {lo:?}, upper {hi:?})"

@@ -6,7 +6,7 @@
 
 use super::diagnose_dem;
 use super::setup;
-use crate::config::Resolved;
+use crate::config::{Boundary, Resolved};
 use crate::diagnose::ensemble::Ensemble;
 use crate::diagnose::extend::RecalibrationPort;
 use crate::diagnose::mechanisms::{self, bonds};
@@ -46,7 +46,7 @@ impl DemScale {
 
 /// A model-level catalogue mechanism the engine implements: its parameter, the engine's
 /// parameter (ensemble name, `priors` key), how one is the other, and whether a
-/// configuration already has it (calibrated or fixed).
+/// configuration already has it (calibrated or fixed) or cannot take it.
 pub struct DemMechanism {
     pub mechanism: &'static str,
     pub param: &'static str,
@@ -57,7 +57,7 @@ pub struct DemMechanism {
 }
 
 /// Every mechanism the DEM implements.
-pub const DEM_MECHANISMS: [DemMechanism; 2] = [
+pub const DEM_MECHANISMS: [DemMechanism; 3] = [
     DemMechanism {
         mechanism: "bonds",
         param: "bonds.c_mpa",
@@ -77,6 +77,19 @@ pub const DEM_MECHANISMS: [DemMechanism; 2] = [
         configured: |cfg| {
             cfg.config.priors.initial_void_ratio.is_some()
                 || cfg.config.dem.initial_void_ratio.is_some()
+        },
+    },
+    DemMechanism {
+        mechanism: "platen_friction",
+        param: "platen_friction.phi_p",
+        dem_param: setup::PLATEN_FRICTION,
+        prior_key: "priors.platen_friction_deg",
+        scale: DemScale::Factor(1.0),
+        // A periodic cell has no platens: there the mechanism cannot be added at all.
+        configured: |cfg| {
+            cfg.config.dem.boundary != Boundary::Walls
+                || cfg.config.priors.platen_friction_deg.is_some()
+                || cfg.config.dem.platen_friction_deg != 0.0
         },
     },
 ];

@@ -78,6 +78,14 @@ fn param_info(cfg: &Resolved) -> Vec<ParamInfo> {
             bounds: b(e),
         });
     }
+    if let Some(f) = &p.platen_friction_deg {
+        info.push(ParamInfo {
+            name: "phi_p".into(),
+            unit: "deg".into(),
+            log_axis: false,
+            bounds: b(f),
+        });
+    }
     info
 }
 

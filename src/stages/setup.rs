@@ -29,6 +29,9 @@ pub const COHESION: &str = "cohesion_pa";
 /// The void ratio a specimen is prepared to, a parameter of the ensemble when
 /// `priors.initial_void_ratio` is given.
 pub const INITIAL_VOID_RATIO: &str = "initial_void_ratio";
+/// The platens' friction angle between rigid walls, a parameter of the ensemble when
+/// `priors.platen_friction_deg` is given.
+pub const PLATEN_FRICTION: &str = "platen_friction_deg";
 
 /// The ensemble's parameters with their units: the base five, then the mechanisms'
 /// parameters the configuration calibrates (their priors given).
@@ -39,6 +42,9 @@ fn params_with_units(cfg: &Resolved) -> Vec<(&'static str, &'static str)> {
     }
     if cfg.config.priors.initial_void_ratio.is_some() {
         p.push((INITIAL_VOID_RATIO, "1"));
+    }
+    if cfg.config.priors.platen_friction_deg.is_some() {
+        p.push((PLATEN_FRICTION, "deg"));
     }
     p
 }
@@ -132,6 +138,7 @@ pub fn named_micro_params(
         friction_deg: get("friction_deg").unwrap_or(f64::NAN),
         cohesion_pa: get(COHESION).unwrap_or(fixed.cohesion_pa),
         initial_void_ratio: get(INITIAL_VOID_RATIO).or(fixed.initial_void_ratio),
+        platen_friction_deg: get(PLATEN_FRICTION).unwrap_or(fixed.platen_friction_deg),
     }
 }
 
@@ -158,6 +165,16 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             shown(fixed_e0)
         ));
     }
+    if !names.contains(&PLATEN_FRICTION)
+        && p.platen_friction_deg != cfg.config.dem.platen_friction_deg
+    {
+        return Err(format!(
+            "phi_p = {} deg: this configuration fixes the platens' friction at \
+             dem.platen_friction_deg = {} deg; set dem.platen_friction_deg (or give \
+             priors.platen_friction_deg to calibrate it)",
+            p.platen_friction_deg, cfg.config.dem.platen_friction_deg
+        ));
+    }
     if names.contains(&INITIAL_VOID_RATIO) && p.initial_void_ratio.is_none() {
         return Err(
             "this configuration calibrates the initial void ratio (priors.initial_void_ratio): \
@@ -174,6 +191,7 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "rolling_strength" => p.rolling_strength,
             "friction_deg" => p.friction_deg,
             INITIAL_VOID_RATIO => p.initial_void_ratio.unwrap_or_default(),
+            PLATEN_FRICTION => p.platen_friction_deg,
             // COHESION, the only other name param_names gives.
             _ => p.cohesion_pa,
         })
@@ -192,6 +210,7 @@ pub fn prior(cfg: &Resolved) -> Result<Prior> {
     ];
     bounds.extend(p.cohesion_pa.as_ref());
     bounds.extend(p.initial_void_ratio.as_ref());
+    bounds.extend(p.platen_friction_deg.as_ref());
     let params = param_names(cfg)
         .iter()
         .zip(bounds)

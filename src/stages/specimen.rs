@@ -61,7 +61,7 @@ pub fn compacted(
     let mut sim = setup::simulation(cfg, packing, law, mode, params)
         .map_err(CompactionFailure::InvalidParameters)?;
     if cfg.config.dem.boundary == Boundary::Walls {
-        sim.enclose_in_walls(cfg.config.dem.platen_friction_deg)
+        sim.enclose_in_walls()
             .map_err(CompactionFailure::InvalidParameters)?;
     }
     let density_scaling = setup::apply_density_band(cfg, &mut sim, sigma_pa)

@@ -110,11 +110,11 @@ pub fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     out
 }
 
-/// A small calibration (`SMALL_RUN`) with the prior `prior` (a `--set`) carries parameter
-/// `name` through the stages: its best value lies in `range`, the posterior has its mean,
-/// and the figures draw it. Returns the run's scratch folder.
+/// A small calibration (`SMALL_RUN`) with the settings `sets` (each a `--set`, one of them
+/// the prior) carries parameter `name` through the stages: its best value lies in `range`,
+/// the posterior has its mean, and the figures draw it. Returns the run's scratch folder.
 pub fn assert_a_calibrated_parameter(
-    prior: &str,
+    sets: &[&str],
     name: &str,
     range: std::ops::RangeInclusive<f64>,
 ) -> tempfile::TempDir {
@@ -123,7 +123,10 @@ pub fn assert_a_calibrated_parameter(
         SMALL_RUN
             .iter()
             .map(|s| s.to_string())
-            .chain(["--set".to_string(), prior.to_string()])
+            .chain(
+                sets.iter()
+                    .flat_map(|s| ["--set".to_string(), s.to_string()]),
+            )
             .chain(args.iter().map(|s| s.to_string()))
             .collect()
     };

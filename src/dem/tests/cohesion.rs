@@ -22,6 +22,7 @@ fn params() -> MicroParams {
         friction_deg: FRICTION_DEG,
         cohesion_pa: 0.0,
         initial_void_ratio: None,
+        platen_friction_deg: 0.0,
     }
 }
 

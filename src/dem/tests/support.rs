@@ -75,6 +75,7 @@ pub fn soft_cl() -> MicroParams {
         friction_deg: 25.0,
         cohesion_pa: 0.0,
         initial_void_ratio: None,
+        platen_friction_deg: 0.0,
     }
 }
 
@@ -111,6 +112,7 @@ pub fn compacted_hm() -> Simulation {
             friction_deg: 30.0,
             cohesion_pa: 0.0,
             initial_void_ratio: None,
+            platen_friction_deg: 0.0,
         };
         let mut sim = Simulation::from_packing(
             &pack,

@@ -23,19 +23,23 @@ fn hm() -> MicroParams {
         friction_deg: 30.0,
         cohesion_pa: 0.0,
         initial_void_ratio: None,
+        platen_friction_deg: 0.0,
     }
 }
 
 /// One grain at `x` in a 10 mm box whose platens have friction `phi_deg`.
 fn one_grain(kind: LawKind, phi_deg: f64, x: Vec3) -> (Grains, Walls) {
     let grains = Grains::new(&[R], &[x], 2650.0).unwrap();
+    let p = MicroParams {
+        platen_friction_deg: phi_deg,
+        ..hm()
+    };
     let walls = Walls::new(
         Vec3::ZERO,
         Vec3::splat(10.0 * R),
         kind,
-        &hm(),
+        &p,
         MomentMode::Scaled,
-        phi_deg,
     )
     .unwrap();
     (grains, walls)
@@ -125,13 +129,16 @@ fn walled_specimen(kind: LawKind) -> Simulation {
     let mut sim = Simulation::from_packing(
         &cloud(300, 0.7, 12),
         kind,
-        &hm(),
+        &MicroParams {
+            platen_friction_deg: 20.0,
+            ..hm()
+        },
         MomentMode::Scaled,
         Settings::default(),
     )
     .unwrap();
-    sim.enclose_in_walls(20.0).unwrap();
-    assert!(sim.enclose_in_walls(20.0).is_err(), "walls once");
+    sim.enclose_in_walls().unwrap();
+    assert!(sim.enclose_in_walls().is_err(), "walls once");
     let rates = LoadingRates::default();
     sim.set_friction_deg(5.0).unwrap();
     triaxial::compact_isotropic(&mut sim, 1e5, &rates, &long_budget()).unwrap();

@@ -6,10 +6,10 @@
 //! Measurement-level mechanisms (compliance, membrane penetration, localisation, debonding,
 //! end artefact) map the base model's history to the measured one, so any model's stored
 //! trajectories can be extended without rerunning it. Model-level ones (cohesion, crushing,
-//! rolling resistance, start stiffness, bonds, initial density) change the constitutive
-//! response: the model itself implements them
+//! rolling resistance, start stiffness, bonds, initial density, platen friction) change the
+//! constitutive response: the model itself implements them
 //! ([`crate::diagnose::model::DiagnosableModel::supports`]); the stand-in model calls the
-//! formulas kept in their files, the DEM runs its bonds and prepares its specimens denser.
+//! formulas kept in their files, the DEM runs its bonds, prepares its specimens denser and roughens its platens.
 //!
 //! Histories in diagnose have two columns: [`RATIO`] (sigma_a/sigma_r) and [`EPS_V`]
 //! (volumetric strain, fraction, compression positive), one row per loading step.
@@ -23,6 +23,7 @@ pub mod end_artefact;
 pub mod initial_density;
 pub mod localisation;
 pub mod membrane;
+pub mod platen_friction;
 pub mod rolling_resistance;
 pub mod start_stiffness;
 
@@ -132,6 +133,7 @@ pub fn catalogue() -> Vec<&'static dyn Mechanism> {
         &start_stiffness::StartStiffness,
         &bonds::Bonds,
         &initial_density::InitialDensity,
+        &platen_friction::PlatenFriction,
     ]
 }
 
