@@ -84,6 +84,10 @@ pub struct Ranking {
     /// chi-square of the best point's residual, and of its part the base cannot absorb.
     pub chi2_residual: f64,
     pub chi2_unabsorbed: f64,
+    /// Model-level candidates left out because the model could not run them here, each with
+    /// the reason (e.g. a preparation the material cannot reach): a failed run is no finding.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub not_run: Vec<(String, String)>,
 }
 
 impl Ranking {
@@ -280,7 +284,8 @@ pub fn rank(
     let included = model.mechanisms_included();
 
     let mut candidates = Vec::new();
-    for mech in catalogue() {
+    let mut not_run = Vec::new();
+    'mechanisms: for mech in catalogue() {
         if included.iter().any(|n| n == mech.name())
             || (mech.level() == Level::Model && !model.supports(mech.name()))
         {
@@ -298,7 +303,7 @@ pub fn rank(
         let mut best_scored: Option<Scored> = None;
         let mut runs = 0;
         for s in tries {
-            let sc = score_at(
+            let scored = score_at(
                 model,
                 mech,
                 theta_best,
@@ -309,7 +314,17 @@ pub fn rank(
                 &cells_used,
                 noise,
                 s,
-            )?;
+            );
+            let sc = match scored {
+                Ok(sc) => sc,
+                // The model could not run this term (a DEM run that failed): left out with
+                // its reason, and the ranking goes on.
+                Err(DiagnoseError::Model(reason)) if mech.level() == Level::Model => {
+                    not_run.push((mech.name().to_string(), reason));
+                    continue 'mechanisms;
+                }
+                Err(e) => return Err(e),
+            };
             runs += sc.runs;
             let better = match &best_scored {
                 None => true,
@@ -349,6 +364,7 @@ pub fn rank(
         n_cells: n,
         chi2_residual: dot(&r, &r),
         chi2_unabsorbed: dot(&r_perp, &r_perp),
+        not_run,
     })
 }
 
@@ -420,7 +436,7 @@ pub fn confounds(
                 ParamRole::Shape { grid } => grid.get(grid.len() / 2).map(|v| (k, *v)),
                 ParamRole::Amplitude { .. } => None,
             });
-        let sc = score_at(
+        let scored = score_at(
             model,
             mech,
             &ensemble.params[ib],
@@ -431,7 +447,13 @@ pub fn confounds(
             &cells_used,
             noise,
             shape,
-        )?;
+        );
+        let sc = match scored {
+            Ok(sc) => sc,
+            // A model-level term the model cannot run here confounds nothing it can show.
+            Err(DiagnoseError::Model(_)) if mech.level() == Level::Model => continue,
+            Err(e) => return Err(e),
+        };
         if sc.absorbed >= threshold {
             let (j, _) = sens.most_aligned(&sc.signature);
             out.push(Confound {

@@ -76,6 +76,9 @@ pub struct Report {
     pub confounded: Vec<String>,
     /// Extensions tried and rejected, with the reason.
     pub rejected: Vec<String>,
+    /// Model-level candidates the model could not run here, with the reason (no finding).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub not_run: Vec<String>,
 }
 
 fn describe(b: &Block, layout: &TestLayout) -> ReportMismatch {
@@ -178,6 +181,18 @@ pub fn build(d: &Diagnosis, layout: &TestLayout) -> Report {
         .filter(|e| !e.accepted)
         .map(|e| format!("{}: {}", e.mechanism, e.reasons.join("; ")))
         .collect();
+    let mut not_run: Vec<String> = Vec::new();
+    for (m, why) in d
+        .rounds
+        .iter()
+        .filter_map(|r| r.ranking.as_ref())
+        .flat_map(|r| r.not_run.iter())
+    {
+        let line = format!("{m}: {why}");
+        if !not_run.contains(&line) {
+            not_run.push(line);
+        }
+    }
     let added_parameters: Vec<ReportParam> = accepted
         .iter()
         .flat_map(|e| e.added_params.iter())
@@ -312,6 +327,7 @@ pub fn build(d: &Diagnosis, layout: &TestLayout) -> Report {
         ambiguous_between: d.ambiguous_between.clone(),
         confounded: d.confounded.iter().map(|c| c.mechanism.clone()).collect(),
         rejected,
+        not_run,
     }
 }
 
@@ -348,6 +364,9 @@ impl Report {
         }
         for r in &self.rejected {
             out.push_str(&format!("  rejected: {r}\n"));
+        }
+        for r in &self.not_run {
+            out.push_str(&format!("  not run: {r}\n"));
         }
         out.push_str(&format!(
             "residual energy: {:.1} before, {:.1} after ({} cells)\n",

@@ -563,3 +563,68 @@ fn a_model_level_mechanism_is_recalibrated_through_the_port() {
         .iter()
         .all(|r| r.tried.iter().all(|e| e.mechanism != "cohesion")));
 }
+
+/// A stand-in that cannot run one model-level term (as the DEM cannot prepare a specimen its
+/// material cannot reach).
+struct CannotRun<'a> {
+    inner: &'a StandinModel,
+    term: &'static str,
+}
+
+impl super::model::DiagnosableModel for CannotRun<'_> {
+    fn base_param_names(&self) -> Vec<String> {
+        self.inner.base_param_names()
+    }
+    fn layout(&self) -> &super::layout::TestLayout {
+        self.inner.layout()
+    }
+    fn supports(&self, name: &str) -> bool {
+        self.inner.supports(name)
+    }
+    fn simulate_model(
+        &self,
+        theta: &[f64],
+        terms: &[(&str, &[f64])],
+    ) -> Result<Vec<Vec<f64>>, super::DiagnoseError> {
+        if terms.iter().any(|(n, _)| *n == self.term) {
+            return Err(super::DiagnoseError::Model(format!(
+                "{} cannot be run here",
+                self.term
+            )));
+        }
+        self.inner.simulate_model(theta, terms)
+    }
+}
+
+#[test]
+fn a_candidate_the_model_cannot_run_is_left_out_with_its_reason_and_the_diagnosis_goes_on() {
+    let (m, t) = twin(SuiteLayout::TwoStress, &[("cohesion", &[8.0])], 91);
+    let masked = vec![false; t.layout.n_rows()];
+    let model = CannotRun {
+        inner: &m,
+        term: "crushing",
+    };
+    let d = diagnose(
+        &model,
+        &StandinModel::base_prior(),
+        &t.observed,
+        &masked,
+        &t.noise.frozen(),
+        Some(calibrated(&m, &t)),
+        &DiagnoseOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(d.verdict, Verdict::Extended, "{:?}", d.rounds[0].ranking);
+    assert_eq!(d.added, vec!["cohesion".to_string()]);
+    let ranking = d.rounds[0].ranking.as_ref().unwrap();
+    assert_eq!(
+        ranking.not_run,
+        vec![(
+            "crushing".to_string(),
+            "crushing cannot be run here".to_string()
+        )]
+    );
+    assert!(ranking.candidates.iter().all(|c| c.mechanism != "crushing"));
+    let r = report::build(&d, &t.layout);
+    assert!(r.text().contains("not run: crushing"), "{}", r.text());
+}

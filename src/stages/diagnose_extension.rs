@@ -74,9 +74,13 @@ pub const DEM_MECHANISMS: [DemMechanism; 3] = [
         dem_param: setup::INITIAL_VOID_RATIO,
         prior_key: "priors.initial_void_ratio",
         scale: DemScale::BelowPackingVoidRatio,
+        // Between walls the specimen is far looser than its periodic packing (the voids
+        // along the walls), so a densification below the packing's void ratio means nothing
+        // there: the mechanism is for the periodic cell.
         configured: |cfg| {
             cfg.config.priors.initial_void_ratio.is_some()
                 || cfg.config.dem.initial_void_ratio.is_some()
+                || cfg.config.dem.boundary == Boundary::Walls
         },
     },
     DemMechanism {
