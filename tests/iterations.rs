@@ -59,25 +59,14 @@ fn files(run: &Path) -> BTreeMap<String, Vec<u8>> {
     out
 }
 
-fn run_env(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
-    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"));
-    c.current_dir(dir)
-        .args(args)
-        .env("SOURCE_DATE_EPOCH", "1797033600");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().unwrap()
-}
-
 fn assimilate(dir: &Path, threads: &str, env: &[(&str, &str)]) -> std::process::Output {
     let set = format!("run.threads={threads}");
-    run_env(dir, &args(&["--set", &set, "assimilate"]), env)
+    demcal_in(dir, &args(&["--set", &set, "assimilate"]), env)
 }
 
 fn prepared() -> tempfile::TempDir {
     let dir = scratch(|y| y);
-    let out = run_env(dir.path(), &args(&["prepare"]), &[]);
+    let out = demcal_in(dir.path(), &args(&["prepare"]), &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     dir
 }
@@ -178,7 +167,7 @@ fn the_thread_count_changes_no_byte_and_from_step_in_a_later_pass_recomputes_it(
     let out = assimilate(dir.path(), "1", &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     same(&files(&dir.path().join("stages")), &want, "one thread");
-    let out = run_env(
+    let out = demcal_in(
         dir.path(),
         &args(&["--iteration", "2", "assimilate", "--from-step", "3"]),
         &[],
@@ -197,7 +186,7 @@ fn a_later_pass_by_per_step_commands_gives_the_bytes_of_the_in_memory_run() {
     let dir = prepared();
     // Pass 1 and the manifest of pass 2 from the in-memory run; pass 2 by hand. (One pass is
     // another configuration than the three the run recorded: --force, and back again.)
-    let out = run_env(
+    let out = demcal_in(
         dir.path(),
         &args(&["--force", "--set", "filter.iterations=1", "assimilate"]),
         &[],
@@ -209,7 +198,7 @@ fn a_later_pass_by_per_step_commands_gives_the_bytes_of_the_in_memory_run() {
     let step = |cmd: &[&str]| {
         let mut a = it.to_vec();
         a.extend_from_slice(cmd);
-        let out = run_env(dir.path(), &args(&a), &[]);
+        let out = demcal_in(dir.path(), &args(&a), &[]);
         assert!(out.status.success(), "{cmd:?}: {}", stderr(&out));
     };
     step(&["--force", "compact"]);
@@ -269,11 +258,11 @@ fn diagnose_predicts_another_test_with_particles_of_every_pass() {
     ];
     let dir = scratch(|y| y);
     for cmd in ["prepare", "assimilate"] {
-        let out = run_env(dir.path(), &args(&[&bigger[..], &[cmd]].concat()), &[]);
+        let out = demcal_in(dir.path(), &args(&[&bigger[..], &[cmd]].concat()), &[]);
         assert!(out.status.success(), "{cmd}: {}", stderr(&out));
     }
     let predict = "diagnose.predict={p05: {recording: data/toyoura_dtc_0.5MPa_obs100.dat, confining_stress_pa: 5.0e5, axial_strain_per_step: 0.001, steps: 5, masked_steps: []}}";
-    let out = run_env(
+    let out = demcal_in(
         dir.path(),
         &args(
             &[

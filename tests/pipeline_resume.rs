@@ -43,26 +43,15 @@ fn h5_files(run: &Path) -> BTreeMap<String, Vec<u8>> {
     out
 }
 
-fn demcal_env(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
-    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"));
-    c.current_dir(dir)
-        .args(args)
-        .env("SOURCE_DATE_EPOCH", "1797033600");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().unwrap()
-}
-
 fn assimilate(dir: &Path, threads: &str, env: &[(&str, &str)]) -> std::process::Output {
     let set = format!("run.threads={threads}");
     let a = args(&["--set", &set, "assimilate"]);
-    demcal_env(dir, &a, env)
+    demcal_in(dir, &a, env)
 }
 
 fn reference() -> (tempfile::TempDir, BTreeMap<String, Vec<u8>>) {
     let dir = scratch(|y| y);
-    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+    assert!(demcal_in(dir.path(), &args(&["prepare"]), &[])
         .status
         .success());
     let out = assimilate(dir.path(), "2", &[]);
@@ -89,7 +78,7 @@ fn crash_anywhere_then_resume_gives_identical_files() {
     ];
     for (var, at) in crashes {
         let dir = scratch(|y| y);
-        assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+        assert!(demcal_in(dir.path(), &args(&["prepare"]), &[])
             .status
             .success());
         let crashed = assimilate(dir.path(), "2", &[(var, at)]);
@@ -119,7 +108,7 @@ fn crash_anywhere_then_resume_gives_identical_files() {
 fn a_real_sigkill_then_resume_gives_identical_files() {
     let (_ref_dir, want) = reference();
     let dir = scratch(|y| y);
-    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+    assert!(demcal_in(dir.path(), &args(&["prepare"]), &[])
         .status
         .success());
     let a = args(&["--set", "run.threads=2", "assimilate"]);
@@ -145,7 +134,7 @@ fn a_real_sigkill_then_resume_gives_identical_files() {
 fn the_thread_count_does_not_change_a_byte() {
     let (_ref_dir, want) = reference();
     let dir = scratch(|y| y);
-    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+    assert!(demcal_in(dir.path(), &args(&["prepare"]), &[])
         .status
         .success());
     assert!(assimilate(dir.path(), "1", &[]).status.success());
@@ -158,7 +147,7 @@ fn the_thread_count_does_not_change_a_byte() {
 #[test]
 fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
     let (dir, want) = reference();
-    let out = demcal_env(dir.path(), &args(&["assimilate", "--from-step", "5"]), &[]);
+    let out = demcal_in(dir.path(), &args(&["assimilate", "--from-step", "5"]), &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(
         h5_files(&dir.path().join("stages")) == want,
@@ -167,7 +156,7 @@ fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
     // Step 3's states were not kept (retention every 2): --from-step 4 replays step 3 from
     // the states of step 2 and gives the same bytes, as does --from-step 2 (from step 0).
     for from in ["4", "2"] {
-        let out = demcal_env(dir.path(), &args(&["assimilate", "--from-step", from]), &[]);
+        let out = demcal_in(dir.path(), &args(&["assimilate", "--from-step", from]), &[]);
         assert!(out.status.success(), "{}", stderr(&out));
         assert!(
             stderr(&out).contains("replaying from the states of step"),
@@ -182,7 +171,7 @@ fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
     // A DEM state made under another configuration is refused, and nothing is overwritten.
     let before = h5_files(&dir.path().join("stages"));
     let mut a = args(&["--set", "dem.damping=0.3", "shear", "--step", "5"]);
-    let out = demcal_env(dir.path(), &a, &[]);
+    let out = demcal_in(dir.path(), &a, &[]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(
         stderr(&out).contains("different configuration"),
@@ -191,7 +180,7 @@ fn from_step_recomputes_identically_and_missing_or_stale_inputs_are_refused() {
     );
     assert!(h5_files(&dir.path().join("stages")) == before);
     a = args(&["shear", "--step", "9"]);
-    let out = demcal_env(dir.path(), &a, &[]);
+    let out = demcal_in(dir.path(), &a, &[]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
 
@@ -204,7 +193,7 @@ fn a_run_killed_between_retained_steps_resumes_from_the_last_retained_states() {
             && !want.contains_key("states/N200/step_003.h5")
     );
     let dir = scratch(|y| y);
-    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+    assert!(demcal_in(dir.path(), &args(&["prepare"]), &[])
         .status
         .success());
     // Killed in step 4: steps 1..3 are complete, the latest states on disk are step 2's.
@@ -237,11 +226,11 @@ fn a_run_killed_between_retained_steps_resumes_from_the_last_retained_states() {
 fn the_longest_first_order_does_not_change_a_byte() {
     let (_ref_dir, want) = reference();
     let dir = scratch(|y| y);
-    assert!(demcal_env(dir.path(), &args(&["prepare"]), &[])
+    assert!(demcal_in(dir.path(), &args(&["prepare"]), &[])
         .status
         .success());
     let a = args(&["--set", "run.threads=2", "assimilate", "--to-step", "2"]);
-    let out = demcal_env(dir.path(), &a, &[]);
+    let out = demcal_in(dir.path(), &a, &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     // Step 3 runs its particles by decreasing wall time at step 2: make that the reverse of
     // the particle order, on one thread (which then runs them in exactly that order).
@@ -272,12 +261,12 @@ fn per_step_commands_give_the_bytes_of_the_in_memory_run() {
     let (_ref_dir, want) = reference();
     let dir = scratch(|y| y);
     for c in [&["prepare"][..], &["sample"], &["compact"]] {
-        let out = demcal_env(dir.path(), &args(c), &[]);
+        let out = demcal_in(dir.path(), &args(c), &[]);
         assert!(out.status.success(), "{c:?}: {}", stderr(&out));
     }
     for t in ["1", "2", "3", "4", "5"] {
         for c in ["shear", "filter"] {
-            let out = demcal_env(dir.path(), &args(&[c, "--step", t]), &[]);
+            let out = demcal_in(dir.path(), &args(&[c, "--step", t]), &[]);
             assert!(out.status.success(), "{c} {t}: {}", stderr(&out));
         }
     }

@@ -27,17 +27,6 @@ fn with<'a>(base: &[&'a str], extra: &[&'a str]) -> Vec<&'a str> {
     base.iter().chain(extra).copied().collect()
 }
 
-fn run(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
-    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_demcal"));
-    c.current_dir(dir)
-        .args(args)
-        .env("SOURCE_DATE_EPOCH", "1797033600");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().unwrap()
-}
-
 /// Every .h5 file under `dir` with its bytes.
 fn h5_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     files(dir)
@@ -49,16 +38,16 @@ fn h5_files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 
 fn assimilated(base: &[&str], threads: &str, env: &[(&str, &str)]) -> tempfile::TempDir {
     let dir = scratch(|y| y);
-    let out = run(dir.path(), &with(base, &["prepare"]), &[]);
+    let out = demcal_in(dir.path(), &with(base, &["prepare"]), &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     let t = format!("run.threads={threads}");
     let a = with(base, &["--set", &t, "assimilate"]);
-    let out = run(dir.path(), &a, env);
+    let out = demcal_in(dir.path(), &a, env);
     if env.is_empty() {
         assert!(out.status.success(), "{}", stderr(&out));
     } else {
         assert!(!out.status.success(), "the run was meant to crash");
-        let out = run(dir.path(), &with(base, &["--set", &t, "assimilate"]), &[]);
+        let out = demcal_in(dir.path(), &with(base, &["--set", &t, "assimilate"]), &[]);
         assert!(out.status.success(), "resume: {}", stderr(&out));
     }
     dir
@@ -91,10 +80,10 @@ fn a_calibration_between_walls_resumes_with_the_same_bytes_for_any_thread_count(
 #[test]
 fn triax_between_walls_measures_a_looser_specimen_on_the_walls() {
     let dir = scratch(|y| y);
-    let out = run(dir.path(), &with(WALLS, &["prepare"]), &[]);
+    let out = demcal_in(dir.path(), &with(WALLS, &["prepare"]), &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     let triax = |base: &[&str]| -> serde_json::Value {
-        let out = run(
+        let out = demcal_in(
             dir.path(),
             &with(base, &["triax", "--steps", "3", "--json"]),
             &[],
@@ -124,7 +113,7 @@ fn triax_between_walls_measures_a_looser_specimen_on_the_walls() {
 #[test]
 fn platen_friction_without_platens_is_refused_by_its_key() {
     let dir = scratch(|y| y);
-    let out = run(
+    let out = demcal_in(
         dir.path(),
         &[
             "--set",
@@ -141,7 +130,7 @@ fn platen_friction_without_platens_is_refused_by_its_key() {
         err.contains("dem.platen_friction_deg") && err.contains("dem.boundary: walls"),
         "{err}"
     );
-    let out = run(
+    let out = demcal_in(
         dir.path(),
         &[
             "--set",
@@ -177,14 +166,14 @@ fn a_calibrated_platen_friction_is_a_named_parameter_of_the_run() {
 fn a_hidden_platen_friction_is_the_platens_friction_between_walls() {
     let dir = scratch(|y| y);
     let small = &WALLS[..WALLS.len() - 2];
-    let out = run(dir.path(), &with(small, &["prepare"]), &[]);
+    let out = demcal_in(dir.path(), &with(small, &["prepare"]), &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     let twin = |name: &str, base: &[&str], extra: &[&str]| -> Result<Vec<String>, String> {
         let mut args: Vec<&str> = base.to_vec();
         args.extend_from_slice(&["synth", "--model", "dem", "--seed", "3", "--out", name]);
         args.extend_from_slice(&["--param", "mu=30"]);
         args.extend_from_slice(extra);
-        let out = run(dir.path(), &args, &[]);
+        let out = demcal_in(dir.path(), &args, &[]);
         if !out.status.success() {
             return Err(stderr(&out));
         }

@@ -73,10 +73,17 @@ pub fn demcal(dir: &Path, args: &[&str]) -> Output {
 /// Run demcal in `dir` with `args` then `cmd`, under a fixed `SOURCE_DATE_EPOCH` and the
 /// extra environment `env` (e.g. a crash hook).
 pub fn demcal_env(dir: &Path, args: &[String], cmd: &str, env: &[(&str, &str)]) -> Output {
+    let mut all: Vec<&str> = args.iter().map(String::as_str).collect();
+    all.push(cmd);
+    demcal_in(dir, &all, env)
+}
+
+/// Run demcal in `dir` with `args`, under a fixed `SOURCE_DATE_EPOCH` and the extra
+/// environment `env` (e.g. a crash hook).
+pub fn demcal_in(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_demcal"));
     c.current_dir(dir)
         .args(args)
-        .arg(cmd)
         .env("SOURCE_DATE_EPOCH", "1797033600");
     for (k, v) in env {
         c.env(k, v);
