@@ -159,39 +159,48 @@ fn a_calibrated_platen_friction_is_a_named_parameter_of_the_run() {
     );
 }
 
-/// The diagnosis's `platen_friction` mechanism is the engine's platen friction: a DEM twin
-/// between smooth walls with phi_p hidden is, row for row, the twin of
-/// `dem.platen_friction_deg` = phi_p, and not the smooth one; a periodic cell cannot hide it.
+/// A DEM twin of `base` plus `extra` in `dir`, its data rows.
+fn twin(dir: &Path, name: &str, base: &[&str], extra: &[&str]) -> Result<Vec<String>, String> {
+    let mut args: Vec<&str> = base.to_vec();
+    args.extend_from_slice(&["synth", "--model", "dem", "--seed", "3", "--out", name]);
+    args.extend_from_slice(&["--param", "mu=30"]);
+    args.extend_from_slice(extra);
+    let out = demcal_in(dir, &args, &[]);
+    if !out.status.success() {
+        return Err(stderr(&out));
+    }
+    let text = std::fs::read_to_string(dir.join(name)).unwrap();
+    Ok(text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(str::to_string)
+        .collect())
+}
+
+/// The diagnosis's DEM mechanisms between walls are the engine's parameters: a DEM twin
+/// between smooth walls with `platen_friction.phi_p` (or `wall_rolling.eta_w`) hidden is, row
+/// for row, the twin of `dem.platen_friction_deg` = phi_p (`dem.wall_rolling_strength` =
+/// eta_w), and not the plain one; a periodic cell cannot hide either.
 #[test]
-fn a_hidden_platen_friction_is_the_platens_friction_between_walls() {
+fn the_mechanisms_at_the_platens_are_the_platens_parameters() {
     let dir = scratch(|y| y);
     let small = &WALLS[..WALLS.len() - 2];
     let out = demcal_in(dir.path(), &with(small, &["prepare"]), &[]);
     assert!(out.status.success(), "{}", stderr(&out));
-    let twin = |name: &str, base: &[&str], extra: &[&str]| -> Result<Vec<String>, String> {
-        let mut args: Vec<&str> = base.to_vec();
-        args.extend_from_slice(&["synth", "--model", "dem", "--seed", "3", "--out", name]);
-        args.extend_from_slice(&["--param", "mu=30"]);
-        args.extend_from_slice(extra);
-        let out = demcal_in(dir.path(), &args, &[]);
-        if !out.status.success() {
-            return Err(stderr(&out));
-        }
-        let text = std::fs::read_to_string(dir.path().join(name)).unwrap();
-        Ok(text
-            .lines()
-            .filter(|l| !l.starts_with('#'))
-            .map(str::to_string)
-            .collect())
-    };
-    let hidden = twin("hidden.dat", small, &["--mechanism", "platen_friction=15"]).unwrap();
-    let rough = with(small, &["--set", "dem.platen_friction_deg=15"]);
-    let direct = twin("direct.dat", &rough, &[]).unwrap();
-    let smooth = twin("smooth.dat", small, &[]).unwrap();
-    assert!(hidden.len() >= 2, "{hidden:?}");
-    assert_eq!(hidden, direct);
-    assert_ne!(hidden, smooth);
-    let periodic = &small[..small.len() - 2];
-    let err = twin("p.dat", periodic, &["--mechanism", "platen_friction=15"]).unwrap_err();
-    assert!(err.contains("platen_friction"), "{err}");
+    let d = dir.path();
+    let smooth = twin(d, "smooth.dat", small, &[]).unwrap();
+    for (mechanism, key) in [
+        ("platen_friction=15", "dem.platen_friction_deg=15"),
+        ("wall_rolling=0.5", "dem.wall_rolling_strength=0.5"),
+    ] {
+        let hidden = twin(d, "hidden.dat", small, &["--mechanism", mechanism]).unwrap();
+        let direct = twin(d, "direct.dat", &with(small, &["--set", key]), &[]).unwrap();
+        assert!(hidden.len() >= 2, "{hidden:?}");
+        assert_eq!(hidden, direct, "{mechanism}");
+        assert_ne!(hidden, smooth, "{mechanism}");
+        let periodic = &small[..small.len() - 2];
+        let err = twin(d, "p.dat", periodic, &["--mechanism", mechanism]).unwrap_err();
+        let name = mechanism.split('=').next().unwrap();
+        assert!(err.contains(name), "{err}");
+    }
 }

@@ -294,6 +294,10 @@ pub struct Dem {
     /// (the four lateral walls are frictionless). 0 (the default): smooth platens.
     #[serde(skip_serializing_if = "is_zero")]
     pub platen_friction_deg: f64,
+    /// Rolling strength eta_w of the grains against the platens, with `boundary: walls` (the
+    /// meaning of eta_m, the grains' beta_m as the stiffness). 0 (the default): none.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub wall_rolling_strength: f64,
 }
 
 /// Keeps a key that is off out of the serialised configuration, so that the input keys of
@@ -345,6 +349,7 @@ impl Default for Dem {
             cohesion_pa: 0.0,
             initial_void_ratio: None,
             platen_friction_deg: 0.0,
+            wall_rolling_strength: 0.0,
         }
     }
 }
@@ -404,6 +409,11 @@ pub struct Priors {
     /// `platen_friction_deg` of the ensemble after the others. Needs `dem.boundary: walls`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub platen_friction_deg: Option<PriorBounds>,
+    /// eta_w: the grains' rolling strength against the platens (`dem.wall_rolling_strength`).
+    /// Absent (the default): not calibrated; given, a parameter `wall_rolling_strength` of
+    /// the ensemble, last. Needs `dem.boundary: walls`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_rolling_strength: Option<PriorBounds>,
 }
 
 impl Default for Priors {
@@ -417,6 +427,7 @@ impl Default for Priors {
             cohesion_pa: None,
             initial_void_ratio: None,
             platen_friction_deg: None,
+            wall_rolling_strength: None,
         }
     }
 }

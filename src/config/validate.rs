@@ -237,6 +237,20 @@ pub fn check(c: &Config) -> Problems {
             "platens exist only between rigid walls: set dem.boundary: walls".into(),
         ));
     }
+    if !(d.wall_rolling_strength.is_finite() && d.wall_rolling_strength >= 0.0) {
+        p.push((
+            "dem.wall_rolling_strength".into(),
+            format!(
+                "expected a rolling strength >= 0, got {}",
+                d.wall_rolling_strength
+            ),
+        ));
+    } else if d.wall_rolling_strength != 0.0 && d.boundary != Boundary::Walls {
+        p.push((
+            "dem.wall_rolling_strength".into(),
+            "platens exist only between rigid walls: set dem.boundary: walls".into(),
+        ));
+    }
     in_range(&mut p, "dem.damping", d.damping, 0.0, 0.99);
     positive(&mut p, "dem.density_kg_m3", d.density_kg_m3, "density");
     positive(&mut p, "dem.density_scaling", d.density_scaling, "factor");
@@ -352,6 +366,20 @@ pub fn check(c: &Config) -> Problems {
         } else if c.dem.boundary != Boundary::Walls {
             p.push((
                 "priors.platen_friction_deg".into(),
+                "platens exist only between rigid walls: set dem.boundary: walls".into(),
+            ));
+        }
+    }
+    if let Some(b) = &pr.wall_rolling_strength {
+        prior(&mut p, "priors.wall_rolling_strength", b);
+        if b.lower < 0.0 {
+            p.push((
+                "priors.wall_rolling_strength.lower".into(),
+                "expected a rolling strength >= 0".into(),
+            ));
+        } else if c.dem.boundary != Boundary::Walls {
+            p.push((
+                "priors.wall_rolling_strength".into(),
                 "platens exist only between rigid walls: set dem.boundary: walls".into(),
             ));
         }

@@ -111,6 +111,10 @@ pub struct MicroParams {
     /// Friction angle between the grains and the platens [deg] when the specimen stands
     /// between rigid walls ([`crate::dem::walls::Walls`]); 0: smooth platens.
     pub platen_friction_deg: f64,
+    /// Rolling strength eta_w of the grains against the platens between rigid walls (the
+    /// meaning of eta_m, with the grains' beta_m as the rolling stiffness): angular grains
+    /// resist rolling on a flat platen too. 0: no rolling resistance at the walls.
+    pub wall_rolling_strength: f64,
 }
 
 impl MicroParams {
@@ -124,6 +128,7 @@ impl MicroParams {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     };
 
     /// The defaults of the authors' CL script (`mcTriaxCL.py`, RESULTS.md).
@@ -136,6 +141,7 @@ impl MicroParams {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     };
 
     /// Checks the ranges each law accepts; the message names the parameter and the range.
@@ -198,6 +204,12 @@ impl MicroParams {
                     "initial_void_ratio must be a void ratio of at least {MIN_VOID_RATIO}, got {e}"
                 ));
             }
+        }
+        if !(self.wall_rolling_strength.is_finite() && self.wall_rolling_strength >= 0.0) {
+            return Err(format!(
+                "wall_rolling_strength (eta_w) must be >= 0, got {}",
+                self.wall_rolling_strength
+            ));
         }
         if !(0.0..90.0).contains(&self.platen_friction_deg) {
             return Err(format!(

@@ -231,6 +231,9 @@ impl Simulation {
         if p.platen_friction_deg != 0.0 {
             s.push_scalar("platen_friction_deg", "deg", p.platen_friction_deg);
         }
+        if p.wall_rolling_strength != 0.0 {
+            s.push_scalar("wall_rolling_strength", "1", p.wall_rolling_strength);
+        }
         let st = &self.settings;
         s.push_scalar("damping", "1", st.damping);
         s.push_scalar("grain_density", "kg/m^3", st.grain_density_kg_m3);
@@ -411,6 +414,7 @@ impl Simulation {
             cohesion_pa: s.scalar("cohesion_pa").unwrap_or(0.0),
             initial_void_ratio: s.scalar("initial_void_ratio"),
             platen_friction_deg: s.scalar("platen_friction_deg").unwrap_or(0.0),
+            wall_rolling_strength: s.scalar("wall_rolling_strength").unwrap_or(0.0),
         };
         let interval = u32::try_from(s.need_counter("timestep_interval")?)
             .map_err(|_| "bad timestep_interval")?;

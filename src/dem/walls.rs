@@ -10,8 +10,10 @@
 //!   is the grain's less the wall's, with the grain's spin about the contact point (YADE's
 //!   outside-the-box branch, no anti-ratcheting factor).
 //! - The wall material is the grains' (same E and nu) with its own friction: 0 on the four
-//!   lateral walls, `platen_friction_deg` on the platens, and no rolling or twisting
-//!   resistance (a rigid flat surface has no grain to roll against).
+//!   lateral walls, `platen_friction_deg` on the platens. No rolling or twisting resistance
+//!   by default (a rigid flat surface has no grain to roll against); `wall_rolling_strength`
+//!   gives the platens one, eta_w with the grains' beta_m, as the grains' law defines it (the
+//!   shape of angular grains resisting rolling on a flat platen).
 //! - Walls move along their normal only, symmetrically about the specimen's centre: a box
 //!   strain rate `L_a` moves the lower wall at `-L_a l_a / 2` and the upper at `+L_a l_a / 2`.
 //!   The servo that drives the periodic cell drives this rate, from the wall stress.
@@ -91,14 +93,20 @@ pub struct Walls {
     pub(crate) last: WallPass,
 }
 
-/// The material of a wall: the grains' elasticity, friction `friction_deg`, no moments and no
-/// cohesion.
-fn wall_material(grains: &MicroParams, friction_deg: f64) -> MicroParams {
+/// The material of a wall: the grains' elasticity, friction `friction_deg`, no cohesion, and
+/// rolling resistance of strength `rolling_strength` with the grains' rolling stiffness (none
+/// when the strength is 0: then no moment at all, the same bytes as a wall without it).
+fn wall_material(grains: &MicroParams, friction_deg: f64, rolling_strength: f64) -> MicroParams {
     MicroParams {
         friction_deg,
         platen_friction_deg: 0.0,
-        rolling_stiffness: 0.0,
-        rolling_strength: 0.0,
+        wall_rolling_strength: 0.0,
+        rolling_stiffness: if rolling_strength > 0.0 {
+            grains.rolling_stiffness
+        } else {
+            0.0
+        },
+        rolling_strength,
         cohesion_pa: 0.0,
         ..*grains
     }
@@ -125,8 +133,8 @@ impl Walls {
                 "the platens' friction angle must be in [0, 90) degrees, got {platen_friction_deg}"
             ));
         }
-        let lateral = wall_material(grains, 0.0);
-        let platen = wall_material(grains, platen_friction_deg);
+        let lateral = wall_material(grains, 0.0, 0.0);
+        let platen = wall_material(grains, platen_friction_deg, grains.wall_rolling_strength);
         let laws = match (
             Law::from_params(kind, &lateral, moment_mode)?,
             Law::from_params(kind, &platen, moment_mode)?,

@@ -57,7 +57,7 @@ pub struct DemMechanism {
 }
 
 /// Every mechanism the DEM implements.
-pub const DEM_MECHANISMS: [DemMechanism; 3] = [
+pub const DEM_MECHANISMS: [DemMechanism; 4] = [
     DemMechanism {
         mechanism: "bonds",
         param: "bonds.c_mpa",
@@ -94,6 +94,19 @@ pub const DEM_MECHANISMS: [DemMechanism; 3] = [
             cfg.config.dem.boundary != Boundary::Walls
                 || cfg.config.priors.platen_friction_deg.is_some()
                 || cfg.config.dem.platen_friction_deg != 0.0
+        },
+    },
+    DemMechanism {
+        mechanism: "wall_rolling",
+        param: "wall_rolling.eta_w",
+        dem_param: setup::WALL_ROLLING,
+        prior_key: "priors.wall_rolling_strength",
+        scale: DemScale::Factor(1.0),
+        // Platens only between walls.
+        configured: |cfg| {
+            cfg.config.dem.boundary != Boundary::Walls
+                || cfg.config.priors.wall_rolling_strength.is_some()
+                || cfg.config.dem.wall_rolling_strength != 0.0
         },
     },
 ];

@@ -86,6 +86,14 @@ fn param_info(cfg: &Resolved) -> Vec<ParamInfo> {
             bounds: b(f),
         });
     }
+    if let Some(w) = &p.wall_rolling_strength {
+        info.push(ParamInfo {
+            name: "eta_w".into(),
+            unit: "-".into(),
+            log_axis: false,
+            bounds: b(w),
+        });
+    }
     info
 }
 

@@ -32,6 +32,9 @@ pub const INITIAL_VOID_RATIO: &str = "initial_void_ratio";
 /// The platens' friction angle between rigid walls, a parameter of the ensemble when
 /// `priors.platen_friction_deg` is given.
 pub const PLATEN_FRICTION: &str = "platen_friction_deg";
+/// The grains' rolling strength against the platens, a parameter of the ensemble when
+/// `priors.wall_rolling_strength` is given.
+pub const WALL_ROLLING: &str = "wall_rolling_strength";
 
 /// The ensemble's parameters with their units: the base five, then the mechanisms'
 /// parameters the configuration calibrates (their priors given).
@@ -45,6 +48,9 @@ fn params_with_units(cfg: &Resolved) -> Vec<(&'static str, &'static str)> {
     }
     if cfg.config.priors.platen_friction_deg.is_some() {
         p.push((PLATEN_FRICTION, "deg"));
+    }
+    if cfg.config.priors.wall_rolling_strength.is_some() {
+        p.push((WALL_ROLLING, "1"));
     }
     p
 }
@@ -139,6 +145,7 @@ pub fn named_micro_params(
         cohesion_pa: get(COHESION).unwrap_or(fixed.cohesion_pa),
         initial_void_ratio: get(INITIAL_VOID_RATIO).or(fixed.initial_void_ratio),
         platen_friction_deg: get(PLATEN_FRICTION).unwrap_or(fixed.platen_friction_deg),
+        wall_rolling_strength: get(WALL_ROLLING).unwrap_or(fixed.wall_rolling_strength),
     }
 }
 
@@ -175,6 +182,16 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             p.platen_friction_deg, cfg.config.dem.platen_friction_deg
         ));
     }
+    if !names.contains(&WALL_ROLLING)
+        && p.wall_rolling_strength != cfg.config.dem.wall_rolling_strength
+    {
+        return Err(format!(
+            "eta_w = {}: this configuration fixes the rolling strength at the platens at \
+             dem.wall_rolling_strength = {}; set dem.wall_rolling_strength (or give \
+             priors.wall_rolling_strength to calibrate it)",
+            p.wall_rolling_strength, cfg.config.dem.wall_rolling_strength
+        ));
+    }
     if names.contains(&INITIAL_VOID_RATIO) && p.initial_void_ratio.is_none() {
         return Err(
             "this configuration calibrates the initial void ratio (priors.initial_void_ratio): \
@@ -192,6 +209,7 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "friction_deg" => p.friction_deg,
             INITIAL_VOID_RATIO => p.initial_void_ratio.unwrap_or_default(),
             PLATEN_FRICTION => p.platen_friction_deg,
+            WALL_ROLLING => p.wall_rolling_strength,
             // COHESION, the only other name param_names gives.
             _ => p.cohesion_pa,
         })
@@ -211,6 +229,7 @@ pub fn prior(cfg: &Resolved) -> Result<Prior> {
     bounds.extend(p.cohesion_pa.as_ref());
     bounds.extend(p.initial_void_ratio.as_ref());
     bounds.extend(p.platen_friction_deg.as_ref());
+    bounds.extend(p.wall_rolling_strength.as_ref());
     let params = param_names(cfg)
         .iter()
         .zip(bounds)

@@ -47,9 +47,10 @@ pub fn law_and_params(
     Ok((law, parse_params(cfg, law, given)?))
 }
 
-/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, C, e0, phi_p, or the
-/// ensemble names) over YADE's set for `law`, with the configuration's `dem.cohesion_pa`,
-/// `dem.initial_void_ratio` and `dem.platen_friction_deg`.
+/// Parse `--param NAME=VALUE` (names: Ec, nu, mu, beta_m, eta_m, C, e0, phi_p, eta_w, or
+/// the ensemble names) over YADE's set for `law`, with the configuration's
+/// `dem.cohesion_pa`, `dem.initial_void_ratio`, `dem.platen_friction_deg` and
+/// `dem.wall_rolling_strength`.
 pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<MicroParams> {
     let mut p = match law {
         LawKind::Cl => MicroParams::YADE_CL,
@@ -58,6 +59,7 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
     p.cohesion_pa = cfg.config.dem.cohesion_pa;
     p.initial_void_ratio = cfg.config.dem.initial_void_ratio;
     p.platen_friction_deg = cfg.config.dem.platen_friction_deg;
+    p.wall_rolling_strength = cfg.config.dem.wall_rolling_strength;
     for g in given {
         let (k, v) = g.split_once('=').ok_or_else(|| {
             Error::input(format!(
@@ -79,19 +81,23 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
             "eta_m" | "rolling_strength" => p.rolling_strength = v,
             "C" | "cohesion_pa" => p.cohesion_pa = v,
             "e0" | "initial_void_ratio" => p.initial_void_ratio = Some(v),
-            "phi_p" | "platen_friction_deg" => {
+            "phi_p" | "platen_friction_deg" | "eta_w" | "wall_rolling_strength" => {
                 if cfg.config.dem.boundary != crate::config::Boundary::Walls {
                     return Err(Error::input(format!(
                         "--param {g}: platens exist only between rigid walls; add \
                          --set dem.boundary=walls"
                     )));
                 }
-                p.platen_friction_deg = v
+                if matches!(k.trim(), "phi_p" | "platen_friction_deg") {
+                    p.platen_friction_deg = v
+                } else {
+                    p.wall_rolling_strength = v
+                }
             }
             other => {
                 return Err(Error::input(format!(
                     "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m, \
-                     eta_m, C, e0 or phi_p"
+                     eta_m, C, e0, phi_p or eta_w"
                 )))
             }
         }

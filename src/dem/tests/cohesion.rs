@@ -23,6 +23,7 @@ fn params() -> MicroParams {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     }
 }
 

@@ -48,6 +48,7 @@ fn cl_head_on_collision_lasts_half_a_period_with_restitution_one() {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     };
     let kn = 2.0 * p.young_pa * R * R / (2.0 * R);
     let m = 2650.0 * 4.0 / 3.0 * std::f64::consts::PI * R.powi(3);
@@ -73,6 +74,7 @@ fn hm_force_follows_hertz_and_collision_lasts_the_hertz_time() {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     };
     let law = HertzMindlin::new(&p, MomentMode::Scaled);
     let kno = law.kno(R, R);
@@ -141,6 +143,7 @@ fn oblique_contact_slides_at_exactly_tan_mu_times_fn() {
             cohesion_pa: 0.0,
             initial_void_ratio: None,
             platen_friction_deg: 0.0,
+            wall_rolling_strength: 0.0,
         };
         let mut sim = kinematic_pair(kind, &p, MomentMode::Scaled, 1e-6);
         let v = Vec3::new(1e-4, 0.0, 0.0);
@@ -188,6 +191,7 @@ fn rigid_rotation_of_a_loaded_pair_carries_the_tangential_force_without_spurious
             cohesion_pa: 0.0,
             initial_void_ratio: None,
             platen_friction_deg: 0.0,
+            wall_rolling_strength: 0.0,
         };
         let un = 2e-6;
         let mut sim = kinematic_pair(kind, &p, MomentMode::Scaled, un);
@@ -263,6 +267,7 @@ fn rolling_and_twisting_moments_grow_with_their_stiffness_and_cap_at_the_eta_lim
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     };
     let un = 1e-6;
     for (kind, mode) in [

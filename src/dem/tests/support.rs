@@ -76,6 +76,7 @@ pub fn soft_cl() -> MicroParams {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     }
 }
 
@@ -113,6 +114,7 @@ pub fn compacted_hm() -> Simulation {
             cohesion_pa: 0.0,
             initial_void_ratio: None,
             platen_friction_deg: 0.0,
+            wall_rolling_strength: 0.0,
         };
         let mut sim = Simulation::from_packing(
             &pack,

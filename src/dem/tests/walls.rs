@@ -24,6 +24,7 @@ fn hm() -> MicroParams {
         cohesion_pa: 0.0,
         initial_void_ratio: None,
         platen_friction_deg: 0.0,
+        wall_rolling_strength: 0.0,
     }
 }
 
@@ -114,6 +115,54 @@ fn sliding_on_a_platen_is_capped_by_its_friction_and_the_sides_are_smooth() {
         "{t:?}"
     );
     assert!(walls.last_pass().slip_dissipated > 0.0);
+}
+
+/// The platens' rolling strength eta_w: a grain rolling on a platen meets a bending moment
+/// capped at eta_w R Fn (the grains' law, beta_m's stiffness); without it no moment at all.
+#[test]
+fn rolling_on_a_platen_is_resisted_by_eta_w_and_free_without() {
+    let un: f64 = 2e-6;
+    let b = R - 0.5 * un;
+    let moment_after_rolling = |eta_w: f64| -> (Vec3, f64) {
+        let grains = Grains::new(&[R], &[Vec3::new(5.0 * R, 5.0 * R, R - un)], 2650.0).unwrap();
+        let p = MicroParams {
+            platen_friction_deg: 20.0,
+            wall_rolling_strength: eta_w,
+            ..hm()
+        };
+        let mut walls = Walls::new(
+            Vec3::ZERO,
+            Vec3::splat(10.0 * R),
+            LawKind::Hm,
+            &p,
+            MomentMode::Scaled,
+        )
+        .unwrap();
+        let mut g = grains;
+        g.angvel[0] = Vec3::new(1.0, 0.0, 0.0);
+        for _ in 0..5000 {
+            g.force[0] = Vec3::ZERO;
+            g.torque[0] = Vec3::ZERO;
+            walls.force_pass(&mut g, 1e-6, None).unwrap();
+        }
+        let (f, t) = (g.force[0], g.torque[0]);
+        // The torque less that of the contact force about the centre is the contact moment.
+        let n = Vec3::new(0.0, 0.0, 1.0);
+        (t + n.cross(f) * b, f.z)
+    };
+    let (m, fn_) = moment_after_rolling(0.5);
+    let cap = 0.5 * R * fn_;
+    assert!(
+        ((m.norm() - cap) / cap).abs() < 1e-9,
+        "{m:?} against the cap {cap}"
+    );
+    assert!(
+        m.x < 0.0 && m.y.abs() < 1e-12 * cap,
+        "opposes the rolling: {m:?}"
+    );
+    // Without it, nothing but the rounding of taking the force's torque back out.
+    let (m, _) = moment_after_rolling(0.0);
+    assert!(m.norm() < 1e-12 * cap, "{m:?}");
 }
 
 #[test]

@@ -6,7 +6,8 @@
 //! Measurement-level mechanisms (compliance, membrane penetration, localisation, debonding,
 //! end artefact) map the base model's history to the measured one, so any model's stored
 //! trajectories can be extended without rerunning it. Model-level ones (cohesion, crushing,
-//! rolling resistance, start stiffness, bonds, initial density, platen friction) change the
+//! rolling resistance, start stiffness, bonds, initial density, platen friction, rolling at
+//! the walls) change the
 //! constitutive response: the model itself implements them
 //! ([`crate::diagnose::model::DiagnosableModel::supports`]); the stand-in model calls the
 //! formulas kept in their files, the DEM runs its bonds, prepares its specimens denser and roughens its platens.
@@ -26,6 +27,7 @@ pub mod membrane;
 pub mod platen_friction;
 pub mod rolling_resistance;
 pub mod start_stiffness;
+pub mod wall_rolling;
 
 use serde::{Deserialize, Serialize};
 
@@ -134,6 +136,7 @@ pub fn catalogue() -> Vec<&'static dyn Mechanism> {
         &bonds::Bonds,
         &initial_density::InitialDensity,
         &platen_friction::PlatenFriction,
+        &wall_rolling::WallRolling,
     ]
 }
 
