@@ -46,6 +46,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod bench;
+pub mod boundary;
 pub mod broadphase;
 pub mod cell;
 pub mod contacts;
