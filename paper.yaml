@@ -45,7 +45,7 @@ dem:
                                         # so their beta_m = 0.148 means 0.148 N m/rad (under `scaled`, the authors'
                                         # set on YADE's packing peaks at 5.48 against YADE's 4.37). For CL the two
                                         # modes are the same law (their CL: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn)
-  boundary: periodic                    # periodic (walls: not available yet)
+  boundary: periodic                    # periodic cell (the paper's), or walls: six rigid walls, platen friction dem.platen_friction_deg (README)
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0
   density_scaling: 1000.0               # the authors' x1000

@@ -49,7 +49,7 @@ dem:
   moment_law: yade                      # scaled: kr = beta_m ks R1 R2, caps eta_m min(R1,R2) Fn (both laws)
                                         # yade: YADE's HM meaning (krot = beta_m N m/rad, twist uncapped);
                                         # the default, as the incumbent's prior of beta_m is in YADE's meaning
-  boundary: periodic                    # periodic (walls: not available yet)
+  boundary: periodic                    # periodic cell (the paper's), or walls: six rigid walls, platen friction dem.platen_friction_deg (README)
   damping: 0.2                          # Cundall local non-viscous damping
   density_kg_m3: 2650.0
   density_scaling: 1000.0               # the authors' x1000 (inertial number 2.3e-3 at 0.1/s, 0.2 MPa, YADE's packing)

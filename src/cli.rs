@@ -115,7 +115,9 @@ pub enum Command {
         #[arg(long, value_parser = ["cl", "hm"])]
         law: Option<String>,
         /// Parameter, e.g. --param Ec=4.12e9 --param nu=0.064 --param mu=30.387 --param beta_m=0.148
-        /// --param eta_m=0.202 (unset ones: the authors' set of the law).
+        /// --param eta_m=0.202 (unset ones: the authors' set of the law); also C (cohesion, Pa),
+        /// e0 (initial void ratio), and between walls phi_p (platen friction, deg) and eta_w
+        /// (rolling strength at the platens).
         #[arg(long = "param", value_name = "NAME=VALUE")]
         params: Vec<String>,
         /// Packing: a demcal packing (.h5) or a YADE text packing (default: the prepared one).

@@ -188,7 +188,7 @@ fn cases() -> Vec<Case> {
         config("sieves decreasing", "[5.75, 6.85, 8.16", "[6.85, 5.75, 8.16", "sieve_diameters_mm:", &["packings.grading.sieve_diameters_mm", "increasing"]),
         config("grading not ending at 1", "0.927, 1.0]", "0.927, 0.95]", "cumulative_mass_fraction:", &["packings.grading.cumulative_mass_fraction", "ending at 1"]),
         config("damping above 1", "damping: 0.2 ", "damping: 1.5 ", "damping:", &["dem.damping", "[0, 0.99]"]),
-        config("walls", "boundary: periodic", "boundary: walls", "boundary:", &["dem.boundary", "not available"]),
+        config("unknown boundary", "boundary: periodic", "boundary: cylinder", "boundary:", &["unknown variant `cylinder`", "periodic, walls"]),
         config("no observable", "observables: [stress_ratio, volumetric_strain]", "observables: []", "observables:", &["filter.observables", "at least one"]),
         config("negative noise", "stress_ratio: {kind: absolute, value: 0.04,", "stress_ratio: {kind: absolute, value: -0.04,", "stress_ratio: {kind: absolute, value: -", &["filter.noise.stress_ratio.value", "positive noise"]),
         config("ESS target above 1", "# ess_target: 0.2", "ess_target: 2", "ess_target:", &["filter.ess_target", "(0, 1]"]),
