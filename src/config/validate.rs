@@ -112,6 +112,28 @@ fn prior(p: &mut Problems, key: &str, b: &PriorBounds) {
     }
 }
 
+/// A prior of a platens' parameter (`key`): a valid prior whose bounds are `in_range` (else
+/// `expected`, at `key.bound`), for a specimen between walls.
+fn platen_prior(
+    p: &mut Problems,
+    c: &Config,
+    key: &str,
+    b: &PriorBounds,
+    in_range: bool,
+    bound: &str,
+    expected: &str,
+) {
+    prior(p, key, b);
+    if !in_range {
+        p.push((format!("{key}.{bound}"), expected.into()));
+    } else if c.dem.boundary != Boundary::Walls {
+        p.push((
+            key.into(),
+            "platens exist only between rigid walls: set dem.boundary: walls".into(),
+        ));
+    }
+}
+
 /// All problems found, in schema order; the first one is reported.
 pub fn check(c: &Config) -> Problems {
     let mut p = Problems::new();
@@ -357,32 +379,28 @@ pub fn check(c: &Config) -> Problems {
         );
     }
     if let Some(b) = &pr.platen_friction_deg {
-        prior(&mut p, "priors.platen_friction_deg", b);
-        if b.lower < 0.0 || b.upper >= 90.0 {
-            p.push((
-                "priors.platen_friction_deg.upper".into(),
-                "expected friction angles in [0, 90) degrees".into(),
-            ));
-        } else if c.dem.boundary != Boundary::Walls {
-            p.push((
-                "priors.platen_friction_deg".into(),
-                "platens exist only between rigid walls: set dem.boundary: walls".into(),
-            ));
-        }
+        let angles = b.lower >= 0.0 && b.upper < 90.0;
+        platen_prior(
+            &mut p,
+            c,
+            "priors.platen_friction_deg",
+            b,
+            angles,
+            "upper",
+            "expected friction angles in [0, 90) degrees",
+        );
     }
     if let Some(b) = &pr.wall_rolling_strength {
-        prior(&mut p, "priors.wall_rolling_strength", b);
-        if b.lower < 0.0 {
-            p.push((
-                "priors.wall_rolling_strength.lower".into(),
-                "expected a rolling strength >= 0".into(),
-            ));
-        } else if c.dem.boundary != Boundary::Walls {
-            p.push((
-                "priors.wall_rolling_strength".into(),
-                "platens exist only between rigid walls: set dem.boundary: walls".into(),
-            ));
-        }
+        let positive = b.lower >= 0.0;
+        platen_prior(
+            &mut p,
+            c,
+            "priors.wall_rolling_strength",
+            b,
+            positive,
+            "lower",
+            "expected a rolling strength >= 0",
+        );
     }
     if let Some(b) = &pr.cohesion_pa {
         prior(&mut p, "priors.cohesion_pa", b);

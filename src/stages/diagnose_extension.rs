@@ -89,11 +89,12 @@ pub const DEM_MECHANISMS: [DemMechanism; 4] = [
         dem_param: setup::PLATEN_FRICTION,
         prior_key: "priors.platen_friction_deg",
         scale: DemScale::Factor(1.0),
-        // A periodic cell has no platens: there the mechanism cannot be added at all.
         configured: |cfg| {
-            cfg.config.dem.boundary != Boundary::Walls
-                || cfg.config.priors.platen_friction_deg.is_some()
-                || cfg.config.dem.platen_friction_deg != 0.0
+            at_the_platens(
+                cfg,
+                cfg.config.priors.platen_friction_deg.is_some(),
+                cfg.config.dem.platen_friction_deg,
+            )
         },
     },
     DemMechanism {
@@ -102,14 +103,21 @@ pub const DEM_MECHANISMS: [DemMechanism; 4] = [
         dem_param: setup::WALL_ROLLING,
         prior_key: "priors.wall_rolling_strength",
         scale: DemScale::Factor(1.0),
-        // Platens only between walls.
         configured: |cfg| {
-            cfg.config.dem.boundary != Boundary::Walls
-                || cfg.config.priors.wall_rolling_strength.is_some()
-                || cfg.config.dem.wall_rolling_strength != 0.0
+            at_the_platens(
+                cfg,
+                cfg.config.priors.wall_rolling_strength.is_some(),
+                cfg.config.dem.wall_rolling_strength,
+            )
         },
     },
 ];
+
+/// Whether a mechanism at the platens is already in `cfg` (calibrated, or fixed off its null
+/// value 0) or cannot be added at all (a periodic cell has no platens).
+fn at_the_platens(cfg: &Resolved, calibrated: bool, fixed: f64) -> bool {
+    cfg.config.dem.boundary != Boundary::Walls || calibrated || fixed != 0.0
+}
 
 impl DemMechanism {
     /// The catalogue's null value of this mechanism's parameter (the value that switches it
