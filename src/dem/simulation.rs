@@ -232,7 +232,7 @@ impl Simulation {
         }
         let pass = self.force_pass(want_stiff);
         let mut max_overlap_ratio = pass.max_overlap_ratio;
-        let mut wall_slip = 0.0;
+        let (mut wall_slip, mut wall_moment) = (0.0, 0.0);
         if let Some(walls) = self.walls.as_mut() {
             let stiff = want_stiff.then_some((&mut self.stiff.trans[..], &mut self.stiff.rot[..]));
             let wp = walls
@@ -246,6 +246,7 @@ impl Simulation {
             }
             max_overlap_ratio = max_overlap_ratio.max(wp.max_overlap_ratio);
             wall_slip = wp.slip_dissipated;
+            wall_moment = wp.moment_dissipated;
         }
         let t2 = t0.map(|_| Instant::now());
         if !(pass.sum_contact_force.is_finite() && pass.fd_diag.is_finite()) {
@@ -285,7 +286,7 @@ impl Simulation {
         if track {
             self.energy.elastic = self.elastic_energy();
             self.energy.slip_dissipated += pass.slip_dissipated + wall_slip;
-            self.energy.moment_dissipated += pass.moment_dissipated;
+            self.energy.moment_dissipated += pass.moment_dissipated + wall_moment;
             self.energy.boundary_work -= 0.5 * self.pending_work_rate.dot(boundary_fd);
         }
         if let CellControl::Servo(servo) = &self.control {

@@ -60,6 +60,8 @@ pub struct WallPass {
     pub max_overlap_ratio: f64,
     /// Energy dissipated by sliding on the walls in this pass [J].
     pub slip_dissipated: f64,
+    /// Energy dissipated at the platens' rolling and twisting limits in this pass [J].
+    pub moment_dissipated: f64,
 }
 
 /// The two wall materials, in the grains' law.
@@ -370,6 +372,7 @@ impl Walls {
                 out.sum_contact_force += f.norm();
                 out.max_overlap_ratio = out.max_overlap_ratio.max(un / r);
                 out.slip_dissipated += resp.slip_dissipated;
+                out.moment_dissipated += resp.moment_dissipated;
                 if let Some((trans, rot)) = stiff.as_mut() {
                     if resp.normal_force > 0.0 {
                         let nn = n.mul_elem(n);

@@ -123,7 +123,7 @@ fn sliding_on_a_platen_is_capped_by_its_friction_and_the_sides_are_smooth() {
 fn rolling_on_a_platen_is_resisted_by_eta_w_and_free_without() {
     let un: f64 = 2e-6;
     let b = R - 0.5 * un;
-    let moment_after_rolling = |eta_w: f64| -> (Vec3, f64) {
+    let moment_after_rolling = |eta_w: f64| -> (Vec3, f64, f64) {
         let grains = Grains::new(&[R], &[Vec3::new(5.0 * R, 5.0 * R, R - un)], 2650.0).unwrap();
         let p = MicroParams {
             platen_friction_deg: 20.0,
@@ -148,10 +148,16 @@ fn rolling_on_a_platen_is_resisted_by_eta_w_and_free_without() {
         let (f, t) = (g.force[0], g.torque[0]);
         // The torque less that of the contact force about the centre is the contact moment.
         let n = Vec3::new(0.0, 0.0, 1.0);
-        (t + n.cross(f) * b, f.z)
+        (t + n.cross(f) * b, f.z, walls.last_pass().moment_dissipated)
     };
-    let (m, fn_) = moment_after_rolling(0.5);
+    let (m, fn_, dissipated) = moment_after_rolling(0.5);
     let cap = 0.5 * R * fn_;
+    // At the cap every rotation of the step (1 rad/s for 1 us) is plastic: cap x 1e-6 rad.
+    assert!(
+        ((dissipated - cap * 1e-6) / (cap * 1e-6)).abs() < 1e-6,
+        "{dissipated} against {}",
+        cap * 1e-6
+    );
     assert!(
         ((m.norm() - cap) / cap).abs() < 1e-9,
         "{m:?} against the cap {cap}"
@@ -161,7 +167,7 @@ fn rolling_on_a_platen_is_resisted_by_eta_w_and_free_without() {
         "opposes the rolling: {m:?}"
     );
     // Without it, nothing but the rounding of taking the force's torque back out.
-    let (m, _) = moment_after_rolling(0.0);
+    let (m, _, _) = moment_after_rolling(0.0);
     assert!(m.norm() < 1e-12 * cap, "{m:?}");
 }
 
