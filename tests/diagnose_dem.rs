@@ -67,6 +67,11 @@ fn dem_twins_are_diagnosed_from_the_stage_files() {
     // which is the filter's here, so its best particle and ln evidence are the filter's.
     let real = diagnose_json(d, "data/toyoura_dtc_0.2MPa_obs100_HM.dat");
     assert_eq!(real["particles"], 24);
+    // A periodic cell takes the bonds and a denser start, not the platens' mechanisms.
+    assert_eq!(
+        real["dem_candidates"],
+        serde_json::json!(["bonds", "initial_density"])
+    );
     let out = demcal(d, &["inspect", "stages/filter/N200/step_020.h5", "--json"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let filt: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();

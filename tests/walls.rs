@@ -113,6 +113,16 @@ fn triax_between_walls_measures_a_looser_specimen_on_the_walls() {
 #[test]
 fn platen_friction_without_platens_is_refused_by_its_key() {
     let dir = scratch(|y| y);
+    for given in ["phi_p=10", "eta_w=0.2"] {
+        let out = demcal_in(
+            dir.path(),
+            &["triax", "--param", given, "--steps", "1"],
+            &[],
+        );
+        assert!(!out.status.success());
+        let err = stderr(&out);
+        assert!(err.contains("--set dem.boundary=walls"), "{given}: {err}");
+    }
     let out = demcal_in(
         dir.path(),
         &[

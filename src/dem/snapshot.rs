@@ -625,9 +625,7 @@ fn restore_walls(
     let lo = s.need_vec3("wall_lower")?;
     let hi = s.need_vec3("wall_upper")?;
     let mut w = Walls::new(lo, hi, kind, params, mode)?;
-    w.set_state(
-        lo,
-        hi,
+    w.set_motion(
         s.need_vec3("wall_stretch")?,
         s.need_vec3("wall_velocity_gradient")?,
     );

@@ -65,7 +65,7 @@ pub struct WallPass {
 }
 
 /// The two wall materials, in the grains' law.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 enum WallLaws {
     Cl {
         lateral: LinearMoment,
@@ -88,7 +88,6 @@ pub struct Walls {
     stretch: Vec3,
     /// Box strain rate per axis [1/s].
     vel_grad: Vec3,
-    platen_friction_deg: f64,
     laws: WallLaws,
     pub(crate) contacts: Vec<WallContact>,
     scratch: Vec<WallContact>,
@@ -124,19 +123,19 @@ impl Walls {
         grains: &MicroParams,
         moment_mode: MomentMode,
     ) -> Result<Walls, String> {
-        let platen_friction_deg = grains.platen_friction_deg;
         if !(lo.is_finite() && hi.is_finite() && (0..3).all(|a| hi[a] > lo[a])) {
             return Err(format!(
                 "the walls' planes must enclose a box (lower {lo:?}, upper {hi:?})"
             ));
         }
-        if !(0.0..90.0).contains(&platen_friction_deg) {
-            return Err(format!(
-                "the platens' friction angle must be in [0, 90) degrees, got {platen_friction_deg}"
-            ));
-        }
+        // The platens' friction angle and rolling strength are checked with the platen's
+        // material (`Law::from_params`).
         let lateral = wall_material(grains, 0.0, 0.0);
-        let platen = wall_material(grains, platen_friction_deg, grains.wall_rolling_strength);
+        let platen = wall_material(
+            grains,
+            grains.platen_friction_deg,
+            grains.wall_rolling_strength,
+        );
         let laws = match (
             Law::from_params(kind, &lateral, moment_mode)?,
             Law::from_params(kind, &platen, moment_mode)?,
@@ -150,7 +149,6 @@ impl Walls {
             hi,
             stretch: Vec3::splat(1.0),
             vel_grad: Vec3::ZERO,
-            platen_friction_deg,
             laws,
             contacts: Vec::new(),
             scratch: Vec::new(),
@@ -206,11 +204,6 @@ impl Walls {
     /// Sets the box strain rate per axis [1/s].
     pub fn set_vel_grad(&mut self, l: Vec3) {
         self.vel_grad = l;
-    }
-
-    /// The platens' friction angle [deg].
-    pub fn platen_friction_deg(&self) -> f64 {
-        self.platen_friction_deg
     }
 
     /// The last pass.
@@ -304,7 +297,8 @@ impl Walls {
         dt: f64,
         stiff: Option<(&mut [Vec3], &mut [Vec3])>,
     ) -> Result<WallPass, String> {
-        let laws = self.laws.clone();
+        // A copy (a few constants), so the pass can borrow the walls mutably.
+        let laws = self.laws;
         match &laws {
             WallLaws::Cl { lateral, platen } => self.pass(lateral, platen, grains, dt, stiff),
             WallLaws::Hm { lateral, platen } => self.pass(lateral, platen, grains, dt, stiff),
@@ -415,10 +409,8 @@ impl Walls {
         Ok(())
     }
 
-    /// Restores the motion state (planes, stretch, rate).
-    pub(crate) fn set_state(&mut self, lo: Vec3, hi: Vec3, stretch: Vec3, vel_grad: Vec3) {
-        self.lo = lo;
-        self.hi = hi;
+    /// Restores the motion state: stretch since the reference and box strain rate.
+    pub(crate) fn set_motion(&mut self, stretch: Vec3, vel_grad: Vec3) {
         self.stretch = stretch;
         self.vel_grad = vel_grad;
     }

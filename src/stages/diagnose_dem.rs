@@ -371,6 +371,10 @@ pub struct DemDiagnosis {
     /// flagged, `diagnose.dem_mechanisms`): their signatures from DEM runs, and the one tried
     /// recalibrated under `diagnose/N<g>/extend_<mechanism>/`.
     pub dem_level: bool,
+    /// The DEM-level mechanisms this configuration can take (the engine's catalogue less
+    /// those it already has or cannot have).
+    #[serde(default)]
+    pub dem_candidates: Vec<String>,
     /// Every extension tried, accepted or not, with its ln Bayes factor, the added
     /// parameters' posterior and the reasons of a rejection.
     pub extensions: Vec<crate::diagnose::extend::Extension>,
@@ -433,12 +437,15 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     } else {
         super::diagnose_adequacy::check(cfg, grains, &d, &base, &noise, (records, manifests))?
     };
+    let dem_candidates: Vec<String> = super::diagnose_extension::DEM_MECHANISMS
+        .iter()
+        .filter(|m| super::diagnose_extension::extends(cfg, m.mechanism))
+        .map(|m| m.mechanism.to_string())
+        .collect();
     let dem_level = adequacy.converged
         && d.verdict != crate::diagnose::procedure::Verdict::NoDiscrepancy
         && cfg.config.diagnose.dem_mechanisms
-        && super::diagnose_extension::DEM_MECHANISMS
-            .iter()
-            .any(|m| super::diagnose_extension::extends(cfg, m.mechanism));
+        && !dem_candidates.is_empty();
     if !adequacy.converged {
         // The sampler, not the physics: nothing is added, no candidate is a finding.
         d.verdict = crate::diagnose::procedure::Verdict::NotConverged;
@@ -520,6 +527,7 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
             sensitivity_tempering,
             adequacy,
             dem_level,
+            dem_candidates,
             extensions,
             rankings: d
                 .rounds
@@ -568,14 +576,19 @@ pub fn text(dd: &DemDiagnosis) -> String {
         dd.adequacy.reason
     ));
     out.push_str(&dd.report.text());
-    out.push_str(
+    let dem = &dd.dem_candidates;
+    out.push_str(&format!(
         "\nOn a DEM calibration the measurement-level candidates are tried on the stored \
-         trajectories (no DEM rerun). Once the base has converged, the DEM-level ones the \
-         engine has (cohesive bonds, a denser initial state) are ranked from DEM runs at the \
-         best particle, and one tried is recalibrated through the stage pipeline under \
-         diagnose/N<g>/extend_<name>/; grain shape, crushing and rigid platens are not \
-         candidates yet.\n",
-    );
+         trajectories (no DEM rerun). Once the base has converged, the DEM-level ones this \
+         model can take ({}) are ranked from DEM runs at the best particle, and one tried is \
+         recalibrated through the stage pipeline under diagnose/N<g>/extend_<name>/; grain \
+         crushing is not a candidate yet.\n",
+        if dem.is_empty() {
+            "none".to_string()
+        } else {
+            dem.join(", ")
+        }
+    ));
     if !dd.dem_level {
         out.push_str(
             "The DEM-level pass did not run (the base has not converged, the gate flags \

@@ -81,19 +81,8 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
             "eta_m" | "rolling_strength" => p.rolling_strength = v,
             "C" | "cohesion_pa" => p.cohesion_pa = v,
             "e0" | "initial_void_ratio" => p.initial_void_ratio = Some(v),
-            "phi_p" | "platen_friction_deg" | "eta_w" | "wall_rolling_strength" => {
-                if cfg.config.dem.boundary != crate::config::Boundary::Walls {
-                    return Err(Error::input(format!(
-                        "--param {g}: platens exist only between rigid walls; add \
-                         --set dem.boundary=walls"
-                    )));
-                }
-                if matches!(k.trim(), "phi_p" | "platen_friction_deg") {
-                    p.platen_friction_deg = v
-                } else {
-                    p.wall_rolling_strength = v
-                }
-            }
+            "phi_p" | "platen_friction_deg" => p.platen_friction_deg = v,
+            "eta_w" | "wall_rolling_strength" => p.wall_rolling_strength = v,
             other => {
                 return Err(Error::input(format!(
                     "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m, \
@@ -101,6 +90,14 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
                 )))
             }
         }
+    }
+    // The configuration's own values were checked against the boundary; a given one is here.
+    let at_platens = p.platen_friction_deg != 0.0 || p.wall_rolling_strength != 0.0;
+    if at_platens && cfg.config.dem.boundary != crate::config::Boundary::Walls {
+        return Err(Error::input(
+            "--param phi_p / eta_w: platens exist only between rigid walls; add \
+             --set dem.boundary=walls",
+        ));
     }
     p.validate(law)
         .map_err(|e| Error::input(format!("--param: {e}")))?;
