@@ -9,37 +9,8 @@ mod common;
 use common::*;
 use std::path::Path;
 
-// The filter's weights at the measurement noise alone (no model error), so diagnose, which
-// weighs against that noise, must reproduce them; no pruning, so the trajectories do not
-// depend on the recording and twins can be diagnosed on them; the settings these tests
-// were sized on (scaled moment law, proposals at ESS fraction 0.3).
-const SMALL: [&str; 22] = [
-    "--set",
-    "packings.grains=[200]",
-    "--set",
-    "filter.particles=24",
-    "--set",
-    "experiment.steps=20",
-    "--set",
-    "experiment.axial_strain_per_step=0.0025",
-    "--set",
-    "experiment.masked_steps=[]",
-    "--set",
-    "diagnose.predict={}",
-    "--set",
-    "filter.noise.stress_ratio.model_error=0",
-    "--set",
-    "filter.noise.volumetric_strain.model_error=0",
-    "--set",
-    "filter.pruning=null",
-    "--set",
-    "dem.moment_law=scaled",
-    "--set",
-    "filter.proposal.ess_fraction=0.3",
-];
-
 fn run(dir: &Path, extra: &[&str]) -> std::process::Output {
-    let mut args: Vec<&str> = SMALL.to_vec();
+    let mut args: Vec<&str> = DEM_TWIN_RUN.to_vec();
     args.extend_from_slice(extra);
     demcal(dir, &args)
 }

@@ -561,3 +561,101 @@ fn a_joint_calibration_through_slurm_gives_the_bytes_of_a_local_one() {
         assert!(b[p] == *bytes, "{} differs from the local run", p.display());
     }
 }
+
+/// Copies every file under `from` into `to` (a calibrated run directory, so that two
+/// diagnoses start from the same files).
+fn copy_tree(from: &Path, to: &Path) {
+    for (rel, bytes) in files(from) {
+        let p = to.join(rel);
+        std::fs::create_dir_all(p.parent().expect("parent")).expect("mkdir");
+        std::fs::write(p, bytes).expect("copy");
+    }
+}
+
+/// A DEM-level extension is a calibration of its own through the stage pipeline
+/// (`<run>/diagnose/N<g>/extend_bonds/`): under the Slurm executor its loading steps run as
+/// job arrays from that folder's record, and it gives the bytes, and the diagnosis the
+/// extension, of the same recalibration run locally.
+#[test]
+fn a_dem_level_extension_recalibrates_through_slurm_with_the_bytes_of_a_local_one() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    if !slurm_here("a_dem_level_extension_recalibrates_through_slurm_with_the_bytes_of_a_local_one")
+    {
+        return;
+    }
+    let base: Vec<String> = DEM_TWIN_RUN.iter().map(|s| s.to_string()).collect();
+    let local = scratch(|y| y);
+    let d = local.path();
+    run_ok(d, &[base.clone(), vec!["run".into()]].concat());
+    // A twin of the best particle with bonds of 1 MPa hidden (as tests/diagnose_dem.rs).
+    let out = run_ok(
+        d,
+        &[
+            "inspect".into(),
+            "stages/filter/N200/step_020.h5".into(),
+            "--json".into(),
+        ],
+    );
+    let filt: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("JSON");
+    let best = filt["filter"]["top_particles"][0]["particle"].to_string();
+    let synth = [
+        "synth",
+        "--model",
+        "dem",
+        "--particle",
+        &best,
+        "--seed",
+        "3",
+        "--out",
+        "twin_b.dat",
+        "--mechanism",
+        "bonds=1",
+    ];
+    run_ok(
+        d,
+        &[base.clone(), synth.iter().map(|s| s.to_string()).collect()].concat(),
+    );
+    let cluster = tempfile::tempdir().expect("temp dir");
+    copy_tree(d, cluster.path());
+
+    let diagnose = |dir: &Path, extra: &[&str]| -> serde_json::Value {
+        let sets = [
+            "experiment.recording=twin_b.dat",
+            "diagnose.refine_particles=0",
+            "run.slurm.poll_seconds=0.3",
+        ];
+        let args = [
+            base.clone(),
+            overrides(&sets, extra),
+            vec!["diagnose".into(), "--json".into()],
+        ]
+        .concat();
+        serde_json::from_str(&stdout(&run_ok(dir, &args))).expect("diagnose --json prints JSON")
+    };
+    let a = diagnose(cluster.path(), &["--set", "run.executor=slurm"]);
+    let b = diagnose(d, &[]);
+    let sub = Path::new("stages/diagnose/N200/extend_bonds");
+    assert!(
+        b["extensions"]
+            .as_array()
+            .is_some_and(|x| x.iter().any(|e| e["mechanism"] == "bonds")),
+        "bonds not tried: {:#}",
+        b["extensions"]
+    );
+    let jobs = files(&cluster.path().join(sub))
+        .into_keys()
+        .filter(|p| p.components().any(|c| c.as_os_str() == "slurm"))
+        .count();
+    assert!(jobs > 0, "the recalibration ran no Slurm job");
+    let (x, y) = (h5_files(&cluster.path().join(sub)), h5_files(&d.join(sub)));
+    assert!(x.len() > 5, "{:?}", x.keys().collect::<Vec<_>>());
+    assert_eq!(x.keys().collect::<Vec<_>>(), y.keys().collect::<Vec<_>>());
+    for (p, bytes) in &x {
+        assert!(
+            y[p] == *bytes,
+            "{} differs from the local recalibration",
+            p.display()
+        );
+    }
+    assert_eq!(a["extensions"], b["extensions"]);
+}

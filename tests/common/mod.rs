@@ -61,6 +61,36 @@ pub const SMALL_RUN: &[&str] = &[
     "experiment.steps=2",
 ];
 
+/// A small calibration for DEM twins (200 grains, 24 particles, 20 loading steps of 0.25 %).
+// The filter's weights at the measurement noise alone (no model error), so diagnose, which
+// weighs against that noise, must reproduce them; no pruning, so the trajectories do not
+// depend on the recording and twins can be diagnosed on them; the settings these tests
+// were sized on (scaled moment law, proposals at ESS fraction 0.3).
+pub const DEM_TWIN_RUN: [&str; 22] = [
+    "--set",
+    "packings.grains=[200]",
+    "--set",
+    "filter.particles=24",
+    "--set",
+    "experiment.steps=20",
+    "--set",
+    "experiment.axial_strain_per_step=0.0025",
+    "--set",
+    "experiment.masked_steps=[]",
+    "--set",
+    "diagnose.predict={}",
+    "--set",
+    "filter.noise.stress_ratio.model_error=0",
+    "--set",
+    "filter.noise.volumetric_strain.model_error=0",
+    "--set",
+    "filter.pruning=null",
+    "--set",
+    "dem.moment_law=scaled",
+    "--set",
+    "filter.proposal.ess_fraction=0.3",
+];
+
 /// Run demcal in `dir` with `args`.
 pub fn demcal(dir: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_demcal"))
