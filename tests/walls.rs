@@ -71,6 +71,7 @@ fn a_calibration_between_walls_resumes_with_the_same_bytes_for_any_thread_count(
         h5_files(&one.path().join("stages")) == want,
         "one thread against two"
     );
+    exported_walls_hold_the_grains(one.path());
     // The walls are what the run used: the periodic run's states differ.
     let periodic: Vec<&str> = WALLS[..WALLS.len() - 4].to_vec();
     let plain = h5_files(&assimilated(&periodic, "2", &[]).path().join("stages"));
@@ -212,5 +213,70 @@ fn the_mechanisms_at_the_platens_are_the_platens_parameters() {
         let err = twin(d, "p.dat", periodic, &["--mechanism", mechanism]).unwrap_err();
         let name = mechanism.split('=').next().unwrap();
         assert!(err.contains(name), "{err}");
+    }
+}
+
+/// The `POINTS` block of a legacy VTK file.
+fn vtk_points(text: &str) -> Vec<[f64; 3]> {
+    let mut lines = text.lines().skip_while(|l| !l.starts_with("POINTS "));
+    let n: usize = lines
+        .next()
+        .and_then(|l| l.split(' ').nth(1)?.parse().ok())
+        .expect("POINTS n");
+    lines
+        .take(n)
+        .map(|l| {
+            let v: Vec<f64> = l.split(' ').map(|x| x.parse().expect("number")).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect()
+}
+
+/// `export --vtk` of a state between walls writes the walls too: six faces of one box, each
+/// face's four corners on its wall's plane, and every grain's centre inside the box.
+fn exported_walls_hold_the_grains(dir: &Path) {
+    let state = "stages/states/N200/step_004.h5";
+    let out = demcal(
+        dir,
+        &["export", "--vtk", state, "--particle", "1", "--out", "vtk"],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let read = |f: &str| std::fs::read_to_string(dir.join("vtk").join(f)).expect(f);
+    let walls = read("step_004_particle1_walls.vtk");
+    let corners = vtk_points(&walls);
+    assert_eq!(corners.len(), 8);
+    let lo: Vec<f64> = (0..3)
+        .map(|a| corners.iter().map(|c| c[a]).fold(f64::INFINITY, f64::min))
+        .collect();
+    let hi: Vec<f64> = (0..3)
+        .map(|a| {
+            corners
+                .iter()
+                .map(|c| c[a])
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    let faces: Vec<Vec<usize>> = walls
+        .lines()
+        .skip_while(|l| !l.starts_with("POLYGONS 6 30"))
+        .skip(1)
+        .take(6)
+        .map(|l| l.split(' ').skip(1).map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(faces.len(), 6, "{walls}");
+    for (w, face) in faces.iter().enumerate() {
+        let (axis, plane) = (w / 2, if w % 2 == 0 { lo[w / 2] } else { hi[w / 2] });
+        assert!(
+            face.iter().all(|&k| corners[k][axis] == plane),
+            "wall {w}: {face:?}"
+        );
+    }
+    let grains = vtk_points(&read("step_004_particle1_grains.vtk"));
+    assert_eq!(grains.len(), 200);
+    for g in &grains {
+        assert!(
+            (0..3).all(|a| lo[a] < g[a] && g[a] < hi[a]),
+            "a grain outside the walls: {g:?}"
+        );
     }
 }

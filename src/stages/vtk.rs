@@ -1,16 +1,19 @@
 //! `demcal export --vtk STATE.h5 [--particle i]`: grains (radius, velocity, force, spin) and
-//! the contact network (normal force) of one stored DEM state, as legacy ASCII VTK files
-//! that ParaView opens (use its Glyph filter with `radius` for spheres).
+//! the contact network (normal force) of one stored DEM state, and between rigid walls the
+//! six walls as the faces of their box, as legacy ASCII VTK files that ParaView opens (use
+//! its Glyph filter with `radius` for spheres).
 
 use super::records;
 use crate::dem::laws::PairGeometry;
 use crate::dem::simulation::Simulation;
+use crate::dem::walls::Walls;
 use crate::error::{Error, Result};
 use crate::store::{write_atomically, Reader};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// The two VTK files of particle `particle`'s state in `states`: grains and contacts.
+/// The VTK files of particle `particle`'s state in `states`: grains, contacts and, when the
+/// specimen is between rigid walls, the walls.
 pub fn export(states: &Path, particle: usize, out_dir: Option<&Path>) -> Result<Vec<PathBuf>> {
     let r = Reader::open_any(states)?;
     if r.header.stage != "states" {
@@ -48,7 +51,60 @@ pub fn export(states: &Path, particle: usize, out_dir: Option<&Path>) -> Result<
     let contacts_path = dir.join(format!("{stem}_particle{particle}_contacts.vtk"));
     write_atomically(&grains_path, grains_vtk(&sim).as_bytes())?;
     write_atomically(&contacts_path, contacts_vtk(&sim).as_bytes())?;
-    Ok(vec![grains_path, contacts_path])
+    let mut written = vec![grains_path, contacts_path];
+    if let Some(w) = sim.walls() {
+        let walls_path = dir.join(format!("{stem}_particle{particle}_walls.vtk"));
+        write_atomically(&walls_path, walls_vtk(w).as_bytes())?;
+        written.push(walls_path);
+    }
+    Ok(written)
+}
+
+/// The six walls as the faces of the box between their planes, each with its index (wall
+/// `w` is normal to axis `w / 2`, the lower one for even `w`) and its axis.
+fn walls_vtk(w: &Walls) -> String {
+    let (lo, hi) = (w.lower(), w.upper());
+    // Corner k has x from bit 0, y from bit 1, z from bit 2 (0: lower plane, 1: upper).
+    let corner = |k: usize, axis: usize| {
+        let (a, b) = match axis {
+            0 => (lo.x, hi.x),
+            1 => (lo.y, hi.y),
+            _ => (lo.z, hi.z),
+        };
+        if k >> axis & 1 == 0 {
+            a
+        } else {
+            b
+        }
+    };
+    let mut s = String::from(
+        "# vtk DataFile Version 3.0\ndemcal rigid walls\nASCII\nDATASET POLYDATA\nPOINTS 8 double\n",
+    );
+    for k in 0..8 {
+        let _ = writeln!(
+            s,
+            "{:e} {:e} {:e}",
+            corner(k, 0),
+            corner(k, 1),
+            corner(k, 2)
+        );
+    }
+    let _ = writeln!(s, "POLYGONS 6 30");
+    for wall in 0..6 {
+        let (axis, side) = (wall / 2, wall % 2);
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        let at = |a: usize, b: usize| side << axis | a << u | b << v;
+        let _ = writeln!(s, "4 {} {} {} {}", at(0, 0), at(1, 0), at(1, 1), at(0, 1));
+    }
+    let _ = writeln!(s, "CELL_DATA 6\nSCALARS wall int 1\nLOOKUP_TABLE default");
+    for wall in 0..6 {
+        let _ = writeln!(s, "{wall}");
+    }
+    let _ = writeln!(s, "SCALARS axis int 1\nLOOKUP_TABLE default");
+    for wall in 0..6 {
+        let _ = writeln!(s, "{}", wall / 2);
+    }
+    s
 }
 
 fn grains_vtk(sim: &Simulation) -> String {
