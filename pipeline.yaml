@@ -1,5 +1,7 @@
-# demcal pipeline: the one configuration. Every key is optional (defaults shown); relative
-# paths resolve against this file's folder. Override any key on the command line, e.g.
+# demcal pipeline: the one configuration, the default main job. Every key is optional: an
+# absent one takes its built-in default, the paper's single pass (README, "Configuration",
+# gives both where they differ); relative paths resolve against this file's folder.
+# Override any key on the command line, e.g.
 #   demcal --set filter.particles=64 --set packings.grains=[500] --set experiment.steps=10 prepare
 # Units are SI unless the key says otherwise; strains are fractions, compression positive.
 

@@ -325,3 +325,60 @@ fn diagnose_reads_the_recorded_calibration() {
     );
     assert_eq!(record(d), before);
 }
+
+/// The default `pipeline.yaml` is the main job, not the built-in defaults: every key where the
+/// two differ is a row of the README's configuration table whose default column says
+/// "pipeline.yaml: ...", and no other row does.
+#[test]
+fn the_readme_names_every_key_where_pipeline_yaml_leaves_the_built_in_default() {
+    let job =
+        demcal::config::load(&root().join("pipeline.yaml"), &[], None).expect("pipeline.yaml");
+    let differ =
+        demcal::config::diff::in_any_but_placement(&demcal::config::Config::default(), &job.config);
+    let readme = std::fs::read_to_string(root().join("README.md")).expect("README.md");
+    // Rows of the table: (keys of the first cell, the default cell).
+    let rows: Vec<(Vec<String>, String)> = readme
+        .lines()
+        .filter(|l| l.starts_with("| `"))
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split(" | ").collect();
+            let keys = cells[0]
+                .trim_start_matches("| ")
+                .split(", ")
+                .map(|k| k.trim_matches('`').to_string())
+                .collect();
+            Some((keys, cells.get(1)?.to_string()))
+        })
+        .collect();
+    // The row of a key: its own, else its nearest enclosing key's (a noise's observable is
+    // `<observable>`).
+    let row_of = |key: &str| -> Option<usize> {
+        let parts: Vec<&str> = key.split('.').collect();
+        (1..=parts.len()).rev().find_map(|n| {
+            let mut k = parts[..n].to_vec();
+            if k.len() >= 3 && k[0] == "filter" && k[1] == "noise" {
+                k[2] = "<observable>";
+            }
+            let k = k.join(".");
+            rows.iter().position(|(keys, _)| keys.contains(&k))
+        })
+    };
+    let mut flagged = std::collections::BTreeSet::new();
+    for d in &differ {
+        let r = row_of(&d.key).unwrap_or_else(|| panic!("{d}: no README row"));
+        assert!(
+            rows[r].1.contains("pipeline.yaml:"),
+            "{d}: the README's default column says nothing of pipeline.yaml: {}",
+            rows[r].1
+        );
+        flagged.insert(r);
+    }
+    for (r, (keys, default)) in rows.iter().enumerate() {
+        if default.contains("pipeline.yaml:") {
+            assert!(
+                flagged.contains(&r),
+                "{keys:?}: pipeline.yaml keeps the built-in default, yet the README says {default}"
+            );
+        }
+    }
+}
