@@ -62,38 +62,14 @@ fn param_info(cfg: &Resolved) -> Vec<ParamInfo> {
             bounds: b(&p.friction_deg),
         },
     ];
-    if let Some(c) = &p.cohesion_pa {
-        info.push(ParamInfo {
-            name: "C".into(),
-            unit: "Pa".into(),
+    info.extend(
+        super::setup::calibrated_model_params(cfg).map(|m| ParamInfo {
+            name: m.short.into(),
+            unit: m.unit.into(),
             log_axis: false,
-            bounds: b(c),
-        });
-    }
-    if let Some(e) = &p.initial_void_ratio {
-        info.push(ParamInfo {
-            name: "e0".into(),
-            unit: "1".into(),
-            log_axis: false,
-            bounds: b(e),
-        });
-    }
-    if let Some(f) = &p.platen_friction_deg {
-        info.push(ParamInfo {
-            name: "phi_p".into(),
-            unit: "deg".into(),
-            log_axis: false,
-            bounds: b(f),
-        });
-    }
-    if let Some(w) = &p.wall_rolling_strength {
-        info.push(ParamInfo {
-            name: "eta_w".into(),
-            unit: "-".into(),
-            log_axis: false,
-            bounds: b(w),
-        });
-    }
+            bounds: m.prior(cfg).and_then(b),
+        }),
+    );
     info
 }
 

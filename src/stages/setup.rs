@@ -24,35 +24,124 @@ pub const BASE_PARAM_NAMES: [&str; 5] = [
 ];
 /// Units of the base parameters as sampled.
 const BASE_PARAM_UNITS: [&str; 5] = ["log10(Pa)", "1", "1", "1", "deg"];
-/// The cohesion of the bonds, a parameter of the ensemble when `priors.cohesion_pa` is given.
+/// A parameter of a mechanism the engine models beyond the paper's five. It is calibrated, a
+/// parameter of the ensemble after the base five in [`MODEL_PARAMS`]' order, when its prior
+/// (`priors.<name>`) is given, and fixed at `dem.<name>` otherwise.
+pub struct ModelParam {
+    /// The ensemble's name, and its key in `priors` and in `dem`.
+    pub name: &'static str,
+    /// The unit as sampled.
+    pub unit: &'static str,
+    /// Its name for `triax --param`.
+    pub short: &'static str,
+    /// What it is, in messages.
+    what: &'static str,
+    prior: fn(&crate::config::Priors) -> Option<&crate::config::PriorBounds>,
+    fixed: fn(&crate::config::Dem) -> Option<f64>,
+    get: fn(&MicroParams) -> Option<f64>,
+    set: fn(&mut MicroParams, Option<f64>),
+}
+
+impl ModelParam {
+    /// Its prior, when the configuration calibrates it.
+    pub fn prior<'a>(&self, cfg: &'a Resolved) -> Option<&'a crate::config::PriorBounds> {
+        (self.prior)(&cfg.config.priors)
+    }
+
+    /// Its value in `p` (None: an initial void ratio left to the packing).
+    pub fn get(&self, p: &MicroParams) -> Option<f64> {
+        (self.get)(p)
+    }
+
+    /// Sets it in `p`.
+    pub fn set(&self, p: &mut MicroParams, v: Option<f64>) {
+        (self.set)(p, v)
+    }
+
+    /// Its fixed value, `dem.<name>`.
+    pub fn fixed(&self, d: &crate::config::Dem) -> Option<f64> {
+        (self.fixed)(d)
+    }
+
+    /// A value as messages show it, with its unit.
+    fn shown(&self, v: Option<f64>) -> String {
+        match (v, self.unit) {
+            (None, _) => "the packing's own".into(),
+            (Some(x), "1") => x.to_string(),
+            (Some(x), u) => format!("{x} {u}"),
+        }
+    }
+}
+
+/// The mechanisms' parameters, in ensemble order: the bonds' cohesion C [Pa], the void ratio
+/// e0 a specimen is prepared to, and between rigid walls the platens' friction angle phi_p
+/// [deg] and the grains' rolling strength against them eta_w.
+pub const MODEL_PARAMS: [ModelParam; 4] = [
+    ModelParam {
+        name: COHESION,
+        unit: "Pa",
+        short: "C",
+        what: "the cohesion",
+        prior: |p| p.cohesion_pa.as_ref(),
+        fixed: |d| Some(d.cohesion_pa),
+        get: |p| Some(p.cohesion_pa),
+        set: |p, v| p.cohesion_pa = v.unwrap_or_default(),
+    },
+    ModelParam {
+        name: INITIAL_VOID_RATIO,
+        unit: "1",
+        short: "e0",
+        what: "the initial void ratio",
+        prior: |p| p.initial_void_ratio.as_ref(),
+        fixed: |d| d.initial_void_ratio,
+        get: |p| p.initial_void_ratio,
+        set: |p, v| p.initial_void_ratio = v,
+    },
+    ModelParam {
+        name: PLATEN_FRICTION,
+        unit: "deg",
+        short: "phi_p",
+        what: "the platens' friction",
+        prior: |p| p.platen_friction_deg.as_ref(),
+        fixed: |d| Some(d.platen_friction_deg),
+        get: |p| Some(p.platen_friction_deg),
+        set: |p, v| p.platen_friction_deg = v.unwrap_or_default(),
+    },
+    ModelParam {
+        name: WALL_ROLLING,
+        unit: "1",
+        short: "eta_w",
+        what: "the rolling strength at the platens",
+        prior: |p| p.wall_rolling_strength.as_ref(),
+        fixed: |d| Some(d.wall_rolling_strength),
+        get: |p| Some(p.wall_rolling_strength),
+        set: |p, v| p.wall_rolling_strength = v.unwrap_or_default(),
+    },
+];
+
+/// The bonds' cohesion [Pa] ([`MODEL_PARAMS`]).
 pub const COHESION: &str = "cohesion_pa";
-/// The void ratio a specimen is prepared to, a parameter of the ensemble when
-/// `priors.initial_void_ratio` is given.
+/// The void ratio a specimen is prepared to ([`MODEL_PARAMS`]).
 pub const INITIAL_VOID_RATIO: &str = "initial_void_ratio";
-/// The platens' friction angle between rigid walls, a parameter of the ensemble when
-/// `priors.platen_friction_deg` is given.
+/// The platens' friction angle between rigid walls [deg] ([`MODEL_PARAMS`]).
 pub const PLATEN_FRICTION: &str = "platen_friction_deg";
-/// The grains' rolling strength against the platens, a parameter of the ensemble when
-/// `priors.wall_rolling_strength` is given.
+/// The grains' rolling strength against the platens ([`MODEL_PARAMS`]).
 pub const WALL_ROLLING: &str = "wall_rolling_strength";
 
+/// The mechanisms' parameters the configuration calibrates (their priors given), in ensemble
+/// order.
+pub fn calibrated_model_params(cfg: &Resolved) -> impl Iterator<Item = &'static ModelParam> + '_ {
+    MODEL_PARAMS.iter().filter(|m| m.prior(cfg).is_some())
+}
+
 /// The ensemble's parameters with their units: the base five, then the mechanisms'
-/// parameters the configuration calibrates (their priors given).
+/// parameters the configuration calibrates.
 fn params_with_units(cfg: &Resolved) -> Vec<(&'static str, &'static str)> {
-    let mut p: Vec<_> = BASE_PARAM_NAMES.into_iter().zip(BASE_PARAM_UNITS).collect();
-    if cfg.config.priors.cohesion_pa.is_some() {
-        p.push((COHESION, "Pa"));
-    }
-    if cfg.config.priors.initial_void_ratio.is_some() {
-        p.push((INITIAL_VOID_RATIO, "1"));
-    }
-    if cfg.config.priors.platen_friction_deg.is_some() {
-        p.push((PLATEN_FRICTION, "deg"));
-    }
-    if cfg.config.priors.wall_rolling_strength.is_some() {
-        p.push((WALL_ROLLING, "1"));
-    }
-    p
+    BASE_PARAM_NAMES
+        .into_iter()
+        .zip(BASE_PARAM_UNITS)
+        .chain(calibrated_model_params(cfg).map(|m| (m.name, m.unit)))
+        .collect()
 }
 
 /// Names of the ensemble's parameters, in ensemble order.
@@ -136,17 +225,19 @@ pub fn named_micro_params(
             .position(|n| *n == name)
             .and_then(|k| theta.get(k).copied())
     };
-    MicroParams {
+    let mut p = MicroParams {
         young_pa: 10f64.powf(get("log10_young_pa").unwrap_or(f64::NAN)),
         poisson: get("poisson").unwrap_or(f64::NAN),
         rolling_stiffness: get("rolling_stiffness").unwrap_or(f64::NAN),
         rolling_strength: get("rolling_strength").unwrap_or(f64::NAN),
         friction_deg: get("friction_deg").unwrap_or(f64::NAN),
-        cohesion_pa: get(COHESION).unwrap_or(fixed.cohesion_pa),
-        initial_void_ratio: get(INITIAL_VOID_RATIO).or(fixed.initial_void_ratio),
-        platen_friction_deg: get(PLATEN_FRICTION).unwrap_or(fixed.platen_friction_deg),
-        wall_rolling_strength: get(WALL_ROLLING).unwrap_or(fixed.wall_rolling_strength),
+        // The mechanisms' parameters, each set below.
+        ..MicroParams::YADE_HM
+    };
+    for m in &MODEL_PARAMS {
+        m.set(&mut p, get(m.name).or(m.fixed(fixed)));
     }
+    p
 }
 
 /// A parameter set as a particle of the configuration's ensemble, by name (the inverse of
@@ -154,50 +245,27 @@ pub fn named_micro_params(
 /// must be the configuration's (`dem`).
 pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f64>, String> {
     let names = param_names(cfg);
-    if !names.contains(&COHESION) && p.cohesion_pa != cfg.config.dem.cohesion_pa {
-        return Err(format!(
-            "C = {} Pa: this configuration fixes the cohesion at dem.cohesion_pa = {} Pa; \
-             set dem.cohesion_pa (or give priors.cohesion_pa to calibrate it)",
-            p.cohesion_pa, cfg.config.dem.cohesion_pa
-        ));
-    }
-    let fixed_e0 = cfg.config.dem.initial_void_ratio;
-    if !names.contains(&INITIAL_VOID_RATIO) && p.initial_void_ratio != fixed_e0 {
-        let shown = |e: Option<f64>| e.map_or("the packing's own".to_string(), |e| e.to_string());
-        return Err(format!(
-            "e0 = {}: this configuration fixes the initial void ratio at \
-             dem.initial_void_ratio = {}; set dem.initial_void_ratio (or give \
-             priors.initial_void_ratio to calibrate it)",
-            shown(p.initial_void_ratio),
-            shown(fixed_e0)
-        ));
-    }
-    if !names.contains(&PLATEN_FRICTION)
-        && p.platen_friction_deg != cfg.config.dem.platen_friction_deg
-    {
-        return Err(format!(
-            "phi_p = {} deg: this configuration fixes the platens' friction at \
-             dem.platen_friction_deg = {} deg; set dem.platen_friction_deg (or give \
-             priors.platen_friction_deg to calibrate it)",
-            p.platen_friction_deg, cfg.config.dem.platen_friction_deg
-        ));
-    }
-    if !names.contains(&WALL_ROLLING)
-        && p.wall_rolling_strength != cfg.config.dem.wall_rolling_strength
-    {
-        return Err(format!(
-            "eta_w = {}: this configuration fixes the rolling strength at the platens at \
-             dem.wall_rolling_strength = {}; set dem.wall_rolling_strength (or give \
-             priors.wall_rolling_strength to calibrate it)",
-            p.wall_rolling_strength, cfg.config.dem.wall_rolling_strength
-        ));
-    }
-    if names.contains(&INITIAL_VOID_RATIO) && p.initial_void_ratio.is_none() {
-        return Err(
-            "this configuration calibrates the initial void ratio (priors.initial_void_ratio): \
-             give one, e.g. --param e0=0.62"
-                .into(),
-        );
+    for m in &MODEL_PARAMS {
+        let (given, fixed) = (m.get(p), m.fixed(&cfg.config.dem));
+        if m.prior(cfg).is_none() && given != fixed {
+            return Err(format!(
+                "{} = {}: this configuration fixes {} at dem.{} = {}; set dem.{} (or give \
+                 priors.{} to calibrate it)",
+                m.short,
+                m.shown(given),
+                m.what,
+                m.name,
+                m.shown(fixed),
+                m.name,
+                m.name
+            ));
+        }
+        if m.prior(cfg).is_some() && given.is_none() {
+            return Err(format!(
+                "this configuration calibrates {} (priors.{}): give one, e.g. --param {}=...",
+                m.what, m.name, m.short
+            ));
+        }
     }
     Ok(names
         .iter()
@@ -207,11 +275,11 @@ pub fn particle_of(cfg: &Resolved, p: &MicroParams) -> std::result::Result<Vec<f
             "rolling_stiffness" => p.rolling_stiffness,
             "rolling_strength" => p.rolling_strength,
             "friction_deg" => p.friction_deg,
-            INITIAL_VOID_RATIO => p.initial_void_ratio.unwrap_or_default(),
-            PLATEN_FRICTION => p.platen_friction_deg,
-            WALL_ROLLING => p.wall_rolling_strength,
-            // COHESION, the only other name param_names gives.
-            _ => p.cohesion_pa,
+            other => MODEL_PARAMS
+                .iter()
+                .find(|m| m.name == other)
+                .and_then(|m| m.get(p))
+                .unwrap_or_default(),
         })
         .collect())
 }
@@ -226,10 +294,7 @@ pub fn prior(cfg: &Resolved) -> Result<Prior> {
         &p.rolling_strength,
         &p.friction_deg,
     ];
-    bounds.extend(p.cohesion_pa.as_ref());
-    bounds.extend(p.initial_void_ratio.as_ref());
-    bounds.extend(p.platen_friction_deg.as_ref());
-    bounds.extend(p.wall_rolling_strength.as_ref());
+    bounds.extend(calibrated_model_params(cfg).filter_map(|m| m.prior(cfg)));
     let params = param_names(cfg)
         .iter()
         .zip(bounds)
@@ -450,5 +515,44 @@ mod tests {
         );
         let e = p.validate(LawKind::Cl).unwrap_err();
         assert!(e.contains("friction"), "{e}");
+    }
+
+    /// Each mechanism's parameter, given by name, reaches its own field of the engine's
+    /// parameters and no other; left out, it is its fixed `dem` value.
+    #[test]
+    fn each_model_parameter_is_its_own_field_by_name_and_fixed_otherwise() {
+        let fixed = crate::config::Dem {
+            cohesion_pa: 7.0,
+            initial_void_ratio: Some(0.6),
+            platen_friction_deg: 3.0,
+            wall_rolling_strength: 0.2,
+            ..Default::default()
+        };
+        let base = [9.0, 0.25, 0.1, 0.2, 30.0];
+        let all_fixed = named_micro_params(&BASE_PARAM_NAMES, &base, &fixed);
+        for (k, m) in MODEL_PARAMS.iter().enumerate() {
+            assert_eq!(m.get(&all_fixed), m.fixed(&fixed), "{}", m.name);
+            let names: Vec<&str> = BASE_PARAM_NAMES.iter().copied().chain([m.name]).collect();
+            let value = 0.5 + k as f64;
+            let p = named_micro_params(&names, &[&base[..], &[value]].concat(), &fixed);
+            assert_eq!(m.get(&p), Some(value), "{}", m.name);
+            for other in MODEL_PARAMS.iter().filter(|o| o.name != m.name) {
+                assert_eq!(
+                    other.get(&p),
+                    other.get(&all_fixed),
+                    "{} moved {}",
+                    m.name,
+                    other.name
+                );
+            }
+        }
+        let names: Vec<&str> = MODEL_PARAMS.iter().map(|m| m.name).collect();
+        assert_eq!(
+            names.len(),
+            names
+                .iter()
+                .collect::<std::collections::BTreeSet<_>>()
+                .len()
+        );
     }
 }

@@ -56,10 +56,9 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
         LawKind::Cl => MicroParams::YADE_CL,
         LawKind::Hm => MicroParams::YADE_HM,
     };
-    p.cohesion_pa = cfg.config.dem.cohesion_pa;
-    p.initial_void_ratio = cfg.config.dem.initial_void_ratio;
-    p.platen_friction_deg = cfg.config.dem.platen_friction_deg;
-    p.wall_rolling_strength = cfg.config.dem.wall_rolling_strength;
+    for m in &setup::MODEL_PARAMS {
+        m.set(&mut p, m.fixed(&cfg.config.dem));
+    }
     for g in given {
         let (k, v) = g.split_once('=').ok_or_else(|| {
             Error::input(format!(
@@ -79,15 +78,20 @@ pub fn parse_params(cfg: &Resolved, law: LawKind, given: &[String]) -> Result<Mi
             "mu" | "friction_deg" => p.friction_deg = v,
             "beta_m" | "rolling_stiffness" => p.rolling_stiffness = v,
             "eta_m" | "rolling_strength" => p.rolling_strength = v,
-            "C" | "cohesion_pa" => p.cohesion_pa = v,
-            "e0" | "initial_void_ratio" => p.initial_void_ratio = Some(v),
-            "phi_p" | "platen_friction_deg" => p.platen_friction_deg = v,
-            "eta_w" | "wall_rolling_strength" => p.wall_rolling_strength = v,
             other => {
-                return Err(Error::input(format!(
-                    "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, beta_m, \
-                     eta_m, C, e0, phi_p or eta_w"
-                )))
+                let m = setup::MODEL_PARAMS
+                    .iter()
+                    .find(|m| m.short == other || m.name == other)
+                    .ok_or_else(|| {
+                        let shorts: Vec<&str> =
+                            setup::MODEL_PARAMS.iter().map(|m| m.short).collect();
+                        Error::input(format!(
+                            "--param {g}: unknown parameter '{other}'; expected Ec, nu, mu, \
+                             beta_m, eta_m, {}",
+                            shorts.join(", ")
+                        ))
+                    })?;
+                m.set(&mut p, Some(v));
             }
         }
     }
