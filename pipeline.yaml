@@ -24,6 +24,7 @@ experiment:
   masked_steps: [96, 97, 98, 99, 100]   # left out of the likelihood: interpolation artefact
   before_first_point: mask              # a curve starting after the first step (digitised): mask the steps
                                         # before its first point, or anchor (interpolate from 0 %, ratio 1)
+  axial_strain_decreases: refuse        # a row whose axial strain falls below an earlier row's (a logger's jitter): refuse, naming the line, or drop such rows
   # joint:                              # more tests calibrated at once, by label (README: "A joint
   #   toyoura_0.5MPa:                   # calibration"): the same parameters, the product of the likelihoods
   #     recording: data/toyoura_dtc_0.5MPa_obs100.dat

@@ -239,9 +239,40 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
             )
         }
         Some(a) => {
-            if a.windows(2).any(|w| w[1] < w[0]) {
-                return Err(format!("{file}: the axial strain column must not decrease (it is the loading variable)"));
+            // The loading variable must not decrease: rows below the largest strain before
+            // them are refused, naming the line, or left out (experiment.axial_strain_decreases).
+            let shown = |i: usize| format!("{} %", 100.0 * a[i]);
+            let mut keep = Vec::with_capacity(a.len());
+            let mut top = 0;
+            for i in 0..a.len() {
+                if i > 0 && a[i] < a[top] {
+                    if e.axial_strain_decreases.is_refuse() {
+                        return Err(format!(
+                            "{file}:{}: axial strain {} below the {} of line {}: the axial strain is the loading variable and must not decrease; correct the recording, or set experiment.axial_strain_decreases: drop to leave out such rows",
+                            rows[i].line,
+                            shown(i),
+                            shown(top),
+                            rows[top].line
+                        ));
+                    }
+                    continue;
+                }
+                top = i;
+                keep.push(i);
             }
+            let dropped = a.len() - keep.len();
+            let pick = |v: &[f64]| keep.iter().map(|&i| v[i]).collect::<Vec<_>>();
+            let (a, ratio, eps_v, radial) = (
+                pick(a),
+                pick(&ratio),
+                pick(&eps_v),
+                radial.as_deref().map(pick),
+            );
+            let dropped = if dropped == 0 {
+                String::new()
+            } else {
+                format!("; {dropped} row(s) whose axial strain fell below an earlier row's left out (experiment.axial_strain_decreases: drop)")
+            };
             let last = *a.last().unwrap_or(&0.0);
             let need = *targets.last().unwrap_or(&0.0);
             if need > last * (1.0 + 1e-9) {
@@ -253,9 +284,8 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
                 ));
             }
             // A curve starting after the first loading step (digitised curves do).
-            let mut a = a.clone();
-            let (mut ratio, mut eps_v, mut radial) = (ratio.clone(), eps_v.clone(), radial.clone());
-            let mut start = String::new();
+            let (mut a, mut ratio, mut eps_v, mut radial) = (a, ratio, eps_v, radial);
+            let mut start = dropped;
             if a[0] > targets[0] {
                 starts_late = true;
                 let first = 100.0 * a[0];
@@ -479,6 +509,52 @@ mod tests {
         assert!((peak - 5.689).abs() < 0.05, "peak {peak}");
         // Dilation negative in the file = contraction positive: kept as is, in fractions.
         assert!(r.volumetric_strain[99] < 0.0);
+    }
+
+    /// The 200 kPa Dobrany test's axial strain steps back once (0.1408 % then 0.1395 %, a
+    /// logger's jitter): refused by default, naming that line and the one before it; with
+    /// `drop` the recording is the one without that line.
+    #[test]
+    fn an_axial_strain_that_steps_back_is_refused_by_line_or_its_row_dropped() {
+        let csv = "dobrany_sand_CID_drained_triaxial.csv";
+        let text = std::fs::read_to_string(data(csv)).unwrap();
+        let line = 1 + text
+            .lines()
+            .position(|l| l.contains(",0.13947368421052631,"))
+            .unwrap();
+        let e = dobrany("CID-REC-3", 2e5, 40);
+        let err = load(&data(csv), &e).unwrap_err();
+        assert!(
+            err.contains(&format!("{csv}:{line}: axial strain"))
+                && err.contains(&format!("of line {}", line - 1))
+                && err.contains("experiment.axial_strain_decreases: drop"),
+            "{err}"
+        );
+        let dropped = Experiment {
+            axial_strain_decreases: crate::config::AxialStrainDecreases::Drop,
+            ..e.clone()
+        };
+        let r = load(&data(csv), &dropped).unwrap();
+        assert!(r.grid.contains("1 row(s)"), "{}", r.grid);
+        let dir = edited_copy(csv, |b| {
+            let t = String::from_utf8(b).unwrap();
+            let kept: Vec<&str> = t
+                .lines()
+                .enumerate()
+                .filter(|(k, _)| k + 1 != line)
+                .map(|(_, l)| l)
+                .collect();
+            (kept.join("\n") + "\n").into_bytes()
+        });
+        let without = load(&dir.path().join(csv), &dropped).unwrap();
+        assert_eq!(
+            (&r.stress_ratio, &r.volumetric_strain, &r.radial_strain),
+            (
+                &without.stress_ratio,
+                &without.volumetric_strain,
+                &without.radial_strain
+            )
+        );
     }
 
     /// `name` from data/ copied into a temporary folder with `edit` applied to its bytes.

@@ -226,7 +226,7 @@ fn cases() -> Vec<Case> {
         recording("UTF-16", [vec![0xFF, 0xFE], toyoura(|_| {})].concat(), &[], ": UTF-16", &["UTF-8"]),
         recording("named column not in the header", format!("{header}\n1 2 3\n2 3 4\n").into_bytes(), &["--set", "experiment.columns.stress_ratio=strength"], ": no column named \"strength\"", &["the header has"]),
         recording("named column without a header", toyoura(|_| {}), &["--set", "experiment.columns.stress_ratio=ratio"], ": no header line", &["use a column number"]),
-        recording("axial strain going back", format!("{header}\n0.1 2 3\n0.05 3 4\n0.2 3 4\n").into_bytes(), &["--set", "experiment.columns={axial_strain: 1, stress_ratio: 2, volumetric_strain: 3}"], ": the axial strain column must not decrease", &[]),
+        recording("axial strain going back", format!("{header}\n0.1 2 3\n0.05 3 4\n0.2 3 4\n").into_bytes(), &["--set", "experiment.columns={axial_strain: 1, stress_ratio: 2, volumetric_strain: 3}"], ":3: axial strain 0.05 % below the 0.1 % of line 2: the axial strain is the loading variable and must not decrease", &[]),
         recording("no row selected", format!("id {header}\nA 0.1 2 3\nA 0.2 3 4\n").into_bytes(), &["--set", "experiment.select={column: id, equals: B}"], ": no row has column \"id\" = \"B\" (experiment.select)", &[]),
         Case {
             what: "too few rows",

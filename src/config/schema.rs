@@ -56,6 +56,11 @@ pub struct Experiment {
     /// stress ratio 1). Absent from the stage keys while `mask`.
     #[serde(default, skip_serializing_if = "BeforeFirstPoint::is_mask")]
     pub before_first_point: BeforeFirstPoint,
+    /// Rows whose axial strain falls below an earlier row's (a logger's jitter): `refuse` the
+    /// recording, naming the line, or `drop` those rows. Absent from the stage keys while
+    /// `refuse`.
+    #[serde(default, skip_serializing_if = "AxialStrainDecreases::is_refuse")]
+    pub axial_strain_decreases: AxialStrainDecreases,
     /// This test's own noise, per observable, in place of `filter.noise`'s (each one absent
     /// keeps `filter.noise`'s; the correlation is always `filter.noise`'s). Absent from the
     /// stage keys while absent.
@@ -71,6 +76,23 @@ pub struct Experiment {
 }
 
 /// What the loading steps before a recording's first point are given.
+/// What a recording's rows whose axial strain falls below an earlier row's get.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum AxialStrainDecreases {
+    /// The recording is refused, the first such line named.
+    #[default]
+    Refuse,
+    /// The rows are left out; the rest are interpolated as usual.
+    Drop,
+}
+
+impl AxialStrainDecreases {
+    pub fn is_refuse(&self) -> bool {
+        *self == AxialStrainDecreases::Refuse
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BeforeFirstPoint {
@@ -146,6 +168,7 @@ impl Default for Experiment {
             steps: 100,
             masked_steps: vec![96, 97, 98, 99, 100],
             before_first_point: BeforeFirstPoint::Mask,
+            axial_strain_decreases: AxialStrainDecreases::Refuse,
             noise: None,
             joint: Default::default(),
         }

@@ -389,6 +389,20 @@ pub struct DemDiagnosis {
 /// recordings of `diagnose.predict`. Returns the result and the full diagnosis.
 pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
     let noise = frozen_noise(cfg)?;
+    // The recordings to predict, read first: a bad one is refused before any DEM run.
+    let others = cfg
+        .config
+        .diagnose
+        .predict
+        .iter()
+        .map(|(label, e)| {
+            let other = cfg.with_experiment(&format!("diagnose.predict.{label}"), e)?;
+            // Its residuals at its own test's noise (`diagnose.predict.<label>.noise`, else the
+            // filter's; relative to its own recording's maximum).
+            let other_noise = frozen_noise(&other)?;
+            Ok((label, other, other_noise))
+        })
+        .collect::<Result<Vec<_>>>()?;
     // Every pass's files, read once: the pooled ensemble and the adequacy check use them.
     let (records, manifests) =
         super::iterations::read_calibration(cfg, grains, cfg.program.steps())?;
@@ -492,18 +506,14 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
         Vec::new()
     };
     let mut predictions = Vec::new();
-    for (label, e) in &cfg.config.diagnose.predict {
-        let other = cfg.with_experiment(&format!("diagnose.predict.{label}"), e)?;
-        // The prediction's residuals at its own test's noise (`diagnose.predict.<label>.noise`,
-        // else the filter's; relative to its own recording's maximum).
-        let other_noise = frozen_noise(&other)?;
+    for (label, other, other_noise) in &others {
         predictions.push(diagnose_predict::predict(
             cfg,
-            &other,
+            other,
             label,
             grains,
             &d,
-            &other_noise,
+            other_noise,
         )?);
     }
     Ok((
