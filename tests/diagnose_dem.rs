@@ -301,6 +301,9 @@ fn an_unconverged_calibration_is_not_read_as_missing_physics() {
     let r = &v["report"];
     assert_eq!(r["verdict"], "not_converged", "{:#}", r["summary"]);
     assert!(r["mechanism_added"].is_null());
+    // Nothing tried is carried as a fit: the residual energy after is the base's.
+    assert_eq!(r["residual_energy_after"], r["residual_energy_before"]);
+    assert!(v["extensions"].as_array().is_some_and(|x| x.is_empty()));
     let a = &v["adequacy"]["refinement"];
     assert!(
         a["refined_energy"].as_f64().unwrap() < 0.75 * a["base_energy"].as_f64().unwrap(),

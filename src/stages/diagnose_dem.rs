@@ -461,8 +461,14 @@ pub fn run(cfg: &Resolved, grains: usize) -> Result<(DemDiagnosis, Diagnosis)> {
         && cfg.config.diagnose.dem_mechanisms
         && !dem_candidates.is_empty();
     if !adequacy.converged {
-        // The sampler, not the physics: nothing is added, no candidate is a finding.
+        // The sampler, not the physics: nothing is added, no candidate is a finding, and the
+        // fit, the figures and the predictions are the base model's.
         d.verdict = crate::diagnose::procedure::Verdict::NotConverged;
+        d.added.clear();
+        d.ambiguous_between = None;
+        d.final_ensemble = d.base.clone();
+        d.ln_bayes_factor = 0.0;
+        d.residual_energy_after = d.residual_energy_before;
     } else if dem_level {
         // Converged and still flagged: the loop again, now with the DEM-level candidates
         // (their signatures from DEM runs at the best particle, the one tried recalibrated
