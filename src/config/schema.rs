@@ -674,6 +674,10 @@ pub enum ProposalKind {
 pub struct Pruning {
     pub at_steps: Vec<usize>,
     pub gap_per_step: f64,
+    /// The share of a pass's particles, its best live ones, that always run on (absent:
+    /// its best one alone). Absent from the stage keys while absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_fraction: Option<f64>,
 }
 
 /// The final weights of a calibration.

@@ -107,9 +107,15 @@ fn prune(
     if step >= cfg.program.steps() {
         return Vec::new();
     }
+    // The pass's best live particles always run on (at least its best one: a pass never
+    // prunes itself empty, its filter would have nothing left to weight).
+    let n = state.ln_likelihood.len();
     let rule = crate::filter::PruneRule {
         at_steps: rule.at_steps.clone(),
         gap_per_step: rule.gap_per_step,
+        keep_best: rule
+            .keep_fraction
+            .map_or(1, |f| (f * n as f64).ceil() as usize),
     };
     let alive: Vec<f64> = state
         .ln_likelihood
@@ -122,17 +128,11 @@ fn prune(
         .copied()
         .chain(reference)
         .fold(f64::NEG_INFINITY, f64::max);
-    // The pass's best live particle always runs on: a pass never prunes itself empty (its
-    // filter would have nothing left to weight).
-    let keep = (0..alive.len())
-        .filter(|&i| alive[i].is_finite())
-        .max_by(|&a, &b| alive[a].total_cmp(&alive[b]));
     let unmasked = (1..=step)
         .filter(|t| !cfg.program.masked_steps.contains(t))
         .count();
     rule.select(step, unmasked, &alive, best)
         .into_iter()
-        .filter(|&i| Some(i) != keep)
         .map(|i| {
             let why = format!(
                 "pruned after loading step {step}: ln likelihood {:.1} is more than {} x {unmasked} below the best {best:.1}",
