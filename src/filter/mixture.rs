@@ -244,8 +244,10 @@ impl Shift {
 
 /// The shift from the posterior of `old` (the first `old.len()` points with their weights
 /// then) to that of `new` (every point, its weights now). Coordinates: the prior's unit
-/// cube. None when either has no weight or a zero sd.
+/// cube. None when either has no weight or no spread: an sd below 1e-9 of the prior's range
+/// is a posterior of one particle, whose "shift" would be a ratio of rounding errors.
 pub fn posterior_shift(old: (&[Vec<f64>], &[f64]), new: (&[Vec<f64>], &[f64])) -> Option<Shift> {
+    const NO_SPREAD: f64 = 1e-9;
     let a = moments(old.0, old.1)?;
     let b = moments(new.0, new.1)?;
     let mut s = Shift {
@@ -253,7 +255,7 @@ pub fn posterior_shift(old: (&[Vec<f64>], &[f64]), new: (&[Vec<f64>], &[f64])) -
         ln_sd_ratio: 0.0,
     };
     for ((ma, sa), (mb, sb)) in a.into_iter().zip(b) {
-        if !(sa > 0.0 && sb > 0.0) {
+        if !(sa > NO_SPREAD && sb > NO_SPREAD) {
             return None;
         }
         s.mean_sd = s.mean_sd.max((mb - ma).abs() / sb);
@@ -394,6 +396,12 @@ mod tests {
         let s = posterior_shift((&pts, &narrow), (&pts, &flat)).unwrap();
         assert!(s.ln_sd_ratio > 1.5, "{s:?}");
         assert!(s.mean_sd < 1e-9, "{s:?}");
+        // One particle carrying all but 1e-40 of the weight has no spread to measure a shift
+        // in (the Dobrany calibration printed shifts of 1.7e21 sd).
+        let mut one = vec![-92.0; 10];
+        one[3] = 0.0;
+        assert!(posterior_shift((&pts, &one), (&pts, &flat)).is_none());
+        assert!(posterior_shift((&pts, &flat), (&pts, &one)).is_none());
     }
 
     #[test]
