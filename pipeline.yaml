@@ -115,7 +115,6 @@ filter:
     # posterior_dof: 4                  # Student-t tails for the posterior component (absent: Gaussian)
     # posterior_covariance: cover_pooled  # widen it to cover the pooled particles' covariance (default: linearised)
   pruning: {at_steps: [4, 12], gap_per_step: 5}   # stop particles > 5 nats/step behind the best
-                                        # (keep_fraction: f keeps a pass's best f share; docs/calibration.md)
   weighting: posterior                  # posterior (all passes, stated noise) | tempered (GrainLearning's)
   # ess_target: 0.2                     # scale the covariance to this ESS/N (evidences then not comparable)
   seed: 1

@@ -3,7 +3,7 @@
 # school's lab protocol, MIT): the default pipeline.yaml's calibration on the 100 kPa test
 # (40 steps of 0.2 %, to 8 %, past every peak: 2.7 to 6.3 %), then `demcal diagnose --json`,
 # which reads the fit, tries the candidates and predicts the 50 and 200 kPa tests.
-# Run by hand from the repository root (about 30 minutes on a 2-core machine):
+# Run by hand from the repository root (measured: about 12 minutes on this 2-core machine beside other runs):
 #   bench/dobrany.sh [WORKDIR] [--set KEY=VALUE ...]
 # What this model cannot hold, stated before any fit:
 # - the grading. The lab's grading sheet was not extracted (D50 about 0.46 mm, a well graded

@@ -5,7 +5,7 @@
 # leaders and predicts the 0.5 MPa test. Run by hand from the repository root (about 15 min):
 #   bench/toyoura_diagnose.sh [WORKDIR] [--set KEY=VALUE ...]
 # With JOINT=1 the calibration is on both stresses at once (the 0.5 MPa test joins it and is
-# no longer predicted): about 40 min. Leaves WORKDIR/diagnosis.json and
+# no longer predicted): 69 min measured beside other runs. Leaves WORKDIR/diagnosis.json and
 # WORKDIR/stages/diagnose/N1000/diagnosis.txt.
 set -euo pipefail
 W=${1:-$(mktemp -d)}

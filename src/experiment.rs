@@ -331,7 +331,7 @@ pub fn load(path: &Path, e: &Experiment) -> Result<Recording, String> {
                 radial.as_ref().map(|r| interp(r)),
                 format!(
                     "linearly interpolated from {} recorded points onto {steps} steps{start}",
-                    axial.as_ref().map_or(0, Vec::len)
+                    keep.len()
                 ),
             )
         }

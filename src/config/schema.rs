@@ -75,7 +75,6 @@ pub struct Experiment {
     pub joint: std::collections::BTreeMap<String, Experiment>,
 }
 
-/// What the loading steps before a recording's first point are given.
 /// What a recording's rows whose axial strain falls below an earlier row's get.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -93,6 +92,7 @@ impl AxialStrainDecreases {
     }
 }
 
+/// What the loading steps before a recording's first point are given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BeforeFirstPoint {
@@ -674,10 +674,6 @@ pub enum ProposalKind {
 pub struct Pruning {
     pub at_steps: Vec<usize>,
     pub gap_per_step: f64,
-    /// The share of a pass's particles, its best live ones, that always run on (absent:
-    /// its best one alone). Absent from the stage keys while absent.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub keep_fraction: Option<f64>,
 }
 
 /// The final weights of a calibration.

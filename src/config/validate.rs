@@ -863,12 +863,6 @@ fn iterations(p: &mut Vec<(String, String)>, c: &crate::config::Config) {
                 ),
             ));
         }
-        if let Some(f) = r.keep_fraction.filter(|f| !(*f > 0.0 && *f <= 1.0)) {
-            p.push((
-                "filter.pruning.keep_fraction".into(),
-                format!("expected a share of a pass's particles in (0, 1], got {f}"),
-            ));
-        }
     }
     for (name, t) in [
         ("stress_ratio", &f.noise.stress_ratio),

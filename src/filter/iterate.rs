@@ -479,17 +479,14 @@ pub struct PruneRule {
     /// r: prune when the cumulative ln L is below the reference by more than this many
     /// nats (at the stated noise) per unmasked step so far.
     pub gap_per_step: f64,
-    /// The pass's live particles of largest cumulative ln L that always run on (at least
-    /// one): a pass keeps that many whole curves for the proposals to learn from, however
-    /// far behind the reference its particles are.
-    pub keep_best: usize,
 }
 
 impl PruneRule {
     /// The particles to stop after step `step`, `unmasked` steps assimilated so far: alive
     /// ones (finite `cumulative`) more than r x `unmasked` below `reference` (the best
     /// cumulative ln L at this step, of this pass or of the passes before), but for the
-    /// `keep_best` best alive ones (ties to the lower index).
+    /// pass's best alive one (the last of a tie): a pass never prunes itself empty,
+    /// its filter would have nothing left to weight.
     pub fn select(
         &self,
         step: usize,
@@ -500,18 +497,14 @@ impl PruneRule {
         if !self.at_steps.contains(&step) || !reference.is_finite() || unmasked == 0 {
             return Vec::new();
         }
-        let mut alive: Vec<usize> = (0..cumulative.len())
+        let best = (0..cumulative.len())
             .filter(|&i| cumulative[i].is_finite())
-            .collect();
-        alive.sort_by(|&a, &b| cumulative[b].total_cmp(&cumulative[a]).then(a.cmp(&b)));
+            .max_by(|&a, &b| cumulative[a].total_cmp(&cumulative[b]));
         let gap = self.gap_per_step * unmasked as f64;
-        let mut out: Vec<usize> = alive
-            .into_iter()
-            .skip(self.keep_best.max(1))
+        (0..cumulative.len())
+            .filter(|&i| Some(i) != best && cumulative[i].is_finite())
             .filter(|&i| cumulative[i] < reference - gap)
-            .collect();
-        out.sort_unstable();
-        out
+            .collect()
     }
 }
 
@@ -672,7 +665,6 @@ mod tests {
         let rule = PruneRule {
             at_steps: vec![5, 7, 9],
             gap_per_step: 20.0,
-            keep_best: 1,
         };
         let c = [-10.0, -150.0, f64::NEG_INFINITY, -111.0, -109.0];
         assert!(rule.select(4, 5, &c, -10.0).is_empty());
@@ -680,18 +672,9 @@ mod tests {
         assert_eq!(rule.select(5, 5, &c, -10.0), vec![1, 3]);
         // All beyond the gap of another pass's reference: the pass's best runs on.
         assert_eq!(rule.select(5, 5, &c, 95.0), vec![1, 3, 4]);
-        // Keeping the three best (0, 4, 3): only the worst alive one can be stopped.
-        let keep3 = PruneRule {
-            keep_best: 3,
-            ..rule.clone()
-        };
-        assert_eq!(keep3.select(5, 5, &c, 95.0), vec![1]);
-        assert_eq!(keep3.select(5, 5, &c, -10.0), vec![1]);
-        let keep9 = PruneRule {
-            keep_best: 9,
-            ..rule.clone()
-        };
-        assert!(keep9.select(5, 5, &c, 95.0).is_empty());
+        // A tie for the best: the last runs on.
+        let tie = [-200.0, -200.0];
+        assert_eq!(rule.select(5, 5, &tie, 0.0), vec![0]);
         // 7 steps: 140
         assert_eq!(rule.select(7, 7, &c, 0.0), vec![1]);
         assert!(

@@ -107,15 +107,9 @@ fn prune(
     if step >= cfg.program.steps() {
         return Vec::new();
     }
-    // The pass's best live particles always run on (at least its best one: a pass never
-    // prunes itself empty, its filter would have nothing left to weight).
-    let n = state.ln_likelihood.len();
     let rule = crate::filter::PruneRule {
         at_steps: rule.at_steps.clone(),
         gap_per_step: rule.gap_per_step,
-        keep_best: rule
-            .keep_fraction
-            .map_or(1, |f| (f * n as f64).ceil() as usize),
     };
     let alive: Vec<f64> = state
         .ln_likelihood
